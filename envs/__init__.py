@@ -1,0 +1,1 @@
+"""The MultiView-* environments (installed as ``mvbench.envs``)."""
