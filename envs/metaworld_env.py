@@ -11,9 +11,18 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
-
-from mvbench.cameras import MountView, View, ViewOffset, angular_distance, intrinsics, mount_pose, orbit_pose, view_from_dict
 from mvbench.envs.tasks import METAWORLD_VIEWS, TASKS
+
+from mvbench.cameras import (
+    MountView,
+    View,
+    ViewOffset,
+    angular_distance,
+    intrinsics,
+    mount_pose,
+    orbit_pose,
+    view_from_dict,
+)
 from mvbench.errors import MvbenchError, unknown
 from mvbench.jitter import Jitter, Shake, for_view_kind, parse_jitter
 from mvbench.render import MultiViewRenderer, get_quality
@@ -182,7 +191,7 @@ class MultiViewMetaWorldEnv(gym.Env):
     # ------------------------------------------------------------------ cameras and rendering
     def camera_poses(self, offsets: Mapping[str, ViewOffset] | None = None) -> dict:
         """World poses of every view for the current simulator state (offsets default to this episode's)."""
-        offsets = dict(offsets or self.current_offsets())
+        offsets = self.current_offsets() if offsets is None else dict(offsets)
         poses = {}
         for v in self.views:
             off = offsets.get(v.name, ViewOffset())
@@ -206,7 +215,7 @@ class MultiViewMetaWorldEnv(gym.Env):
         if self._renderer is None:
             self._renderer = MultiViewRenderer(self.model, [(v.width, v.height) for v in self.views], self.quality)
         images = self._renderer.render(self.model, self.data, [poses[v.name] for v in self.views])
-        return {v.name: img for v, img in zip(self.views, images)}
+        return {v.name: img for v, img in zip(self.views, images, strict=False)}
 
     def camera_info(self, poses: Mapping, offsets: Mapping[str, ViewOffset]) -> dict[str, dict]:
         out = {}
@@ -266,11 +275,14 @@ class MultiViewMetaWorldEnv(gym.Env):
             raise MvbenchError(f"sim state has {flat.size} values, this env needs {n + sum(sizes)}")
         mujoco.mj_setState(self.model, self.data, flat[:n], _STATE_SPEC)
         start = n
-        for f, size in zip(_MODEL_FIELDS, sizes):
+        for f, size in zip(_MODEL_FIELDS, sizes, strict=False):
             arr = getattr(self.model, f)
             arr[:] = flat[start : start + size].reshape(arr.shape)
             start += size
         mujoco.mj_forward(self.model, self.data)
+        # mj_forward re-solves the constraints from the warm start and writes it back: restore the
+        # stored one so that stepping on from here is bit-identical to the original run
+        mujoco.mj_setState(self.model, self.data, flat[:n], _STATE_SPEC)
 
     def _sync_target_sites(self) -> None:
         """Meta-World writes goal markers straight into ``data.site_xpos``; put world-attached ones
@@ -282,9 +294,13 @@ class MultiViewMetaWorldEnv(gym.Env):
 
     # ------------------------------------------------------------------ pickling
     def __getstate__(self):
-        mw_attrs = {}
+        mw_attrs, mw_views = {}, {}
         for key, value in self._mw.__dict__.items():
             if key in ("model", "data", "mujoco_renderer", "_ezpickle_args", "_ezpickle_kwargs"):
+                continue
+            view = _data_view(self.data, value)
+            if view is not None:  # Meta-World keeps some live views into MjData (e.g. init_left_pad)
+                mw_views[key] = view
                 continue
             try:
                 pickle.dumps(value)
@@ -300,6 +316,7 @@ class MultiViewMetaWorldEnv(gym.Env):
             "t": self._t,
             "mw_obs": self._mw_obs,
             "mw_attrs": mw_attrs,
+            "mw_views": mw_views,
             "sim_state": self.get_sim_state(),
         }
 
@@ -309,7 +326,24 @@ class MultiViewMetaWorldEnv(gym.Env):
         self._cam_rng, self._offsets, self._shakes = state["cam_rng"], state["offsets"], state["shakes"]
         self._t, self._mw_obs = state["t"], state["mw_obs"]
         self._mw.__dict__.update(state["mw_attrs"])
+        for key, (field_name, row) in state["mw_views"].items():
+            setattr(self._mw, key, getattr(self.data, field_name)[row])
         self.set_sim_state(state["sim_state"])
+
+
+_VIEW_FIELDS = ("xipos", "xpos", "site_xpos", "geom_xpos")
+
+
+def _data_view(data: mujoco.MjData, value: Any) -> tuple[str, int] | None:
+    """``(field, row)`` if ``value`` is a row view into one of MjData's position arrays."""
+    if not isinstance(value, np.ndarray) or value.base is None:
+        return None
+    for name in _VIEW_FIELDS:
+        arr = getattr(data, name)
+        if np.shares_memory(value, arr):
+            offset = value.__array_interface__["data"][0] - arr.__array_interface__["data"][0]
+            return name, offset // arr.strides[0]
+    return None
 
 
 def _make_metaworld(task: str):

@@ -230,8 +230,9 @@ def angular_distance(extrinsics_a: np.ndarray, extrinsics_b: np.ndarray) -> floa
     An azimuth, elevation or roll offset of x degrees gives x degrees.
     """
     rel = extrinsics_a[:3, :3] @ extrinsics_b[:3, :3].T
-    cos = np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)
-    return float(math.degrees(math.acos(cos)))
+    cos = (np.trace(rel) - 1.0) / 2.0
+    sin = np.linalg.norm([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]]) / 2.0
+    return float(math.degrees(math.atan2(sin, cos)))  # atan2: accurate near 0 where acos is not
 
 
 def project(points_world: np.ndarray, K: np.ndarray, extrinsics: np.ndarray) -> np.ndarray:

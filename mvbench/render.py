@@ -121,7 +121,7 @@ class MultiViewRenderer:
         self._gl.make_current()
         mujoco.mjv_updateScene(model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scn)
         x = 0
-        for (w, h), pose in zip(self.sizes, poses):
+        for (w, h), pose in zip(self.sizes, poses, strict=False):
             self._set_camera(pose)
             mujoco.mjr_render(mujoco.MjrRect(x, 0, w, h), self._scn, self._con)
             x += w

@@ -1,0 +1,162 @@
+"""The ``mvbench`` command.
+
+    mvbench ls envs|views|jitter|quality
+    mvbench render --env MultiView-PickPlace-v0 --jitter small --out runs/views.png --video runs/rollout.mp4
+    mvbench bench --env MultiView-PickPlace-v0 --views front,left,right,top
+    mvbench collect --env MultiView-PickPlace-v0 --episodes 50 --out data/pickplace [--mode unpaired]
+    mvbench rerender --dataset data/pickplace --out data/pickplace-left --views left --jitter medium
+
+Every subcommand builds a typed config and calls a library function, so tests call those without
+argv. Bad input prints one line (``mvbench: error: ...``) and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from mvbench.errors import MvbenchError
+
+
+def _views(text: str | None) -> list[str] | None:
+    return None if text is None else [v.strip() for v in text.split(",") if v.strip()]
+
+
+def cmd_ls(args) -> int:
+    from mvbench.envs.tasks import METAWORLD_VIEWS, TASKS
+    from mvbench.jitter import PRESETS
+    from mvbench.render import QUALITIES
+
+    if args.what == "envs":
+        for spec in TASKS.values():
+            print(f"{spec.env_id:28s} {spec.metaworld_name:18s} {spec.instruction}")
+    elif args.what == "views":
+        for v in METAWORLD_VIEWS.values():
+            print(f"{v.name:8s} {json.dumps(v.to_dict())}")
+    elif args.what == "jitter":
+        for name, j in PRESETS.items():
+            print(f"{name:16s} {json.dumps(j.to_dict())}")
+    else:
+        for name, q in QUALITIES.items():
+            print(f"{name:6s} {q}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from mvbench.rollout import RenderConfig, render_views_and_rollout
+
+    cfg = RenderConfig(env=args.env, views=_views(args.views), jitter=args.jitter, seed=args.seed,
+                       quality=args.quality, out=args.out, video=args.video or None, steps=args.steps,
+                       width=args.width, height=args.height)  # fmt: skip
+    for path in render_views_and_rollout(cfg):
+        print(f"wrote {path}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from mvbench.bench import BenchConfig, run_bench
+
+    cfg = BenchConfig(env=args.env, views=_views(args.views), width=args.width, height=args.height,
+                      steps=args.steps, baseline_steps=args.baseline_steps, rounds=args.rounds,
+                      quality=args.quality, seed=args.seed)  # fmt: skip
+    res = run_bench(cfg)
+    print(f"{res['env']}, {len(res['views'].split(','))} views ({res['views']}) at {res['resolution']}, "
+          f"quality={res['quality']}, MUJOCO_GL={res['gl_backend']}")  # fmt: skip
+    print(f"  mvbench : {res['mvbench_steps_per_s']:8.1f} env steps/s  ({res['mvbench_steps']} steps)")
+    print(f"  baseline: {res['baseline_steps_per_s']:8.2f} env steps/s  ({res['baseline_steps']} steps, "
+          "Meta-World + gymnasium MujocoRenderer, default quality)")  # fmt: skip
+    print(f"  ratio   : {res['ratio']:.1f}x")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(res, indent=2))
+    return 0
+
+
+def cmd_collect(args) -> int:
+    from mvbench.collect import CollectConfig, collect
+
+    cfg = CollectConfig(env=args.env, episodes=args.episodes, out=args.out, views=_views(args.views),
+                        jitter=args.jitter, mode=args.mode, seed=args.seed, width=args.width,
+                        height=args.height, quality=args.quality, shake=args.shake)  # fmt: skip
+    root = collect(cfg)
+    print(f"wrote {root / 'demos.hdf5'}")
+    return 0
+
+
+def cmd_rerender(args) -> int:
+    from mvbench.collect import rerender
+
+    root = rerender(args.dataset, args.out, views=_views(args.views), jitter=args.jitter, seed=args.seed)
+    print(f"wrote {root / 'demos.hdf5'}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from mvbench.envs.tasks import DEFAULT_ENV
+
+    p = argparse.ArgumentParser(prog="mvbench", description="Does your encoder still work when the camera moves?")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def env_args(sp, views_help="comma-separated view names (default: all of the env's)"):
+        sp.add_argument("--env", default=DEFAULT_ENV, help=f"env id (default {DEFAULT_ENV}; see `mvbench ls envs`)")
+        sp.add_argument("--views", default=None, help=views_help)
+        sp.add_argument("--width", type=int, default=64)
+        sp.add_argument("--height", type=int, default=64)
+        sp.add_argument("--quality", default="fast", help="render quality: fast (default) or full")
+        sp.add_argument("--seed", type=int, default=0)
+
+    sp = sub.add_parser("ls", help="list envs, views, jitter presets or render qualities")
+    sp.add_argument("what", choices=["envs", "views", "jitter", "quality"])
+    sp.set_defaults(fn=cmd_ls)
+
+    sp = sub.add_parser("render", help="write a labelled grid of an env's views and an expert rollout video")
+    env_args(sp)
+    sp.add_argument("--jitter", default="none", help="preset (`mvbench ls jitter`) or 'azimuth=-10:10,...'")
+    sp.add_argument("--out", default="runs/views.png", help="PNG of the views after reset")
+    sp.add_argument("--video", default="runs/rollout.mp4", help="MP4 or GIF of an expert rollout ('' to skip)")
+    sp.add_argument("--steps", type=int, default=None, help="rollout length cap (default: the env's horizon)")
+    sp.set_defaults(fn=cmd_render)
+
+    sp = sub.add_parser("bench", help="env steps/s against Meta-World's own render path, side by side")
+    env_args(sp, "comma-separated orbit views (default front,left,right,top)")
+    sp.add_argument("--steps", type=int, default=200, help="mvbench steps per round")
+    sp.add_argument("--baseline-steps", type=int, default=20, help="baseline steps per round")
+    sp.add_argument("--rounds", type=int, default=3)
+    sp.add_argument("--json", default=None, help="also write the numbers to this JSON file")
+    sp.set_defaults(fn=cmd_bench)
+
+    sp = sub.add_parser("collect", help="record expert demonstrations (robomimic HDF5 layout)")
+    env_args(sp)
+    sp.add_argument("--episodes", type=int, default=10)
+    sp.add_argument("--out", required=True)
+    sp.add_argument("--jitter", default="none")
+    sp.add_argument("--mode", default="paired", help="paired (all views every step) or unpaired (one view per episode)")
+    sp.add_argument("--shake", type=float, default=0.0, help="per-step random walk std (deg) of mounted cameras")
+    sp.set_defaults(fn=cmd_collect)
+
+    sp = sub.add_parser("rerender", help="re-render a dataset from its stored states, from any viewpoint")
+    sp.add_argument("--dataset", required=True)
+    sp.add_argument("--out", required=True)
+    sp.add_argument("--views", default=None, help="new views (default: the dataset's own, exactly reproduced)")
+    sp.add_argument("--jitter", default=None, help="jitter for the new views, sampled once per episode")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.set_defaults(fn=cmd_rerender)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.fn(args)
+    except MvbenchError as exc:
+        print(f"mvbench: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("mvbench: interrupted; re-run the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,22 @@
+import gymnasium as gym
+import pytest
+from mvbench.envs.tasks import TASKS
+
+import mvbench  # noqa: F401 - registers the envs
+
+ENV_IDS = list(TASKS)
+
+
+@pytest.fixture
+def make_env():
+    """gym.make that closes every env it made at the end of the test."""
+    made = []
+
+    def _make(env_id="MultiView-PickPlace-v0", **kwargs):
+        env = gym.make(env_id, **kwargs)
+        made.append(env)
+        return env
+
+    yield _make
+    for env in made:
+        env.close()

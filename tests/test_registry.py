@@ -1,0 +1,121 @@
+"""Every registered id: check_env, pickling, make_vec, determinism, contract of obs and info."""
+
+import pickle
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from conftest import ENV_IDS
+from gymnasium.utils.env_checker import check_env
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_check_env(env_id, make_env):
+    env = make_env(env_id, render_mode="rgb_array")
+    check_env(env.unwrapped, skip_render_check=False)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_observation_contract(env_id, make_env):
+    env = make_env(env_id)
+    obs, info = env.reset(seed=3)
+    assert set(obs) == {"pixels", "state"}
+    assert set(obs["pixels"]) == {"front", "left", "right", "top", "wrist"}
+    for img in obs["pixels"].values():
+        assert img.shape == (64, 64, 3) and img.dtype == np.uint8
+        assert img.std() > 5, "a view rendered a blank image"
+    assert obs["state"].shape == (4,) and obs["state"].dtype == np.float32
+    # proprioception only: hand position and gripper, not the object or goal
+    np.testing.assert_allclose(obs["state"][:3], info["privileged_state"][:3], atol=1e-6)
+    assert info["privileged_state"].shape == (39,)
+    assert isinstance(info["success"], bool)
+    assert isinstance(env.unwrapped.metadata["instruction"], str) and env.unwrapped.metadata["instruction"]
+    for _view, cam in info["cameras"].items():
+        assert cam["intrinsics"].shape == (3, 3) and cam["extrinsics"].shape == (4, 4)
+        assert cam["angular_distance"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_same_seed_same_pixels_and_states(make_env):
+    a, b = make_env(jitter="medium", shake=0.5), make_env(jitter="medium", shake=0.5)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(15, 4)).astype(np.float32)
+    for env in (a, b):
+        env.reset(seed=123)
+    oa, ia = a.reset(seed=7)
+    ob, ib = b.reset(seed=7)
+    for act in actions:
+        for v in oa["pixels"]:
+            assert np.array_equal(oa["pixels"][v], ob["pixels"][v])
+        assert np.array_equal(oa["state"], ob["state"])
+        assert np.array_equal(ia["sim_state"], ib["sim_state"])
+        oa, *_, ia = a.step(act)
+        ob, *_, ib = b.step(act)
+
+
+def test_different_seeds_differ(make_env):
+    env = make_env(jitter="small")
+    o1, i1 = env.reset(seed=1)
+    o2, i2 = env.reset(seed=2)
+    assert not np.array_equal(i1["privileged_state"], i2["privileged_state"])
+    assert i1["cameras"]["front"]["offset"] != i2["cameras"]["front"]["offset"]
+
+
+def test_layout_does_not_depend_on_jitter(make_env):
+    """Object/goal layout comes from its own RNG stream: the same seed gives the same task under any jitter."""
+    _, a = make_env(jitter="none").reset(seed=5)
+    _, b = make_env(jitter="large").reset(seed=5)
+    np.testing.assert_array_equal(a["privileged_state"], b["privileged_state"])
+
+
+def test_pickle_roundtrip_mid_episode(make_env):
+    env = make_env(jitter="small").unwrapped
+    env.reset(seed=11)
+    for _ in range(5):
+        env.step(np.array([0.3, -0.2, 0.1, 0.5], np.float32))
+    clone = pickle.loads(pickle.dumps(env))
+    try:
+        act = np.array([-0.1, 0.4, 0.0, -1.0], np.float32)
+        o1, r1, *_ = env.step(act)
+        o2, r2, *_ = clone.step(act)
+        assert r1 == r2
+        for v in o1["pixels"]:
+            assert np.array_equal(o1["pixels"][v], o2["pixels"][v])
+    finally:
+        clone.close()
+
+
+def test_make_vec():
+    envs = gym.make_vec("MultiView-Reach-v0", num_envs=2, vectorization_mode="sync", views=["front", "wrist"])
+    try:
+        obs, info = envs.reset(seed=0)
+        assert obs["pixels"]["front"].shape == (2, 64, 64, 3)
+        obs, rew, term, trunc, info = envs.step(envs.action_space.sample())
+        assert obs["state"].shape == (2, 4)
+        assert info["success"].shape == (2,)
+    finally:
+        envs.close()
+
+
+def test_make_without_import():
+    code = "import gymnasium as g; e = g.make('mvbench:MultiView-PickPlace-v0', views=['front']); o, _ = e.reset(seed=0); print(o['pixels']['front'].shape)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "(64, 64, 3)" in out.stdout
+    assert "Error" not in out.stderr, out.stderr
+
+
+def test_truncation_and_termination(make_env):
+    env = make_env("MultiView-Reach-v0", views=["front"], max_episode_steps=3)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(4, np.float32))[3] for _ in range(3)]
+    assert flags == [False, False, True]
+
+
+def test_docstring_sections():
+    from mvbench.envs.metaworld_env import MultiViewMetaWorldEnv
+
+    doc = MultiViewMetaWorldEnv.__doc__
+    for section in ("Views", "Observation", "Action", "Success", "Episode end", "Arguments", "Version history"):
+        assert f"**{section}**" in doc
