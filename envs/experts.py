@@ -10,8 +10,8 @@ import warnings
 from typing import Any
 
 import numpy as np
-from mvbench.envs.tasks import BY_METAWORLD_NAME
 
+from mvbench.envs.tasks import BY_METAWORLD_NAME
 from mvbench.errors import unknown
 
 

@@ -11,7 +11,6 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
-from mvbench.envs.tasks import METAWORLD_VIEWS, TASKS
 
 from mvbench.cameras import (
     MountView,
@@ -23,6 +22,7 @@ from mvbench.cameras import (
     orbit_pose,
     view_from_dict,
 )
+from mvbench.envs.tasks import METAWORLD_VIEWS, TASKS
 from mvbench.errors import MvbenchError, unknown
 from mvbench.jitter import Jitter, Shake, for_view_kind, parse_jitter
 from mvbench.render import MultiViewRenderer, get_quality
@@ -259,30 +259,13 @@ class MultiViewMetaWorldEnv(gym.Env):
 
     # ------------------------------------------------------------------ simulator state
     def get_sim_state(self) -> np.ndarray:
-        """Flat float64 vector restoring everything that is rendered: MuJoCo's integration state plus
-        the model arrays Meta-World moves at reset (body/site poses)."""
-        state = np.empty(mujoco.mj_stateSize(self.model, _STATE_SPEC))
-        mujoco.mj_getState(self.model, self.data, state, _STATE_SPEC)
-        return np.concatenate([state] + [getattr(self.model, f).ravel() for f in _MODEL_FIELDS])
+        """Flat float64 vector restoring everything that is rendered (see :func:`get_sim_state`)."""
+        return get_sim_state(self.model, self.data)
 
     def set_sim_state(self, flat: np.ndarray) -> None:
         """Restore a vector from :meth:`get_sim_state` (for re-rendering; the episode's Python-side
         bookkeeping, such as the step counter, is not changed)."""
-        flat = np.asarray(flat, dtype=np.float64)
-        n = mujoco.mj_stateSize(self.model, _STATE_SPEC)
-        sizes = [getattr(self.model, f).size for f in _MODEL_FIELDS]
-        if flat.shape != (n + sum(sizes),):
-            raise MvbenchError(f"sim state has {flat.size} values, this env needs {n + sum(sizes)}")
-        mujoco.mj_setState(self.model, self.data, flat[:n], _STATE_SPEC)
-        start = n
-        for f, size in zip(_MODEL_FIELDS, sizes, strict=False):
-            arr = getattr(self.model, f)
-            arr[:] = flat[start : start + size].reshape(arr.shape)
-            start += size
-        mujoco.mj_forward(self.model, self.data)
-        # mj_forward re-solves the constraints from the warm start and writes it back: restore the
-        # stored one so that stepping on from here is bit-identical to the original run
-        mujoco.mj_setState(self.model, self.data, flat[:n], _STATE_SPEC)
+        set_sim_state(self.model, self.data, flat)
 
     def _sync_target_sites(self) -> None:
         """Meta-World writes goal markers straight into ``data.site_xpos``; put world-attached ones
@@ -329,6 +312,32 @@ class MultiViewMetaWorldEnv(gym.Env):
         for key, (field_name, row) in state["mw_views"].items():
             setattr(self._mw, key, getattr(self.data, field_name)[row])
         self.set_sim_state(state["sim_state"])
+
+
+def get_sim_state(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """MuJoCo's integration state plus the model arrays Meta-World moves at reset (body/site poses)."""
+    state = np.empty(mujoco.mj_stateSize(model, _STATE_SPEC))
+    mujoco.mj_getState(model, data, state, _STATE_SPEC)
+    return np.concatenate([state] + [getattr(model, f).ravel() for f in _MODEL_FIELDS])
+
+
+def set_sim_state(model: mujoco.MjModel, data: mujoco.MjData, flat: np.ndarray) -> None:
+    """Restore a :func:`get_sim_state` vector into ``model``/``data`` and recompute positions."""
+    flat = np.asarray(flat, dtype=np.float64)
+    n = mujoco.mj_stateSize(model, _STATE_SPEC)
+    sizes = [getattr(model, f).size for f in _MODEL_FIELDS]
+    if flat.shape != (n + sum(sizes),):
+        raise MvbenchError(f"sim state has {flat.size} values, this env needs {n + sum(sizes)}")
+    mujoco.mj_setState(model, data, flat[:n], _STATE_SPEC)
+    start = n
+    for f, size in zip(_MODEL_FIELDS, sizes):
+        arr = getattr(model, f)
+        arr[:] = flat[start : start + size].reshape(arr.shape)
+        start += size
+    mujoco.mj_forward(model, data)
+    # mj_forward re-solves the constraints from the warm start and writes it back: restore the
+    # stored one so that stepping on from here is bit-identical to the original run
+    mujoco.mj_setState(model, data, flat[:n], _STATE_SPEC)
 
 
 _VIEW_FIELDS = ("xipos", "xpos", "site_xpos", "geom_xpos")

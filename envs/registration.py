@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gymnasium
+
 from mvbench.envs.tasks import TASKS
 
 ENTRY_POINT = "mvbench.envs.metaworld_env:MultiViewMetaWorldEnv"

@@ -65,6 +65,10 @@ class _Baseline:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             self.env.step(action)
+        return self.render()
+
+    def render(self) -> list[np.ndarray]:
+        self.viewer.make_context_current()  # several GL contexts live in this process
         images = []
         for v in self.views:
             cam = self.viewer.cam
@@ -92,6 +96,8 @@ def run_bench(cfg: BenchConfig, log=print) -> dict:
     base = _Baseline(TASKS[cfg.env].metaworld_name, view_objs, cfg.width, cfg.height, cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     env.reset(seed=cfg.seed)
+    same = _same_cameras_check(env.unwrapped, base)
+    log(f"same cameras: baseline vs mvbench quality=full on one state, mean |diff| = {same:.3f}/255")
     ours_t = base_t = 0.0
     ours_n = base_n = 0
     for r in range(cfg.rounds):
@@ -114,7 +120,22 @@ def run_bench(cfg: BenchConfig, log=print) -> dict:
         "env": cfg.env, "views": ",".join(views), "resolution": f"{cfg.width}x{cfg.height}", "quality": cfg.quality,
         "mvbench_steps_per_s": ours, "baseline_steps_per_s": baseline, "ratio": ours / baseline,
         "mvbench_steps": ours_n, "baseline_steps": base_n, "gl_backend": _backend(),
+        "baseline_vs_full_mad": same,
     }  # fmt: skip
+
+
+def _same_cameras_check(ours, base: _Baseline) -> float:
+    """Put the baseline in our state and compare its images with ours at quality=full."""
+    from mvbench.envs.metaworld_env import get_sim_state, set_sim_state
+    from mvbench.render import MultiViewRenderer
+
+    set_sim_state(base.env.model, base.env.data, get_sim_state(ours.model, ours.data))
+    theirs = base.render()
+    full = MultiViewRenderer(ours.model, [(v.width, v.height) for v in ours.views], "full")
+    poses = ours.camera_poses()
+    mine = full.render(ours.model, ours.data, [poses[v.name] for v in ours.views])
+    full.close()
+    return float(np.mean([np.abs(a.astype(int) - b.astype(int)).mean() for a, b in zip(mine, theirs)]))
 
 
 def _backend() -> str:

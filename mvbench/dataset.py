@@ -172,13 +172,15 @@ def write_index(root: Path, env_args: dict[str, Any]) -> None:
     """(Re)build ``demos.hdf5``: external links to every finished episode, robomimic's attrs."""
     root = Path(root)
     tmp = root / (INDEX + ".tmp")
+    episodes = finished_episodes(root)
     total = 0
+    for i in episodes:  # read-only: following the links from a writable file would open them writable
+        with h5py.File(episode_path(root, i), "r") as f:
+            total += int(f[f"data/demo_{i}"].attrs["num_samples"])
     with h5py.File(tmp, "w") as f:
         data = f.create_group("data")
-        for i in finished_episodes(root):
-            rel = os.path.relpath(episode_path(root, i), root)
-            data[f"demo_{i}"] = h5py.ExternalLink(rel, f"/data/demo_{i}")
-            total += int(data[f"demo_{i}"].attrs["num_samples"])
+        for i in episodes:
+            data[f"demo_{i}"] = h5py.ExternalLink(os.path.relpath(episode_path(root, i), root), f"/data/demo_{i}")
         data.attrs["total"] = total
         data.attrs["env_args"] = json.dumps(env_args)
     os.replace(tmp, root / INDEX)

@@ -15,10 +15,10 @@ import time
 
 import gymnasium as gym
 import numpy as np
-from mvbench.envs.experts import expert_for
-from mvbench.envs.tasks import TASKS
 
 import mvbench  # noqa: F401 - registers the envs
+from mvbench.envs.experts import expert_for
+from mvbench.envs.tasks import TASKS
 from mvbench.jitter import TRAIN_PRESETS
 
 

@@ -1,8 +1,8 @@
 import gymnasium as gym
 import pytest
-from mvbench.envs.tasks import TASKS
 
 import mvbench  # noqa: F401 - registers the envs
+from mvbench.envs.tasks import TASKS
 
 ENV_IDS = list(TASKS)
 

@@ -1,0 +1,57 @@
+"""Regenerate the pictures in docs/img: every env's views, jitter examples, expert rollouts.
+
+    python scripts/make_docs_images.py
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import mvbench  # noqa: F401
+from mvbench.envs.experts import expert_for
+from mvbench.envs.tasks import DEFAULT_ENV, TASKS
+from mvbench.grid import labelled_grid, write_image, write_video
+
+OUT = Path(__file__).resolve().parents[1] / "docs" / "img"
+
+
+def main() -> None:
+    OUT.mkdir(parents=True, exist_ok=True)
+    for env_id in TASKS:
+        env = gym.make(env_id)
+        obs, info = env.reset(seed=0)
+        write_image(OUT / f"views-{env_id}.png", labelled_grid(obs["pixels"], scale=3))
+        expert, frames, done = expert_for(env), [], False
+        while not done:
+            frames.append(labelled_grid(obs["pixels"], scale=2))
+            obs, _, term, trunc, info = env.step(expert(obs, info))
+            done = term or trunc
+        frames.append(labelled_grid(obs["pixels"], scale=2))
+        write_video(OUT / f"rollout-{env_id}.gif", frames[::2], fps=10)
+        env.close()
+    # the same episode through each jitter preset and its held-out partner (front view, 4 episodes)
+    rows = {}
+    for preset in ["none", "small", "small-heldout", "medium", "medium-heldout", "large", "large-heldout"]:
+        env = gym.make(DEFAULT_ENV, views=["front", "wrist"], jitter=preset)
+        tiles = []
+        for seed in range(4):
+            obs, _ = env.reset(seed=seed)
+            tiles += [obs["pixels"]["front"], obs["pixels"]["wrist"]]
+        rows[preset] = np.concatenate(tiles, axis=1)
+        env.close()
+    write_image(OUT / "jitter-presets.png", labelled_grid(rows, scale=2, columns=1))
+    # a viewpoint-shift sweep of the front view
+    sweep = {}
+    env = gym.make(DEFAULT_ENV, views=["front"])
+    for az in (0, 15, 30, 45, 60, 90):
+        obs, _ = env.reset(seed=0, options={"offsets": {"front": {"azimuth": az}}})
+        sweep[f"+{az} deg"] = obs["pixels"]["front"]
+    env.close()
+    write_image(OUT / "azimuth-sweep.png", labelled_grid(sweep, scale=3))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+"""The mvbench command: listings, pictures, and one clear line for bad input."""
+
+import subprocess
+import sys
+
+import pytest
+
+from mvbench.cli import main
+
+
+def _run(*args):
+    return subprocess.run([sys.executable, "-m", "mvbench.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("what, needle", [("envs", "MultiView-PickPlace-v0"), ("views", "wrist"),
+                                          ("jitter", "small-heldout"), ("quality", "fast")])
+def test_ls(what, needle, capsys):
+    assert main(["ls", what]) == 0
+    assert needle in capsys.readouterr().out
+
+
+def test_render_writes_grid_and_video(tmp_path):
+    png, gif = tmp_path / "v.png", tmp_path / "r.gif"
+    assert main(["render", "--env", "MultiView-Reach-v0", "--views", "front,wrist", "--jitter", "small",
+                 "--out", str(png), "--video", str(gif), "--steps", "5"]) == 0
+    assert png.stat().st_size > 1000 and gif.stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["render", "--env", "MultiView-Nope-v0"], ["MultiView-Nope-v0", "MultiView-PickPlace-v0"]),
+        (["render", "--views", "front,back"], ["'back'", "wrist"]),
+        (["render", "--jitter", "huge"], ["'huge'", "small"]),
+        (["render", "--jitter", "azimuth=5:-5"], ["azimuth", "min > max"]),
+        (["render", "--width", "0"], ["width", "positive"]),
+        (["render", "--quality", "ultra"], ["'ultra'", "fast"]),
+        (["render", "--out", "x.bmp"], ["x.bmp", ".png"]),
+        (["collect", "--mode", "mixed", "--out", "OUT"], ["'mixed'", "paired"]),
+    ],
+)
+def test_bad_input_is_one_line_nonzero_and_writes_nothing(tmp_path, args, words):
+    args = [str(tmp_path / "OUT") if a == "OUT" else a for a in args]
+    if args[0] == "render" and "--out" not in args:
+        args += ["--out", str(tmp_path / "v.png"), "--video", str(tmp_path / "r.mp4")]
+    res = _run(*args)
+    assert res.returncode == 2
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("mvbench: error:"), res.stderr
+    for w in words:
+        assert w in lines[0]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_fov_out_of_range_in_custom_view(tmp_path):
+    import gymnasium as gym
+
+    from mvbench.errors import MvbenchError
+
+    with pytest.raises(MvbenchError, match="fovy must be in"):
+        gym.make("MultiView-Reach-v0", views=[{"name": "side", "kind": "orbit", "fovy": 190}])

@@ -1,0 +1,91 @@
+"""Collection (paired/unpaired, resume), the robomimic layout, and exact re-rendering."""
+
+import h5py
+import numpy as np
+import pytest
+
+from mvbench import dataset as ds
+from mvbench.collect import CollectConfig, collect, rerender
+from mvbench.errors import MvbenchError
+
+
+def _cfg(tmp_path, **kw):
+    base = dict(env="MultiView-Reach-v0", episodes=2, out=str(tmp_path / "demos"), views=["front", "wrist"],
+                jitter="small", env_kwargs={"max_episode_steps": 80})
+    base.update(kw)
+    return CollectConfig(**base)
+
+
+def test_paired_layout(tmp_path):
+    root = collect(_cfg(tmp_path), progress=False)
+    with h5py.File(root / "demos.hdf5", "r") as f:
+        assert sorted(f["data"]) == ["demo_0", "demo_1"]
+        g = f["data/demo_0"]
+        n = g.attrs["num_samples"]
+        assert g["actions"].shape == (n, 4) and g["states"].shape[0] == n
+        assert g["obs/front_image"].shape == (n, 64, 64, 3) and g["obs/wrist_image"].shape == (n, 64, 64, 3)
+        assert g["cameras/front/extrinsics"].shape == (n, 4, 4)
+        assert f["data"].attrs["total"] == sum(f[f"data/{k}"].attrs["num_samples"] for k in f["data"])
+        assert "move the gripper" in g.attrs["instruction"]
+    ep = ds.read_episode(ds.episode_path(root, 1))
+    assert ep.seed == 1 and ep.success[-1]
+
+
+def test_unpaired_one_view_per_episode(tmp_path):
+    root = collect(_cfg(tmp_path, mode="unpaired", episodes=4), progress=False)
+    views = [ds.read_episode(ds.episode_path(root, i)).views for i in range(4)]
+    assert views == [["front"], ["wrist"], ["front"], ["wrist"]]
+
+
+def test_resume_loses_and_duplicates_nothing(tmp_path):
+    cfg = _cfg(tmp_path, episodes=2)
+    collect(cfg, progress=False)
+    first = ds.read_episode(ds.episode_path(cfg.out, 1))
+    mtime = ds.episode_path(cfg.out, 0).stat().st_mtime_ns
+    # an interrupted write leaves only a temp file; resuming removes it and redoes that episode
+    (ds.episode_path(cfg.out, 2).with_suffix(".hdf5.tmp")).write_bytes(b"partial")
+    cfg.episodes = 3
+    collect(cfg, progress=False)
+    assert ds.finished_episodes(cfg.out) == [0, 1, 2]
+    assert ds.episode_path(cfg.out, 0).stat().st_mtime_ns == mtime  # not rewritten
+    assert not list((ds.Path(cfg.out) / "episodes").glob("*.tmp"))
+    again = ds.read_episode(ds.episode_path(cfg.out, 1))
+    assert np.array_equal(first.images["front"], again.images["front"])
+
+
+def test_other_config_in_existing_dir_is_refused(tmp_path):
+    collect(_cfg(tmp_path, episodes=1), progress=False)
+    before = sorted(p.name for p in (tmp_path / "demos" / "episodes").iterdir())
+    with pytest.raises(MvbenchError, match="different config.*jitter"):
+        collect(_cfg(tmp_path, episodes=2, jitter="medium"), progress=False)
+    assert sorted(p.name for p in (tmp_path / "demos" / "episodes").iterdir()) == before
+
+
+@pytest.mark.parametrize("bad", [dict(env="MultiView-Nope-v0"), dict(views=["front", "back"]), dict(jitter="tiny"),
+                                 dict(mode="mixed"), dict(episodes=0)])
+def test_bad_input_writes_nothing(tmp_path, bad):
+    with pytest.raises(MvbenchError):
+        collect(_cfg(tmp_path, **bad), progress=False)
+    assert not (tmp_path / "demos").exists()
+
+
+def test_rerender_reproduces_original_frames_exactly(tmp_path):
+    src = collect(_cfg(tmp_path, episodes=2, shake=0.5), progress=False)
+    out = rerender(src, tmp_path / "again", progress=False)
+    for i in (0, 1):
+        a, b = ds.read_episode(ds.episode_path(src, i)), ds.read_episode(ds.episode_path(out, i))
+        for v in a.views:
+            assert np.array_equal(a.images[v], b.images[v]), v
+            np.testing.assert_array_equal(a.cameras[v]["extrinsics"], b.cameras[v]["extrinsics"])
+        np.testing.assert_array_equal(a.actions, b.actions)
+
+
+def test_rerender_from_new_viewpoints(tmp_path):
+    src = collect(_cfg(tmp_path, episodes=1), progress=False)
+    out = rerender(src, tmp_path / "left", views=["left", "top"], jitter="azimuth=30", progress=False)
+    ep = ds.read_episode(ds.episode_path(out, 0))
+    orig = ds.read_episode(ds.episode_path(src, 0))
+    assert ep.views == ["left", "top"] and len(ep) == len(orig)
+    np.testing.assert_allclose(ep.cameras["left"]["offset"][:, 0], 30.0)
+    np.testing.assert_allclose(ep.cameras["left"]["angular_distance"], 30.0, atol=1e-6)
+    assert not np.array_equal(ep.images["left"][0], ep.images["top"][0])
