@@ -8,10 +8,10 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from mvbench._mujoco import mujoco
 from mvbench.cameras import (
     MountView,
     View,

@@ -18,11 +18,13 @@ METAWORLD_VIEWS: dict[str, View] = {
     "left": OrbitView("left", lookat=(0.0, 0.6, 0.15), azimuth=-30.0, elevation=-30.0, distance=1.35, fovy=45.0),
     "right": OrbitView("right", lookat=(0.0, 0.6, 0.15), azimuth=-150.0, elevation=-30.0, distance=1.35, fovy=45.0),
     "top": OrbitView("top", lookat=(0.0, 0.65, 0.0), azimuth=-90.0, elevation=-85.0, distance=1.3, fovy=45.0),
-    # Behind and above the fingers, looking down and forward; the fingertips sit at the bottom of the image.
-    # Meta-World's hand frame: x points down (towards the fingers), y forward (+y world), z to the side.
+    # Above, behind and to the side of the gripper, looking down at both fingers and what lies
+    # between them. Meta-World's hand frame: x points down (towards the fingers), y forward
+    # (world +y), z sideways.
     "wrist": MountView(
-        "wrist", body="hand", offset=(-0.06, -0.12, 0.0), forward=(0.7071, 0.7071, 0.0), up=(-0.7071, 0.7071, 0.0), fovy=75.0
-    ),
+        "wrist", body="hand", offset=(-0.05, -0.10, 0.08), forward=(0.6092, 0.6092, -0.5077),
+        up=(-0.793, 0.468, -0.39), fovy=75.0,
+    ),  # fmt: skip
 }
 
 

@@ -35,6 +35,24 @@ def choose_backend() -> str | None:
     return backend
 
 
+_LIBRARIES = {"egl": "EGL", "osmesa": "OSMesa"}
+
+
+def check_backend() -> None:
+    """Raise one actionable error if MuJoCo's GL backend cannot load (call before ``import mujoco``).
+
+    Without this, a missing library surfaces as a PyOpenGL traceback from inside ``import mujoco``.
+    """
+    backend = os.environ.get("MUJOCO_GL")
+    if backend is None:
+        return  # nothing found at import: make_context reports it when rendering is first needed
+    if backend not in (*_LIBRARIES, "glfw"):
+        raise MvbenchError(f"MUJOCO_GL={backend!r} is not a rendering backend; valid choices: egl, osmesa, glfw")
+    lib = _LIBRARIES.get(backend)
+    if lib and not ctypes.util.find_library(lib):
+        raise MvbenchError(f"MUJOCO_GL={backend} but lib{lib} is not installed: {INSTALL_HINT}")
+
+
 def make_context(width: int, height: int):
     """A current offscreen GL context of at least ``width`` x ``height`` pixels."""
     backend = os.environ.get("MUJOCO_GL")

@@ -22,9 +22,9 @@ import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
+from mvbench._mujoco import mujoco
 from mvbench.cameras import CameraPose
 from mvbench.errors import unknown
 from mvbench.gl import make_context

@@ -59,3 +59,34 @@ def test_fov_out_of_range_in_custom_view(tmp_path):
 
     with pytest.raises(MvbenchError, match="fovy must be in"):
         gym.make("MultiView-Reach-v0", views=[{"name": "side", "kind": "orbit", "fovy": 190}])
+
+
+def test_broken_gl_backend_is_one_actionable_line(tmp_path):
+    import os
+
+    env = {**os.environ, "MUJOCO_GL": "bogus"}
+    res = subprocess.run([sys.executable, "-m", "mvbench.cli", "render", "--out", str(tmp_path / "v.png")],
+                         capture_output=True, text=True, timeout=120, env=env)
+    assert res.returncode == 2
+    lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert lines == ["mvbench: error: MUJOCO_GL='bogus' is not a rendering backend; valid choices: egl, osmesa, glfw"]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_osmesa_fallback_renders_like_egl(tmp_path):
+    import ctypes.util
+    import os
+
+    if not ctypes.util.find_library("OSMesa"):
+        pytest.skip("libosmesa6 is not installed")
+    code = ("import gymnasium as g, numpy as np, mvbench; e = g.make('MultiView-Reach-v0', views=['front']); "
+            "o, _ = e.reset(seed=0); np.save({!r}, o['pixels']['front'])")
+    for backend in ("egl", "osmesa"):
+        out = tmp_path / f"{backend}.npy"
+        res = subprocess.run([sys.executable, "-c", code.format(str(out))], capture_output=True, text=True,
+                             timeout=120, env={**os.environ, "MUJOCO_GL": backend, "PYOPENGL_PLATFORM": backend})
+        assert res.returncode == 0, res.stderr
+    import numpy as np
+
+    a, b = np.load(tmp_path / "egl.npy"), np.load(tmp_path / "osmesa.npy")
+    assert np.abs(a.astype(int) - b.astype(int)).mean() < 2.0

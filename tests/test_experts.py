@@ -1,0 +1,34 @@
+"""Every env has a scripted expert that solves it (a few episodes here; 50 per preset in the slow test)."""
+
+import gymnasium as gym
+import pytest
+
+from conftest import ENV_IDS
+from mvbench.envs.experts import expert_for
+from mvbench.jitter import TRAIN_PRESETS
+
+
+def _success_rate(env_id, episodes, jitter="none"):
+    env = gym.make(env_id, views=["front"], jitter=jitter)
+    expert, wins = expert_for(env), 0
+    for seed in range(episodes):
+        obs, info = env.reset(seed=seed)
+        done = False
+        while not done:
+            obs, _, term, trunc, info = env.step(expert(obs, info))
+            done = term or trunc
+        wins += info["success"]
+    env.close()
+    return wins / episodes
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_expert_solves_env(env_id):
+    assert _success_rate(env_id, 3) == 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("jitter", TRAIN_PRESETS)
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_expert_success_50_episodes(env_id, jitter):
+    assert _success_rate(env_id, 50, jitter) >= 0.9
