@@ -70,6 +70,9 @@ class MultiViewMetaWorldEnv(gym.Env):
         max_episode_steps: truncation horizon (default from the task table).
         terminate_on_success: end the episode at the first success (default True).
         render_mode: ``"rgb_array"`` or None; ``render()`` returns the views side by side.
+        render_threads: threads that render the views in parallel, each with its own GL context
+            (default: one per view, at most one per CPU core and at most 4; use 1 when many envs
+            already share the cores, e.g. in an async vector env). Images do not depend on it.
 
     **Info**
         ``success``, ``privileged_state``, ``cameras[view]`` (``intrinsics`` 3x3, ``extrinsics``
@@ -95,6 +98,7 @@ class MultiViewMetaWorldEnv(gym.Env):
         max_episode_steps: int | None = None,
         terminate_on_success: bool = True,
         render_mode: str | None = None,
+        render_threads: int | None = None,
     ) -> None:
         from mvbench.envs.tasks import BY_METAWORLD_NAME
 
@@ -105,7 +109,7 @@ class MultiViewMetaWorldEnv(gym.Env):
         self._kwargs = dict(
             task=task, views=list(views) if views is not None else None, width=width, height=height,
             jitter=jitter, shake=shake, quality=quality, max_episode_steps=max_episode_steps,
-            terminate_on_success=terminate_on_success, render_mode=render_mode,
+            terminate_on_success=terminate_on_success, render_mode=render_mode, render_threads=render_threads,
         )  # fmt: skip
         self.task_spec = BY_METAWORLD_NAME[task]
         self.views: list[View] = _resolve_views(views, width, height)
@@ -119,6 +123,9 @@ class MultiViewMetaWorldEnv(gym.Env):
             raise MvbenchError(f"max_episode_steps must be positive, got {max_episode_steps!r}")
         self.terminate_on_success = bool(terminate_on_success)
         self.render_mode = render_mode
+        if render_threads is not None and (not isinstance(render_threads, int) or render_threads < 1):
+            raise MvbenchError(f"render_threads must be a positive integer or None, got {render_threads!r}")
+        self.render_threads = render_threads
         self.metadata = {**type(self).metadata, "instruction": self.task_spec.instruction, "task": task}
 
         self._mw = _make_metaworld(task)
@@ -213,7 +220,9 @@ class MultiViewMetaWorldEnv(gym.Env):
     def render_views(self, poses: Mapping) -> dict[str, np.ndarray]:
         """Render the given poses (one per view, in view order) of the current simulator state."""
         if self._renderer is None:
-            self._renderer = MultiViewRenderer(self.model, [(v.width, v.height) for v in self.views], self.quality)
+            self._renderer = MultiViewRenderer(
+                self.model, [(v.width, v.height) for v in self.views], self.quality, self.render_threads
+            )
         images = self._renderer.render(self.model, self.data, [poses[v.name] for v in self.views])
         return {v.name: img for v, img in zip(self.views, images, strict=False)}
 

@@ -5,11 +5,13 @@ MuJoCo renderer (``env.mujoco_renderer``, the backend's default quality: shadow 
 multisampling) from the *same* cameras, one ``render`` call per view. Both runs use the same
 seed and the same random actions, in one process, interleaved in rounds so that machine noise
 hits both alike. Only orbit views can be given to the baseline (its free camera has no roll and
-no body mount).
+no body mount). mvbench renders its views on ``render_threads`` threads (default: one per view, up
+to the number of cores); the baseline's Mesa rasteriser uses its own threads on every core too.
 """
 
 from __future__ import annotations
 
+import os
 import time
 import warnings
 from dataclasses import dataclass
@@ -36,6 +38,8 @@ class BenchConfig:
     rounds: int = 3
     quality: str = "fast"
     seed: int = 0
+    render_threads: int | None = None
+    """mvbench's render threads (default: the env's default, one per view up to the core count)."""
 
 
 class _Baseline:
@@ -88,7 +92,7 @@ def run_bench(cfg: BenchConfig, log=print) -> dict:
         raise unknown("env id", cfg.env, TASKS)
     views = cfg.views or ["front", "left", "right", "top"]
     env = gym.make(cfg.env, views=views, width=cfg.width, height=cfg.height, quality=cfg.quality,
-                   max_episode_steps=10**9, terminate_on_success=False)  # fmt: skip
+                   max_episode_steps=10**9, terminate_on_success=False, render_threads=cfg.render_threads)  # fmt: skip
     view_objs = env.unwrapped.views
     mounted = [v.name for v in view_objs if isinstance(v, MountView) or v.roll != 0]
     if mounted:
@@ -96,6 +100,7 @@ def run_bench(cfg: BenchConfig, log=print) -> dict:
     base = _Baseline(TASKS[cfg.env].metaworld_name, view_objs, cfg.width, cfg.height, cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     env.reset(seed=cfg.seed)
+    threads = env.unwrapped._renderer.threads
     same = _same_cameras_check(env.unwrapped, base)
     log(f"same cameras: baseline vs mvbench quality=full on one state, mean |diff| = {same:.3f}/255")
     ours_t = base_t = 0.0
@@ -120,7 +125,7 @@ def run_bench(cfg: BenchConfig, log=print) -> dict:
         "env": cfg.env, "views": ",".join(views), "resolution": f"{cfg.width}x{cfg.height}", "quality": cfg.quality,
         "mvbench_steps_per_s": ours, "baseline_steps_per_s": baseline, "ratio": ours / baseline,
         "mvbench_steps": ours_n, "baseline_steps": base_n, "gl_backend": _backend(),
-        "baseline_vs_full_mad": same,
+        "baseline_vs_full_mad": same, "render_threads": threads, "cpu_count": os.cpu_count(),
     }  # fmt: skip
 
 
@@ -139,7 +144,5 @@ def _same_cameras_check(ours, base: _Baseline) -> float:
 
 
 def _backend() -> str:
-    import os
-
     return os.environ.get("MUJOCO_GL", "?")
 

@@ -60,10 +60,11 @@ def cmd_bench(args) -> int:
 
     cfg = BenchConfig(env=args.env, views=_views(args.views), width=args.width, height=args.height,
                       steps=args.steps, baseline_steps=args.baseline_steps, rounds=args.rounds,
-                      quality=args.quality, seed=args.seed)  # fmt: skip
+                      quality=args.quality, seed=args.seed, render_threads=args.threads)  # fmt: skip
     res = run_bench(cfg)
     print(f"{res['env']}, {len(res['views'].split(','))} views ({res['views']}) at {res['resolution']}, "
-          f"quality={res['quality']}, MUJOCO_GL={res['gl_backend']}")  # fmt: skip
+          f"quality={res['quality']}, MUJOCO_GL={res['gl_backend']}, "
+          f"{res['render_threads']} render thread(s) on {res['cpu_count']} cores")  # fmt: skip
     print(f"  mvbench : {res['mvbench_steps_per_s']:8.1f} env steps/s  ({res['mvbench_steps']} steps)")
     print(f"  baseline: {res['baseline_steps_per_s']:8.2f} env steps/s  ({res['baseline_steps']} steps, "
           "Meta-World + gymnasium MujocoRenderer, default quality)")  # fmt: skip
@@ -124,6 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--steps", type=int, default=200, help="mvbench steps per round")
     sp.add_argument("--baseline-steps", type=int, default=20, help="baseline steps per round")
     sp.add_argument("--rounds", type=int, default=3)
+    sp.add_argument("--threads", type=int, default=None, help="mvbench render threads (default: one per view, up to the cores)")
     sp.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     sp.set_defaults(fn=cmd_bench)
 

@@ -1,15 +1,17 @@
-"""Render all views of a step together: one GL context, one scene update, one read-back.
+"""Render all views of a step: one scene update and one read-back per GL context, views in parallel.
 
-``MultiViewRenderer`` lays the views side by side in one offscreen buffer, updates the MuJoCo
-scene once per step, renders each view into its own viewport with a camera pose computed by
-mvbench (so the reported extrinsics are the ones used), and reads the whole buffer back once.
-Images come out upright (row 0 at the top).
+``MultiViewRenderer`` lays views side by side in an offscreen buffer, updates the MuJoCo scene once
+per context and step, renders each view into its own viewport with a camera pose computed by
+mvbench (so the reported extrinsics are the ones used) and reads the buffer back once. Views are
+split over a few threads, each with its own GL context, so they render in parallel on several
+cores; the images do not depend on the split. Images come out upright (row 0 at the top).
 
 Quality presets (:data:`QUALITIES`):
 
-* ``fast`` (the benchmark default): no shadows, no multisampling, robot meshes decimated to a
-  tenth of their triangles for the GL upload only. Faithfulness to the full-mesh render is
-  measured by ``scripts/render_fidelity.py`` and documented in docs/rendering.md.
+* ``fast`` (the benchmark default): no shadows, no multisampling, and a low-triangle render model
+  (:mod:`mvbench.render_model`, a quarter of the robot's triangles) uploaded to the GL context.
+  Its fidelity to the full-mesh render is measured by ``scripts/render_fidelity.py``
+  (docs/rendering.md).
 * ``full``: what the backend does by default (Meta-World: 4096 shadow maps, 4x multisampling,
   full meshes).
 """
@@ -18,6 +20,9 @@ from __future__ import annotations
 
 import atexit
 import dataclasses
+import os
+import queue
+import threading
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -26,7 +31,7 @@ import numpy as np
 
 from mvbench._mujoco import mujoco
 from mvbench.cameras import CameraPose
-from mvbench.errors import unknown
+from mvbench.errors import MvbenchError, unknown
 from mvbench.gl import make_context
 from mvbench.render_model import decimated_copy
 
@@ -47,7 +52,7 @@ class RenderQuality:
 
 
 QUALITIES: dict[str, RenderQuality] = {
-    "fast": RenderQuality("fast", shadows=False, multisamples=0, mesh_fraction=0.1),
+    "fast": RenderQuality("fast", shadows=False, multisamples=0, mesh_fraction=0.25),
     "full": RenderQuality("full", shadows=True, multisamples=None, mesh_fraction=None),
 }
 
@@ -79,27 +84,17 @@ def get_quality(quality: str | RenderQuality) -> RenderQuality:
     return QUALITIES[quality]
 
 
-class MultiViewRenderer:
-    """Renders N views of one ``(model, data)`` per call.
+class _ViewGroup:
+    """Some views drawn with one GL context, one scene update and one read-back.
 
-    Args:
-        model: the simulation model (used for scene updates every frame).
-        sizes: ``(width, height)`` of each view, in render order.
-        quality: a preset name or a :class:`RenderQuality`.
+    Must be created, used and closed on one thread (GL contexts belong to a thread).
     """
 
-    def __init__(self, model: mujoco.MjModel, sizes: Sequence[tuple[int, int]], quality: str | RenderQuality = "fast"):
-        self.quality = get_quality(quality)
-        self.sizes = [(int(w), int(h)) for w, h in sizes]
-        self.buf_w = sum(w for w, _ in self.sizes)
-        self.buf_h = max(h for _, h in self.sizes)
-        q = self.quality
-        upload = decimated_copy(model, q.mesh_fraction) if q.mesh_fraction else _copy_model(model)
-        upload.vis.global_.offwidth = max(self.buf_w, 1)
-        upload.vis.global_.offheight = max(self.buf_h, 1)
-        if q.multisamples is not None:
-            upload.vis.quality.offsamples = q.multisamples
-        self._gl = make_context(self.buf_w, self.buf_h)
+    def __init__(self, model: mujoco.MjModel, upload: mujoco.MjModel, sizes: list[tuple[int, int]], q: RenderQuality):
+        self.sizes = sizes
+        self.buf_w = sum(w for w, _ in sizes)
+        self.buf_h = max(h for _, h in sizes)
+        self._gl = make_context(upload.vis.global_.offwidth, upload.vis.global_.offheight)
         self._con = mujoco.MjrContext(upload, mujoco.mjtFontScale.mjFONTSCALE_100)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
         self._scn = mujoco.MjvScene(model, maxgeom=10_000)
@@ -111,17 +106,13 @@ class MultiViewRenderer:
         self._rgb = np.empty((self.buf_h, self.buf_w, 3), dtype=np.uint8)
         self._near = model.vis.map.znear * model.stat.extent
         self._far = model.vis.map.zfar * model.stat.extent
-        _track(self)
         self._headlight = bool(model.vis.headlight.active)
 
     def render(self, model: mujoco.MjModel, data: mujoco.MjData, poses: Sequence[CameraPose]) -> list[np.ndarray]:
-        """Upright ``uint8`` HxWx3 images, one per pose (fresh arrays, safe to keep)."""
-        if len(poses) != len(self.sizes):
-            raise ValueError(f"expected {len(self.sizes)} poses, got {len(poses)}")
         self._gl.make_current()
         mujoco.mjv_updateScene(model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scn)
         x = 0
-        for (w, h), pose in zip(self.sizes, poses, strict=False):
+        for (w, h), pose in zip(self.sizes, poses):
             self._set_camera(pose)
             mujoco.mjr_render(mujoco.MjrRect(x, 0, w, h), self._scn, self._con)
             x += w
@@ -152,12 +143,125 @@ class MultiViewRenderer:
             light.dir[:] = pose.forward
 
     def close(self) -> None:
-        if getattr(self, "_con", None) is not None:
+        if self._con is not None:
             self._gl.make_current()
             self._con.free()
             self._con = None
             self._gl.free()
             self._gl = None
+
+
+class _Worker(threading.Thread):
+    """A thread that owns one :class:`_ViewGroup` and renders it on request."""
+
+    def __init__(self, make_group):
+        super().__init__(daemon=True, name="mvbench-render")
+        self._make_group = make_group
+        self._requests: queue.SimpleQueue = queue.SimpleQueue()
+        self._results: queue.SimpleQueue = queue.SimpleQueue()
+        self.start()
+        ok, err = self._results.get()  # wait for the context, so creation errors surface here
+        if not ok:
+            raise err
+
+    def run(self) -> None:
+        try:
+            group = self._make_group()
+        except BaseException as exc:  # noqa: BLE001 - handed to the creating thread
+            self._results.put((False, exc))
+            return
+        self._results.put((True, None))
+        while True:
+            job = self._requests.get()
+            if job is None:
+                group.close()
+                self._results.put((True, None))
+                return
+            try:
+                self._results.put((True, group.render(*job)))
+            except BaseException as exc:  # noqa: BLE001
+                self._results.put((False, exc))
+
+    def submit(self, model, data, poses) -> None:
+        self._requests.put((model, data, poses))
+
+    def result(self) -> list[np.ndarray]:
+        ok, value = self._results.get()
+        if not ok:
+            raise value
+        return value
+
+    def stop(self) -> None:
+        self._requests.put(None)
+        self._results.get()
+        self.join()
+
+
+def default_threads(n_views: int) -> int:
+    """Render threads used when not given: one per view, at most one per CPU core and at most 4."""
+    return max(1, min(n_views, os.cpu_count() or 1, 4))
+
+
+class MultiViewRenderer:
+    """Renders N views of one ``(model, data)`` per call.
+
+    Views are split into ``threads`` contiguous groups; each group has its own GL context, scene
+    and read-back and runs on its own thread (MuJoCo releases the GIL while rendering), so a step's
+    views render in parallel on several cores. Group 0 runs on the calling thread. With
+    ``threads=1`` everything happens on the calling thread in one context.
+
+    Args:
+        model: the simulation model (used for scene updates every frame).
+        sizes: ``(width, height)`` of each view, in render order.
+        quality: a preset name or a :class:`RenderQuality`.
+        threads: number of render threads (default :func:`default_threads`).
+    """
+
+    def __init__(self, model: mujoco.MjModel, sizes: Sequence[tuple[int, int]], quality: str | RenderQuality = "fast",
+                 threads: int | None = None):  # fmt: skip
+        self.quality = q = get_quality(quality)
+        self.sizes = [(int(w), int(h)) for w, h in sizes]
+        n = default_threads(len(self.sizes)) if threads is None else int(threads)
+        if n < 1:
+            raise MvbenchError(f"render threads must be >= 1, got {threads!r}")
+        n = min(n, len(self.sizes))
+        bounds = np.linspace(0, len(self.sizes), n + 1).round().astype(int)
+        self._slices = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+        groups = [self.sizes[s] for s in self._slices]
+        upload = decimated_copy(model, q.mesh_fraction) if q.mesh_fraction else _copy_model(model)
+        upload.vis.global_.offwidth = max(sum(w for w, _ in g) for g in groups)
+        upload.vis.global_.offheight = max(h for _, h in self.sizes)
+        if q.multisamples is not None:
+            upload.vis.quality.offsamples = q.multisamples
+        self._local = _ViewGroup(model, upload, groups[0], q)
+        self._workers: list[_Worker] = []
+        _track(self)
+        for g in groups[1:]:
+            self._workers.append(_Worker(lambda g=g: _ViewGroup(model, upload, g, q)))
+
+    @property
+    def threads(self) -> int:
+        return 1 + len(self._workers)
+
+    def render(self, model: mujoco.MjModel, data: mujoco.MjData, poses: Sequence[CameraPose]) -> list[np.ndarray]:
+        """Upright ``uint8`` HxWx3 images, one per pose (fresh arrays, safe to keep)."""
+        if len(poses) != len(self.sizes):
+            raise ValueError(f"expected {len(self.sizes)} poses, got {len(poses)}")
+        poses = list(poses)
+        for worker, s in zip(self._workers, self._slices[1:]):
+            worker.submit(model, data, poses[s])
+        images = self._local.render(model, data, poses[self._slices[0]])
+        for worker in self._workers:
+            images += worker.result()
+        return images
+
+    def close(self) -> None:
+        for worker in getattr(self, "_workers", []):
+            worker.stop()
+        self._workers = []
+        if getattr(self, "_local", None) is not None:
+            self._local.close()
+            self._local = None
 
     def __del__(self) -> None:
         try:

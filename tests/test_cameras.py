@@ -8,6 +8,8 @@ import pytest
 from mvbench.cameras import OrbitView, ViewOffset, angular_distance, intrinsics, orbit_pose, project
 from mvbench.errors import MvbenchError
 
+GOAL_RADIUS = 0.02  # pick-place's goal site, metres
+
 
 def _blue_centroid(img):
     r, g, b = (img[..., k].astype(int) for k in range(3))
@@ -32,6 +34,13 @@ def test_goal_marker_projects_where_rendered(make_env, jitter):
                 continue
             centroid, mask = found
             uv = project(goal, cam["intrinsics"], cam["extrinsics"])[0]
+            if mask[[0, -1]].any() or mask[:, [0, -1]].any():
+                continue  # cut by the image border: its centroid is biased
+            depth = (cam["extrinsics"][:3, :3] @ goal + cam["extrinsics"][:3, 3])[2]
+            expected_area = np.pi * (cam["intrinsics"][1, 1] * GOAL_RADIUS / depth) ** 2
+            if mask.sum() < 0.6 * expected_area:
+                continue  # partly hidden behind the gripper or the arm
+            assert 0 <= uv[0] < mask.shape[1] and 0 <= uv[1] < mask.shape[0], (view, seed, uv)
             # the sphere's image centroid is off its centre's projection by perspective, a little
             tol = max(1.5, 0.35 * np.sqrt(mask.sum()))
             assert np.linalg.norm(uv - centroid) < tol, (view, seed, uv, centroid, mask.sum())

@@ -2,8 +2,8 @@
 
 import gymnasium as gym
 import pytest
-
 from conftest import ENV_IDS
+
 from mvbench.envs.experts import expert_for
 from mvbench.jitter import TRAIN_PRESETS
 

@@ -1,0 +1,56 @@
+"""Measure the fast preset's fidelity to the full-mesh reference on every env and view.
+
+    python scripts/render_fidelity.py --out docs/fidelity.csv
+    python scripts/render_fidelity.py --envs MultiView-PickPlace-v0 --mesh-fraction 0.2   # explore a budget
+
+Writes one row per (env, view): worst and mean MAD (/255) and fraction of pixels within 16/255
+over the sampled states, plus renders/s of fast and reference measured interleaved in one run.
+Exits 1 if any row fails (MAD <= 2/255 and >= 99% within 16/255 on every frame).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import sys
+
+import mvbench  # noqa: F401
+from mvbench import render
+from mvbench.envs.tasks import TASKS
+from mvbench.fidelity import measure
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--envs", default=",".join(TASKS))
+    p.add_argument("--episodes", type=int, default=2)
+    p.add_argument("--every", type=int, default=10, help="compare every k-th step of each expert rollout")
+    p.add_argument("--jitter", default="small")
+    p.add_argument("--mesh-fraction", type=float, default=None, help="try another triangle budget for 'fast'")
+    p.add_argument("--out", default=None)
+    args = p.parse_args(argv)
+    if args.mesh_fraction is not None:
+        render.QUALITIES["fast"] = dataclasses.replace(render.QUALITIES["fast"], mesh_fraction=args.mesh_fraction)
+    rows, ok = [], True
+    print(f"{'env':26s} {'view':6s} {'frames':>6s} {'MAD worst':>9s} {'within16 worst':>14s} "
+          f"{'fast r/s':>8s} {'ref r/s':>8s}  result")  # fmt: skip
+    for env_id in args.envs.split(","):
+        fid, speed = measure(env_id, episodes=args.episodes, every=args.every, jitter=args.jitter)
+        for r in fid:
+            ok &= r.passed
+            rows.append({**dataclasses.asdict(r), **speed, "passed": r.passed,
+                         "mesh_fraction": render.QUALITIES["fast"].mesh_fraction})  # fmt: skip
+            print(f"{r.env:26s} {r.view:6s} {r.frames:6d} {r.mad_worst:9.3f} {r.within16_worst:14.4f} "
+                  f"{speed['fast_renders_per_s']:8.1f} {speed['reference_renders_per_s']:8.1f}  "
+                  f"{'pass' if r.passed else 'FAIL'}", flush=True)  # fmt: skip
+    if args.out:
+        with open(args.out, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

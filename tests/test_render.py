@@ -1,0 +1,43 @@
+"""The renderer: threads do not change pixels, the fast preset stays faithful, qualities are valid."""
+
+import numpy as np
+import pytest
+
+from mvbench.errors import MvbenchError
+from mvbench.fidelity import MAX_MAD, MIN_WITHIN_16, measure
+from mvbench.render import MultiViewRenderer, get_quality
+
+
+def test_threads_do_not_change_pixels(make_env):
+    env = make_env(jitter="medium", render_threads=1)
+    env.reset(seed=2)
+    base = env.unwrapped
+    poses = base.camera_poses()
+    one = base.render_views(poses)
+    r = MultiViewRenderer(base.model, [(v.width, v.height) for v in base.views], "fast", threads=3)
+    try:
+        assert r.threads == 3
+        three = r.render(base.model, base.data, [poses[v.name] for v in base.views])
+    finally:
+        r.close()
+    for v, img in zip(one, three):
+        assert np.array_equal(one[v], img)
+
+
+def test_fast_preset_is_faithful_to_the_full_mesh_render():
+    rows, speed = measure("MultiView-PickPlace-v0", episodes=1, every=25, jitter="small", timing_renders=3)
+    assert {r.view for r in rows} == {"front", "left", "right", "top", "wrist"}
+    for r in rows:
+        assert r.mad_worst <= MAX_MAD and r.within16_worst >= MIN_WITHIN_16, r
+
+
+def test_full_quality_matches_backend_defaults():
+    q = get_quality("full")
+    assert q.shadows and q.multisamples is None and q.mesh_fraction is None
+
+
+def test_bad_quality_and_threads(make_env):
+    with pytest.raises(MvbenchError, match="'ultra'.*fast"):
+        make_env(quality="ultra")
+    with pytest.raises(MvbenchError, match="render_threads"):
+        make_env(render_threads=0)
