@@ -19,9 +19,11 @@ import gymnasium as gym
 import numpy as np
 
 from mvbench.envs.experts import expert_for
-from mvbench.render import MultiViewRenderer, get_quality, with_quality
+from mvbench.render import MultiViewRenderer, RenderQuality, get_quality, with_quality
 
 REFERENCE = with_quality("full", name="reference", shadows=False, multisamples=0)
+#: The same with the backend's 4x multisampling kept (for the record: no 1-sample preset can match it).
+REFERENCE_MSAA = with_quality("full", name="reference-msaa", shadows=False)
 MAX_MAD = 2.0
 MIN_WITHIN_16 = 0.99
 
@@ -47,7 +49,8 @@ def _diff(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
 
 
 def measure(env_id: str, episodes: int = 2, every: int = 10, jitter: str = "small", seed: int = 0,
-            quality: str = "fast", timing_renders: int = 20) -> tuple[list[ViewFidelity], dict]:  # fmt: skip
+            quality: str = "fast", timing_renders: int = 20,
+            reference: RenderQuality = REFERENCE) -> tuple[list[ViewFidelity], dict]:  # fmt: skip
     """Per-view fidelity over expert-rollout states, and renders/s of both renderers.
 
     Returns ``(rows, speed)`` with ``speed = {"fast_renders_per_s", "reference_renders_per_s"}``;
@@ -55,7 +58,7 @@ def measure(env_id: str, episodes: int = 2, every: int = 10, jitter: str = "smal
     """
     env = gym.make(env_id, jitter=jitter, quality=quality)
     base = env.unwrapped
-    ref = MultiViewRenderer(base.model, [(v.width, v.height) for v in base.views], REFERENCE)
+    ref = MultiViewRenderer(base.model, [(v.width, v.height) for v in base.views], reference)
     names = [v.name for v in base.views]
     stats: dict[str, list[tuple[float, float]]] = {v: [] for v in names}
     expert = expert_for(env)
@@ -94,6 +97,7 @@ def measure(env_id: str, episodes: int = 2, every: int = 10, jitter: str = "smal
     ]
     speed = {
         "quality": get_quality(quality).name,
+        "reference": reference.name,
         "fast_renders_per_s": timing_renders / fast_t,
         "reference_renders_per_s": timing_renders / ref_t,
     }

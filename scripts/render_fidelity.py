@@ -18,7 +18,7 @@ import sys
 import mvbench  # noqa: F401
 from mvbench import render
 from mvbench.envs.tasks import TASKS
-from mvbench.fidelity import measure
+from mvbench.fidelity import REFERENCE, REFERENCE_MSAA, measure
 
 
 def main(argv=None) -> int:
@@ -28,6 +28,9 @@ def main(argv=None) -> int:
     p.add_argument("--every", type=int, default=10, help="compare every k-th step of each expert rollout")
     p.add_argument("--jitter", default="small")
     p.add_argument("--mesh-fraction", type=float, default=None, help="try another triangle budget for 'fast'")
+    p.add_argument("--quality", default="fast", help="preset to test (default fast)")
+    p.add_argument("--reference", default="no-msaa", choices=["no-msaa", "msaa"],
+                   help="full meshes without shadows, with 1 sample (default) or the backend's 4x MSAA")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
     if args.mesh_fraction is not None:
@@ -36,11 +39,13 @@ def main(argv=None) -> int:
     print(f"{'env':26s} {'view':6s} {'frames':>6s} {'MAD worst':>9s} {'within16 worst':>14s} "
           f"{'fast r/s':>8s} {'ref r/s':>8s}  result")  # fmt: skip
     for env_id in args.envs.split(","):
-        fid, speed = measure(env_id, episodes=args.episodes, every=args.every, jitter=args.jitter)
+        ref = REFERENCE if args.reference == "no-msaa" else REFERENCE_MSAA
+        fid, speed = measure(env_id, episodes=args.episodes, every=args.every, jitter=args.jitter,
+                             quality=args.quality, reference=ref)  # fmt: skip
         for r in fid:
             ok &= r.passed
-            rows.append({**dataclasses.asdict(r), **speed, "passed": r.passed,
-                         "mesh_fraction": render.QUALITIES["fast"].mesh_fraction})  # fmt: skip
+            rows.append({**dataclasses.asdict(r), **speed, "jitter": args.jitter, "passed": r.passed,
+                         "mesh_fraction": render.get_quality(args.quality).mesh_fraction})  # fmt: skip
             print(f"{r.env:26s} {r.view:6s} {r.frames:6d} {r.mad_worst:9.3f} {r.within16_worst:14.4f} "
                   f"{speed['fast_renders_per_s']:8.1f} {speed['reference_renders_per_s']:8.1f}  "
                   f"{'pass' if r.passed else 'FAIL'}", flush=True)  # fmt: skip
