@@ -413,7 +413,30 @@ def _resolve_jitter(jitter, views: list[View]) -> dict[str, Jitter]:
     else:
         spec = parse_jitter(jitter)
         per_view = {name: spec for name in names}
-    return {v.name: for_view_kind(per_view.get(v.name, parse_jitter(None)), v.kind) for v in views}
+    out = {v.name: for_view_kind(per_view.get(v.name, parse_jitter(None)), v.kind) for v in views}
+    for v in views:
+        _check_reachable(v, out[v.name])
+    return out
+
+
+def _check_reachable(view: View, jitter: Jitter) -> None:
+    """Refuse, at construction, a jitter that could put a view's distance or fovy out of range."""
+
+    def extremes(param: str) -> tuple[float, float]:
+        iv = jitter.ranges.get(param, ((0.0, 0.0),))
+        return min(lo for lo, _ in iv), max(hi for _, hi in iv)
+
+    lo, hi = extremes("fovy")
+    if not (0.0 < view.fovy + lo and view.fovy + hi < 180.0):
+        raise MvbenchError(
+            f"jitter fovy offsets [{lo:g}, {hi:g}] take view {view.name!r} (fovy {view.fovy:g}) outside (0, 180) degrees"
+        )
+    if not isinstance(view, MountView):
+        lo, _ = extremes("distance")
+        if view.distance + lo <= 0:
+            raise MvbenchError(
+                f"jitter distance offset {lo:g} m takes view {view.name!r} (distance {view.distance:g} m) to <= 0"
+            )
 
 
 def make_env_kwargs(env_id: str, **overrides) -> dict:

@@ -37,6 +37,8 @@ def test_render_writes_grid_and_video(tmp_path):
         (["render", "--quality", "ultra"], ["'ultra'", "fast"]),
         (["render", "--out", "x.bmp"], ["x.bmp", ".png"]),
         (["collect", "--mode", "mixed", "--out", "OUT"], ["'mixed'", "paired"]),
+        (["collect", "--jitter", "distance=-3:0", "--out", "OUT"], ["distance", "<= 0"]),
+        (["collect", "--jitter", "fovy=150", "--out", "OUT"], ["fovy", "(0, 180)"]),
     ],
 )
 def test_bad_input_is_one_line_nonzero_and_writes_nothing(tmp_path, args, words):
