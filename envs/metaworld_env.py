@@ -22,7 +22,7 @@ from mvbench.cameras import (
     orbit_pose,
     view_from_dict,
 )
-from mvbench.envs.tasks import METAWORLD_VIEWS, TASKS
+from mvbench.envs.tasks import BY_METAWORLD_NAME, METAWORLD_VIEWS
 from mvbench.errors import MvbenchError, unknown
 from mvbench.jitter import Jitter, Shake, for_view_kind, parse_jitter
 from mvbench.render import MultiViewRenderer, get_quality
@@ -100,8 +100,6 @@ class MultiViewMetaWorldEnv(gym.Env):
         render_mode: str | None = None,
         render_threads: int | None = None,
     ) -> None:
-        from mvbench.envs.tasks import BY_METAWORLD_NAME
-
         if task not in BY_METAWORLD_NAME:
             raise unknown("task", task, BY_METAWORLD_NAME)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -437,10 +435,3 @@ def _check_reachable(view: View, jitter: Jitter) -> None:
             raise MvbenchError(
                 f"jitter distance offset {lo:g} m takes view {view.name!r} (distance {view.distance:g} m) to <= 0"
             )
-
-
-def make_env_kwargs(env_id: str, **overrides) -> dict:
-    """The kwargs ``gymnasium.make(env_id, **overrides)`` ends up passing (for dataset configs)."""
-    if env_id not in TASKS:
-        raise unknown("env id", env_id, TASKS)
-    return {"task": TASKS[env_id].metaworld_name, **overrides}

@@ -11,7 +11,6 @@ skipping the episode files that exist: nothing is lost or written twice.
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -172,41 +171,30 @@ def rerender(dataset: str | Path, out: str | Path, views: list[str] | None = Non
         probe.close()
     root = Path(out)
     ds.prepare_dir(root, identity)
+    env_args = {**ds.read_env_args(src), "rerendered_from": str(src)}
+    if new_views:
+        env_args["env_kwargs"] = {**env_args["env_kwargs"], "jitter": jitter or "none"}
+        if views is not None:
+            env_args["env_kwargs"]["views"] = list(views)
     done = set(ds.finished_episodes(root))
     todo = [i for i in ds.finished_episodes(src) if i not in done]
     envs: dict[tuple, gym.Env] = {}
-    env_args = None
     try:
         for i in tqdm(todo, desc="rerender", unit="ep", disable=not progress):
             ep = ds.read_episode(ds.episode_path(src, i))
             names = tuple(views or ep.views)
-            key = names
-            if key not in envs:
-                envs[key] = gym.make(env_id, views=list(names), jitter=jitter or "none", **kwargs)
-            env = envs[key]
+            if names not in envs:
+                envs[names] = gym.make(env_id, views=list(names), jitter=jitter or "none", **kwargs)
+            env = envs[names]
             offsets = None
             if new_views:
                 rng = np.random.default_rng([seed, i])
                 offsets = {v.name: env.unwrapped.jitters[v.name].sample(rng) for v in env.unwrapped.views}
-            new = rerender_episode(env, ep, offsets)
-            ds.write_episode(ds.episode_path(root, i), i, new)
-            env_args = {"env_name": env_id, "env_kwargs": {**kwargs, "views": list(names), "jitter": jitter or "none"},
-                        "type": "mvbench", "instruction": ep.instruction, "rerendered_from": str(src)}  # fmt: skip
+            ds.write_episode(ds.episode_path(root, i), i, rerender_episode(env, ep, offsets))
             ds.write_index(root, env_args)
     finally:
         for env in envs.values():
             env.close()
-    if env_args is None:
-        env_args = json.loads(_index_env_args(root) or "{}")
     ds.write_index(root, env_args)
     return root
 
-
-def _index_env_args(root: Path) -> str | None:
-    import h5py
-
-    path = Path(root) / ds.INDEX
-    if not path.exists():
-        return None
-    with h5py.File(path, "r") as f:
-        return f["data"].attrs.get("env_args")

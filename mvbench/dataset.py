@@ -213,6 +213,12 @@ def prepare_dir(root: Path, config: dict[str, Any]) -> None:
     os.replace(tmp, cfg_path)
 
 
+def read_env_args(root: Path) -> dict[str, Any]:
+    """The ``env_args`` attribute of a dataset's index file (robomimic's env metadata)."""
+    with h5py.File(Path(root) / INDEX, "r") as f:
+        return json.loads(f["data"].attrs["env_args"])
+
+
 def load_config(root: Path) -> dict[str, Any]:
     path = Path(root) / CONFIG
     if not path.exists():

@@ -204,7 +204,3 @@ def decimated_copy(model: mujoco.MjModel, fraction: float, min_faces: int = 1000
         out.mesh_vertnum[i] = nv
         out.mesh_facenum[i] = nf
     return out
-
-
-def triangle_count(model: mujoco.MjModel) -> int:
-    return int(np.sum(model.mesh_facenum))
