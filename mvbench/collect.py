@@ -77,7 +77,8 @@ def _validate(cfg: CollectConfig) -> list[str]:
 def record_episode(env, expert, seed: int, views: list[str]) -> ds.Episode:
     """Run the expert for one episode and return what it saw and did."""
     obs, info = env.reset(seed=seed)
-    rec = ds.EpisodeRecorder(views, seed, env.unwrapped.metadata["instruction"])
+    specs = {v.name: v.to_dict() for v in env.unwrapped.views}
+    rec = ds.EpisodeRecorder(views, seed, env.unwrapped.metadata["instruction"], specs)
     done = False
     while not done:
         action = expert(obs, info)
@@ -150,6 +151,7 @@ def rerender_episode(env, ep: ds.Episode, offsets: dict[str, ViewOffset] | None 
             cams[v]["offset"].append([c["offset"][p] for p in PARAMS])
     return dataclasses.replace(
         ep,
+        view_specs={v.name: v.to_dict() for v in base.views},
         images={v: np.stack(x) for v, x in images.items()},
         cameras={v: {k: np.asarray(a) for k, a in c.items()} for v, c in cams.items()},
     )

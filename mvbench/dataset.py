@@ -17,7 +17,8 @@ Inside each demo group (robomimic's names where robomimic has them)::
     success (N,) bool             success after each action
     cameras/<view>/intrinsics (N, 3, 3), extrinsics (N, 4, 4) (world-to-camera, OpenCV),
                   offset (N, 5) (azimuth, elevation, distance, roll, fovy), angular_distance (N,)
-    attrs: num_samples, seed, views (JSON list), instruction
+    attrs: num_samples, seed, views (JSON list), view_specs (JSON: each view's nominal parameters),
+           instruction
 
 ``/data`` attrs: ``total`` (samples), ``env_args`` (JSON: env_name, env_kwargs, instruction), as
 robomimic expects. Why robomimic's layout rather than Minari: it stores simulator states for
@@ -58,6 +59,8 @@ class Episode:
     cameras: dict[str, dict[str, np.ndarray]]
     seed: int
     instruction: str
+    view_specs: dict[str, dict] | None = None
+    """Each view's nominal parameters (``View.to_dict()``), so absolute poses can be recovered."""
 
     @property
     def views(self) -> list[str]:
@@ -70,8 +73,8 @@ class Episode:
 class EpisodeRecorder:
     """Accumulates steps of one episode: call :meth:`add` with the observation *before* each action."""
 
-    def __init__(self, views: list[str], seed: int, instruction: str):
-        self.views, self.seed, self.instruction = views, seed, instruction
+    def __init__(self, views: list[str], seed: int, instruction: str, view_specs: dict[str, dict] | None = None):
+        self.views, self.seed, self.instruction, self.view_specs = views, seed, instruction, view_specs
         self._steps: list[dict[str, Any]] = []
 
     def add(self, obs: dict, info: dict, action: np.ndarray, reward: float, done: bool, success: bool) -> None:
@@ -112,6 +115,7 @@ class EpisodeRecorder:
             cameras=cams,
             seed=self.seed,
             instruction=self.instruction,
+            view_specs=self.view_specs,
         )
 
 
@@ -126,7 +130,8 @@ def write_episode(path: Path, index: int, ep: Episode) -> None:
     tmp = path.with_suffix(".hdf5.tmp")
     with h5py.File(tmp, "w") as f:
         g = f.create_group(f"data/demo_{index}")
-        g.attrs.update(num_samples=len(ep), seed=ep.seed, views=json.dumps(ep.views), instruction=ep.instruction)
+        g.attrs.update(num_samples=len(ep), seed=ep.seed, views=json.dumps(ep.views), instruction=ep.instruction,
+                       view_specs=json.dumps(ep.view_specs or {}))  # fmt: skip
         g.create_dataset("actions", data=ep.actions)
         g.create_dataset("rewards", data=ep.rewards)
         g.create_dataset("dones", data=ep.dones)
@@ -157,6 +162,7 @@ def read_episode(path: Path) -> Episode:
             cameras={v: {k: g[f"cameras/{v}/{k}"][()] for k in g[f"cameras/{v}"]} for v in views},
             seed=int(g.attrs["seed"]),
             instruction=str(g.attrs["instruction"]),
+            view_specs=json.loads(g.attrs.get("view_specs", "{}")) or None,
         )
 
 

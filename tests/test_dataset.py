@@ -29,6 +29,7 @@ def test_paired_layout(tmp_path):
         assert "move the gripper" in g.attrs["instruction"]
     ep = ds.read_episode(ds.episode_path(root, 1))
     assert ep.seed == 1 and ep.success[-1]
+    assert ep.view_specs["front"]["azimuth"] == -90.0 and ep.view_specs["wrist"]["body"] == "hand"
 
 
 def test_unpaired_one_view_per_episode(tmp_path):
