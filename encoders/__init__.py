@@ -1,5 +1,11 @@
 """Frozen visual encoders (installed as ``mvbench.encoders``).
 
-The encoder contract, registry and methods are built in the encoders issue; this package exists
-now so the design card's layout and the ``mvbench.encoders`` import name are fixed from the start.
+``base`` holds the contract, ``registry`` finds encoders by id, ``weights`` saves and loads them
+(safetensors + JSON), ``check`` is the conformance test, and one module per method holds the
+encoders themselves (``baselines``: state, pixels, random-cnn).
 """
+
+from mvbench.encoders.base import EncoderOutput, FrozenEncoder, LatentActionEncoder
+from mvbench.encoders.registry import build_encoder, known_encoders
+
+__all__ = ["EncoderOutput", "FrozenEncoder", "LatentActionEncoder", "build_encoder", "known_encoders"]

@@ -1,8 +1,9 @@
 """The ``mvbench`` command.
 
-    mvbench ls envs|views|jitter|quality
+    mvbench ls envs|views|jitter|quality|encoders
     mvbench render --env MultiView-PickPlace-v0 --jitter small --out runs/views.png --video runs/rollout.mp4
     mvbench bench --env MultiView-PickPlace-v0 --views front,left,right,top
+    mvbench bench-encoders [--encoders pixels,random-cnn] [--batch 256]
     mvbench collect --env MultiView-PickPlace-v0 --episodes 50 --out data/pickplace [--mode unpaired]
     mvbench rerender --dataset data/pickplace --out data/pickplace-left --views left --jitter medium
 
@@ -29,6 +30,12 @@ def cmd_ls(args) -> int:
     from mvbench.jitter import PRESETS
     from mvbench.render import QUALITIES
 
+    if args.what == "encoders":
+        from mvbench.encoders.registry import BUILTIN, known_encoders
+
+        for name, target in known_encoders().items():
+            print(f"{name:14s} {'built-in' if name in BUILTIN else 'plugin  '} {target}")
+        return 0
     if args.what == "envs":
         for spec in TASKS.values():
             print(f"{spec.env_id:28s} {spec.metaworld_name:18s} {spec.instruction}")
@@ -75,6 +82,20 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_bench_encoders(args) -> int:
+    from mvbench.encoder_bench import run
+
+    rows = run(_views(args.encoders), batch=args.batch, repeats=args.repeats, device=args.device)
+    print(f"{'encoder':14s} {'frames/s':>10s}  (64x64, batch {args.batch}, {rows[0]['device']}, "
+          f"{rows[0]['torch_threads']} torch threads)")  # fmt: skip
+    for r in rows:
+        print(f"{r['encoder']:14s} {r['frames_per_s']:10.0f}")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(rows, indent=2))
+    return 0
+
+
 def cmd_collect(args) -> int:
     from mvbench.collect import CollectConfig, collect
 
@@ -108,8 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--quality", default="fast", help="render quality: fast (default) or full")
         sp.add_argument("--seed", type=int, default=0)
 
-    sp = sub.add_parser("ls", help="list envs, views, jitter presets or render qualities")
-    sp.add_argument("what", choices=["envs", "views", "jitter", "quality"])
+    sp = sub.add_parser("ls", help="list envs, views, jitter presets, render qualities or encoders")
+    sp.add_argument("what", choices=["envs", "views", "jitter", "quality", "encoders"])
     sp.set_defaults(fn=cmd_ls)
 
     sp = sub.add_parser("render", help="write a labelled grid of an env's views and an expert rollout video")
@@ -128,6 +149,14 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--threads", type=int, default=None, help="mvbench render threads (default: one per view, up to the cores)")
     sp.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     sp.set_defaults(fn=cmd_bench)
+
+    sp = sub.add_parser("bench-encoders", help="frozen feature-extraction throughput of every encoder")
+    sp.add_argument("--encoders", default=None, help="comma-separated ids (default: all registered)")
+    sp.add_argument("--batch", type=int, default=256)
+    sp.add_argument("--repeats", type=int, default=5)
+    sp.add_argument("--device", default="cpu")
+    sp.add_argument("--json", default=None)
+    sp.set_defaults(fn=cmd_bench_encoders)
 
     sp = sub.add_parser("collect", help="record expert demonstrations (robomimic HDF5 layout)")
     env_args(sp)

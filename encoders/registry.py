@@ -1,0 +1,86 @@
+"""One registry of encoders: built-in ids, ``module:Class`` targets, and third-party entry points.
+
+    build_encoder("random-cnn")                       # a built-in id
+    build_encoder("my_pkg.enc:MyEncoder")             # a user's class, by import path
+    build_encoder("path/to/my_encoder.py:MyEncoder")  # a user's file
+    # third-party packages: [project.entry-points."mvbench.encoders"] my-enc = "my_pkg.enc:MyEncoder"
+
+Targets are imported only when asked for. Unknown ids say "did you mean" and list the known ones.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any
+
+from mvbench.encoders.base import FrozenEncoder
+from mvbench.errors import MvbenchError, unknown
+
+ENTRY_POINT_GROUP = "mvbench.encoders"
+
+#: Built-in encoders: id -> "module:Class" (lazy).
+BUILTIN: dict[str, str] = {
+    "state": "mvbench.encoders.baselines:StateEncoder",
+    "pixels": "mvbench.encoders.baselines:PixelsEncoder",
+    "random-cnn": "mvbench.encoders.baselines:RandomCNNEncoder",
+}
+
+
+def _plugins() -> dict[str, str]:
+    found = {}
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name in BUILTIN:
+            raise MvbenchError(f"entry point {ep.name!r} ({ep.value}) clashes with a built-in encoder id")
+        found[ep.name] = ep.value
+    return found
+
+
+def known_encoders() -> dict[str, str]:
+    """Every id the registry can build: built-ins and installed plugins."""
+    return {**BUILTIN, **_plugins()}
+
+
+def _import_target(target: str) -> type:
+    module_name, _, attr = target.rpartition(":")
+    if not module_name or not attr:
+        raise MvbenchError(f"encoder target {target!r} must look like 'module:Class' or 'file.py:Class'")
+    if module_name.endswith(".py"):
+        path = Path(module_name)
+        if not path.exists():
+            raise MvbenchError(f"encoder file {module_name!r} does not exist")
+        spec = importlib.util.spec_from_file_location(f"mvbench_user_{path.stem}", path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = module
+        spec.loader.exec_module(module)
+    else:
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError as exc:
+            raise MvbenchError(f"cannot import encoder module {module_name!r}: {exc}") from exc
+    cls = getattr(module, attr, None)
+    if not (isinstance(cls, type) and issubclass(cls, FrozenEncoder)):
+        raise MvbenchError(f"{target!r} is not a FrozenEncoder subclass")
+    return cls
+
+
+def encoder_class(name: str) -> type[FrozenEncoder]:
+    """The class behind an id or a ``module:Class`` target."""
+    known = known_encoders()
+    if name in known:
+        return _import_target(known[name])
+    if ":" in name:
+        return _import_target(name)
+    raise unknown("encoder", name, known)
+
+
+def build_encoder(name: str, **config: Any) -> FrozenEncoder:
+    """A fresh (untrained) encoder from an id or target and its constructor arguments."""
+    cls = encoder_class(name)
+    try:
+        return cls(**config)
+    except TypeError as exc:
+        raise MvbenchError(f"bad arguments for encoder {name!r}: {exc}") from exc
