@@ -6,6 +6,7 @@
     mvbench bench-encoders [--encoders pixels,random-cnn] [--batch 256]
     mvbench collect --env MultiView-PickPlace-v0 --episodes 50 --out data/pickplace [--mode unpaired]
     mvbench rerender --dataset data/pickplace --out data/pickplace-left --views left --jitter medium
+    mvbench pretrain --encoder mae --dataset data/pickplace --steps 1500 --out runs/mae
 
 Every subcommand builds a typed config and calls a library function, so tests call those without
 argv. Bad input prints one line (``mvbench: error: ...``) and exits with status 2.
@@ -107,6 +108,17 @@ def cmd_collect(args) -> int:
     return 0
 
 
+def cmd_pretrain(args) -> int:
+    from mvbench.pretrain import PretrainConfig, pretrain
+
+    cfg = PretrainConfig(encoder=args.encoder, dataset=args.dataset, out=args.out, steps=args.steps, seed=args.seed,
+                         device=args.device, batch_size=args.batch_size, lr=args.lr,
+                         checkpoint_every=args.checkpoint_every)  # fmt: skip
+    out = pretrain(cfg)
+    print(f"wrote {out} (model.safetensors, config.json, loss.csv, loss.png)")
+    return 0
+
+
 def cmd_rerender(args) -> int:
     from mvbench.collect import rerender
 
@@ -166,6 +178,18 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--mode", default="paired", help="paired (all views every step) or unpaired (one view per episode)")
     sp.add_argument("--shake", type=float, default=0.0, help="per-step random walk std (deg) of mounted cameras")
     sp.set_defaults(fn=cmd_collect)
+
+    sp = sub.add_parser("pretrain", help="train an encoder on demonstrations (resumable, seeded)")
+    sp.add_argument("--encoder", required=True, help="encoder id (`mvbench ls encoders`)")
+    sp.add_argument("--dataset", required=True, help="a directory written by mvbench collect")
+    sp.add_argument("--out", required=True, help="checkpoint directory")
+    sp.add_argument("--steps", type=int, default=None, help="default: the method's CPU default")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--batch-size", type=int, default=None)
+    sp.add_argument("--lr", type=float, default=None)
+    sp.add_argument("--checkpoint-every", type=int, default=250)
+    sp.add_argument("--device", default="auto", help="auto (a GPU when present), cpu or cuda")
+    sp.set_defaults(fn=cmd_pretrain)
 
     sp = sub.add_parser("rerender", help="re-render a dataset from its stored states, from any viewpoint")
     sp.add_argument("--dataset", required=True)

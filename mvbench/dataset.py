@@ -14,6 +14,7 @@ Inside each demo group (robomimic's names where robomimic has them)::
                                   state + the body/site poses Meta-World moves at reset), so any
                                   frame can be restored and re-rendered
     obs/<view>_image (N, H, W, 3) uint8    obs/proprio (N, 4) float32
+    obs/privileged_state (N, 39) float64   Meta-World's full state (object and goal positions)
     success (N,) bool             success after each action
     cameras/<view>/intrinsics (N, 3, 3), extrinsics (N, 4, 4) (world-to-camera, OpenCV),
                   offset (N, 5) (azimuth, elevation, distance, roll, fovy), angular_distance (N,)
@@ -59,6 +60,8 @@ class Episode:
     cameras: dict[str, dict[str, np.ndarray]]
     seed: int
     instruction: str
+    privileged: np.ndarray | None = None
+    """Meta-World's 39-d privileged state before each action (for the state oracle and probes)."""
     view_specs: dict[str, dict] | None = None
     """Each view's nominal parameters (``View.to_dict()``), so absolute poses can be recovered."""
 
@@ -86,6 +89,7 @@ class EpisodeRecorder:
                 "state": np.asarray(info["sim_state"], dtype=np.float64),
                 "images": {v: obs["pixels"][v] for v in self.views},
                 "proprio": np.asarray(obs["state"], dtype=np.float32),
+                "privileged": np.asarray(info["privileged_state"], dtype=np.float64),
                 "success": bool(success),
                 "cameras": {v: info["cameras"][v] for v in self.views},
             }
@@ -111,6 +115,7 @@ class EpisodeRecorder:
             states=np.stack([x["state"] for x in s]),
             images={v: np.stack([x["images"][v] for x in s]) for v in self.views},
             proprio=np.stack([x["proprio"] for x in s]),
+            privileged=np.stack([x["privileged"] for x in s]),
             success=np.array([x["success"] for x in s], dtype=bool),
             cameras=cams,
             seed=self.seed,
@@ -138,6 +143,8 @@ def write_episode(path: Path, index: int, ep: Episode) -> None:
         g.create_dataset("states", data=ep.states)
         g.create_dataset("success", data=ep.success)
         g.create_dataset("obs/proprio", data=ep.proprio)
+        if ep.privileged is not None:
+            g.create_dataset("obs/privileged_state", data=ep.privileged)
         for v, imgs in ep.images.items():
             g.create_dataset(f"obs/{v}_image", data=imgs, chunks=(1, *imgs.shape[1:]), compression="gzip", compression_opts=4)
         for v, arrays in ep.cameras.items():
@@ -158,6 +165,7 @@ def read_episode(path: Path) -> Episode:
             states=g["states"][()],
             images={v: g[f"obs/{v}_image"][()] for v in views},
             proprio=g["obs/proprio"][()],
+            privileged=g["obs/privileged_state"][()] if "obs/privileged_state" in g else None,
             success=g["success"][()],
             cameras={v: {k: g[f"cameras/{v}/{k}"][()] for k in g[f"cameras/{v}"]} for v in views},
             seed=int(g.attrs["seed"]),

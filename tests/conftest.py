@@ -20,3 +20,14 @@ def make_env():
     yield _make
     for env in made:
         env.close()
+
+
+@pytest.fixture(scope="session")
+def tiny_demos(tmp_path_factory):
+    """Four paired expert episodes of Reach (front + wrist), shared by the pretraining tests."""
+    from mvbench.collect import CollectConfig, collect
+
+    root = tmp_path_factory.mktemp("demos") / "reach"
+    collect(CollectConfig(env="MultiView-Reach-v0", episodes=4, out=str(root), views=["front", "wrist"],
+                          jitter="small"), progress=False)  # fmt: skip
+    return root
