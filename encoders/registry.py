@@ -28,6 +28,11 @@ BUILTIN: dict[str, str] = {
     "pixels": "mvbench.encoders.baselines:PixelsEncoder",
     "random-cnn": "mvbench.encoders.baselines:RandomCNNEncoder",
     "mae": "mvbench.encoders.mae:MAEEncoder",
+    "tcn": "mvbench.encoders.tcn:TCNEncoder",
+    "vanp": "mvbench.encoders.vanp:VANPEncoder",
+    "vipila": "mvbench.encoders.vipila:ViPILAEncoder",
+    "vipila-self-view": "mvbench.encoders.vipila:ViPILASelfViewEncoder",
+    "vipila-pair-only": "mvbench.encoders.vipila:ViPILAPairOnlyEncoder",
 }
 
 

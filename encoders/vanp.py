@@ -1,0 +1,168 @@
+"""``vanp``: Visual representation from Action prediction (VANP, Nazeri et al.), scaled to a CPU.
+
+An image encoder sees the current frame (optionally a short history), an action encoder sees the
+next τ_F expert actions, both go through one shared projector, and a redundancy-reduction loss
+(Barlow Twins by default) makes the image embedding carry what the future actions carry::
+
+    mvbench pretrain --encoder vanp --dataset data/pickplace --out runs/vanp
+    mvbench pretrain --encoder vanp ... # encoder_config: {"loss": "vicreg", "history": 4, "goal_gap": 16}
+
+| part | official code | here (CPU default) |
+|---|---|---|
+| image encoder | ResNet-50 (ResNet-18 option), from scratch, 98x126 | ResNet-18 from scratch, channels halved (``width=32``: 256 features), 64x64 |
+| history | 6 past frames at 4 Hz, 4-layer transformer d 512 with a context token | ``history=1`` (current frame only); ``history>1``: 2-layer transformer d 256 with a context token |
+| actions | next 20 positions (5 s), Linear(2→128) per step + 4-layer transformer d 128, CLS → 512 | next ``tau=8`` actions (0.1 s at 80 Hz), Linear(action_dim→128) + 2-layer transformer d 128, CLS → 256 |
+| projector | shared, 512→1024→1024→1024, BN+ReLU between | shared, 256→512→512→512, BN+ReLU between |
+| loss | VICReg 25/25/1 (Barlow Twins option, λ 0.0051) | Barlow Twins λ 0.0051 (the paper's), ``loss="vicreg"`` 25/25/1 |
+| goal term | goal = frame +12 (3 s); 0.7·S(history, goal) + 0.3·S(history, actions) | off (``goal_gap=0``); ``goal_gap=G``: same mix, goal = frame +G |
+| optimiser | AdamW lr 5e-4, wd 0.03, batch 128 | AdamW lr 5e-4, wd 0.03, batch 64, 400 steps (≈ 1.2 s/step on 2 CPU cores: ≈ 8 min) |
+
+τ_F = 8: Meta-World's scripted experts are proportional controllers towards the current sub-goal, so
+their next few actions already name the direction, the distance and the gripper command, while
+episodes can be as short as ~50 steps (Reach): a 20-step horizon would drop 40% of their frames
+(frames with fewer than τ_F steps after them are skipped).
+
+Training data: single frames of any view the dataset has (views need not be paired), each with the
+next τ_F actions of its episode. History frames before the episode start repeat the first frame.
+
+Frozen features (``encode_view``): the image encoder's pooled output for the current frame
+(``feature_dim = 8 * width``). With ``history > 1`` the history transformer is *not* used at encode
+time (the harness hands over single frames); the frozen feature is still the per-frame ResNet
+feature, which is what the history transformer consumes during pretraining and what VANP's own
+downstream policy re-encodes per frame.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from mvbench.encoders.base import FrozenEncoder
+from mvbench.encoders.resnet import ResNet18
+from mvbench.encoders.ssl_losses import barlow_twins, cross_correlation, vicreg
+from mvbench.encoders.vit import transformer
+from mvbench.errors import MvbenchError
+from mvbench.pretrain import Pretrainable
+
+LOSSES = ("barlow", "vicreg")
+GOAL_WEIGHT = 0.7  # the official code's mix: 0.7 history-goal + 0.3 history-actions
+
+
+class _TokenSummary(nn.Module):
+    """A learned summary token (CLS / context) prepended to a sequence, learned positions, a transformer."""
+
+    def __init__(self, dim: int, length: int, depth: int, heads: int = 4):
+        super().__init__()
+        self.token = nn.Parameter(torch.zeros(1, 1, dim))
+        self.pos = nn.Parameter(torch.zeros(1, length + 1, dim))
+        self.encoder = transformer(dim, depth, heads)
+        self.norm = nn.LayerNorm(dim)
+        nn.init.normal_(self.token, std=0.02)
+        nn.init.normal_(self.pos, std=0.02)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:  # (B, L, dim) -> (B, dim)
+        x = torch.cat([self.token.expand(x.shape[0], -1, -1), x], dim=1) + self.pos
+        return self.norm(self.encoder(x))[:, 0]
+
+
+def projector(dim_in: int, dim: int) -> nn.Sequential:
+    """Three Linear layers with BatchNorm + ReLU between (VANP's / Barlow Twins' projector)."""
+    return nn.Sequential(nn.Linear(dim_in, dim, bias=False), nn.BatchNorm1d(dim), nn.ReLU(inplace=True),
+                         nn.Linear(dim, dim, bias=False), nn.BatchNorm1d(dim), nn.ReLU(inplace=True),
+                         nn.Linear(dim, dim, bias=False))  # fmt: skip
+
+
+class VANPEncoder(Pretrainable, FrozenEncoder):
+    id = "vanp"
+    defaults = {"steps": 400, "batch_size": 64, "lr": 5e-4, "weight_decay": 0.03}
+
+    def __init__(self, width: int = 32, action_dim: int = 4, tau: int = 8, history: int = 1, goal_gap: int = 0,
+                 loss: str = "barlow", lambd: float = 0.0051, action_width: int = 128, action_depth: int = 2,
+                 history_depth: int = 2, proj_dim: int = 512, image_size: int = 64):  # fmt: skip
+        super().__init__()
+        if loss not in LOSSES:
+            raise MvbenchError(f"unknown VANP loss {loss!r}; valid choices: {', '.join(LOSSES)}")
+        if min(width, action_dim, tau, history, action_width, proj_dim) < 1 or goal_gap < 0:
+            raise MvbenchError("VANP sizes must be positive (and goal_gap >= 0)")
+        self.width, self.action_dim, self.tau, self.history, self.goal_gap = width, action_dim, tau, history, goal_gap
+        self.loss, self.lambd, self.action_width, self.action_depth = loss, float(lambd), action_width, action_depth
+        self.history_depth, self.proj_dim, self.image_size = history_depth, proj_dim, int(image_size)
+        self.image_encoder = ResNet18(width)
+        self.feature_dim = self.image_encoder.out_dim
+        self.history_encoder = _TokenSummary(self.feature_dim, history, history_depth) if history > 1 else None
+        self.action_in = nn.Linear(action_dim, action_width)
+        self.action_encoder = _TokenSummary(action_width, tau, action_depth)
+        self.action_out = nn.Linear(action_width, self.feature_dim)
+        self.projector = projector(self.feature_dim, proj_dim)
+
+    def config(self) -> dict[str, Any]:
+        keys = ("width", "action_dim", "tau", "history", "goal_gap", "loss", "lambd", "action_width", "action_depth",
+                "history_depth", "proj_dim", "image_size")  # fmt: skip
+        return {k: getattr(self, k) for k in keys}
+
+    @classmethod
+    def from_demos(cls, demos, **config: Any) -> VANPEncoder:
+        if config.get("action_dim", demos.action_dim) != demos.action_dim:
+            raise MvbenchError(f"VANP action_dim={config['action_dim']} but the dataset's actions are "
+                               f"{demos.action_dim}-d")  # fmt: skip
+        return cls(**{"action_dim": demos.action_dim, "image_size": demos.image_size, **config})
+
+    # ------------------------------------------------------------------ frozen features
+    def encode_view(self, x: torch.Tensor, view: str) -> torch.Tensor:
+        return self.image_encoder(x)
+
+    # ------------------------------------------------------------------ pretraining
+    def sample_batch(self, demos, rng: np.random.Generator, batch_size: int) -> dict[str, torch.Tensor]:
+        views = demos.views
+        need = max(self.tau, self.goal_gap)
+        index = {v: demos.frames(v, min_future=need) for v in views}
+        images, actions, goals = [], [], []
+        for _ in range(batch_size):
+            v = views[rng.integers(len(views))]
+            e, t = index[v][rng.integers(len(index[v]))]
+            ep = demos.episodes[e]
+            past = np.clip(np.arange(t - self.history + 1, t + 1), 0, None)
+            images.append(ep.images[v][past])
+            actions.append(ep.actions[t : t + self.tau])
+            if self.goal_gap:
+                goals.append(ep.images[v][t + self.goal_gap])
+        batch = {"images": torch.as_tensor(np.stack(images)),
+                 "actions": torch.as_tensor(np.stack(actions), dtype=torch.float32)}  # fmt: skip
+        if self.goal_gap:
+            batch["goal"] = torch.as_tensor(np.stack(goals))
+        return batch
+
+    def _frames(self, images: torch.Tensor) -> torch.Tensor:
+        """uint8 ``(B, ..., H, W, 3)`` -> image features ``(B, ..., feature_dim)``."""
+        lead = images.shape[:-3]
+        x = images.reshape(-1, *images.shape[-3:]).permute(0, 3, 1, 2).float() / 255.0
+        return self.image_encoder(x).reshape(*lead, -1)
+
+    def embed_history(self, images: torch.Tensor) -> torch.Tensor:
+        """uint8 ``(B, history, H, W, 3)`` -> ``(B, feature_dim)`` (the context token, or the single frame)."""
+        f = self._frames(images)
+        return self.history_encoder(f) if self.history_encoder is not None else f[:, -1]
+
+    def embed_actions(self, actions: torch.Tensor) -> torch.Tensor:
+        """``(B, tau, action_dim)`` -> ``(B, feature_dim)`` (the CLS token, projected)."""
+        return self.action_out(self.action_encoder(self.action_in(actions)))
+
+    def _criterion(self, z1: torch.Tensor, z2: torch.Tensor) -> torch.Tensor:
+        return barlow_twins(z1, z2, self.lambd) if self.loss == "barlow" else vicreg(z1, z2)
+
+    def training_loss(self, batch):
+        zi = self.projector(self.embed_history(batch["images"]))
+        za = self.projector(self.embed_actions(batch["actions"]))
+        loss_actions = self._criterion(zi, za)
+        with torch.no_grad():
+            corr_diag = torch.diagonal(cross_correlation(zi, za)).mean()
+        metrics = {"loss_actions": loss_actions.detach(), "corr_diag": corr_diag}
+        if not self.goal_gap:
+            return loss_actions, metrics
+        zg = self.projector(self._frames(batch["goal"]))
+        loss_goal = self._criterion(zi, zg)
+        metrics["loss_goal"] = loss_goal.detach()
+        return GOAL_WEIGHT * loss_goal + (1 - GOAL_WEIGHT) * loss_actions, metrics
