@@ -1,0 +1,119 @@
+"""ViPILA's evidence: train ``vipila`` and ``vipila-self-view`` with the same budget and seed, then compare
+on held-out paired episodes (the paper's Figure 4 cross-view latent cosine and Table 2 next-frame PSNR/MSE).
+
+    python scripts/evidence_vipila.py --dataset /tmp/vipila_paired --unpaired /tmp/vipila_unpaired --out /tmp/vipila_ev
+
+The last ``--heldout`` paired episodes are held out; the others plus every unpaired episode are written to
+``OUT/train_data`` and trained on with ``mvbench pretrain``'s trainer. Writes ``OUT/evidence.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from pathlib import Path
+
+import torch
+from safetensors.torch import load_file
+
+from mvbench import dataset as ds
+from mvbench.demos import DemoData
+from mvbench.encoders.vipila_eval import TABLE2, cross_view_cosine, heldout_transitions, next_frame_table
+from mvbench.pretrain import PretrainConfig, pretrain
+
+TARGETS = {"vipila": "mvbench.encoders.vipila:ViPILAEncoder",
+           "vipila-self-view": "mvbench.encoders.vipila:ViPILASelfViewEncoder",
+           "vipila-pair-only": "mvbench.encoders.vipila:ViPILAPairOnlyEncoder"}  # fmt: skip
+
+
+def write_train_data(paired: DemoData, train: list[int], unpaired: DemoData | None, root: Path) -> Path:
+    eps = [paired.episodes[i] for i in train] + (unpaired.episodes if unpaired else [])
+    ds.prepare_dir(root, paired.config)
+    if len(ds.finished_episodes(root)) != len(eps):
+        for i, ep in enumerate(eps):
+            ds.write_episode(ds.episode_path(root, i), i, ep)
+        ds.write_index(root, ds.read_env_args(paired.root))
+    return root
+
+
+def load_trained(target: str, ckpt: Path):
+    from mvbench.encoders.registry import encoder_class
+
+    cfg = json.loads((ckpt / "config.json").read_text())
+    model = encoder_class(target)(**cfg["config"])
+    model.load_state_dict(load_file(str(ckpt / "model.safetensors")))
+    return model.freeze()
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dataset", required=True, help="paired (time-synchronised ego/exo) dataset")
+    ap.add_argument("--unpaired", help="unpaired dataset (one view per episode), pseudo-paired in training")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--encoders", default="vipila,vipila-self-view")
+    ap.add_argument("--steps", type=int, help="training steps (default: the encoder's defaults)")
+    ap.add_argument("--batch-size", type=int)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--heldout", type=int, default=4, help="paired episodes held out for evaluation")
+    ap.add_argument("--n-eval", type=int, default=64, help="held-out transitions")
+    ap.add_argument("--k", type=int, default=8, help="frame gap of the held-out transitions")
+    ap.add_argument("--ddim-steps", type=int, default=10)
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    args = ap.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    out = Path(args.out)
+    paired = DemoData.load(args.dataset)
+    unpaired = DemoData.load(args.unpaired) if args.unpaired else None
+    n = len(paired.episodes)
+    if not 0 < args.heldout < n:
+        raise SystemExit(f"--heldout must be between 1 and {n - 1}")
+    train_dir = write_train_data(paired, list(range(n - args.heldout)), unpaired, out / "train_data")
+    held = list(range(n - args.heldout, n))
+    results = {"dataset": str(Path(args.dataset).resolve()), "unpaired": args.unpaired, "heldout_episodes": held,
+               "seed": args.seed, "k": args.k, "ddim_steps": args.ddim_steps, "threads": torch.get_num_threads(),
+               "encoders": {}}  # fmt: skip
+    for name in args.encoders.split(","):
+        target = TARGETS[name]
+        ckpt = out / name
+        t0 = time.time()
+        pretrain(PretrainConfig(target, str(train_dir), str(ckpt), steps=args.steps, seed=args.seed,
+                                batch_size=args.batch_size), progress=True)  # fmt: skip
+        timing = ckpt / "timing.json"
+        if not timing.exists():
+            timing.write_text(json.dumps({"train_s": time.time() - t0}))
+        model = load_trained(target, ckpt)
+        trans = heldout_transitions(paired, model.ego, model.exo, args.n_eval, args.k, args.seed, episodes=held)
+        rows = list(csv.DictReader(open(ckpt / "loss.csv")))
+        m = max(1, len(rows) // 10)
+        t1 = time.time()
+        res = {"steps": len(rows), "train_s": json.loads(timing.read_text())["train_s"],
+               "loss_first": sum(float(r["loss"]) for r in rows[:m]) / m,
+               "loss_last": sum(float(r["loss"]) for r in rows[-m:]) / m,
+               "pseudo_pairs": [vars(s) for s in model.sources(DemoData.load(train_dir)) if not s.paired],
+               **cross_view_cosine(model, trans), "table2": next_frame_table(model, trans, args.ddim_steps, args.seed)}  # fmt: skip
+        res["eval_s"] = time.time() - t1
+        results["encoders"][name] = res
+        (out / "evidence.json").write_text(json.dumps(results, indent=2))
+    print_table(results)
+    return results
+
+
+def print_table(results: dict) -> None:
+    enc = results["encoders"]
+    print(f"\n{'encoder':18s} {'steps':>5s} {'train s':>8s} {'loss first→last':>17s} {'cos(ego,exo)':>12s} {'mismatched':>10s} {'centred':>8s} {'c. mism.':>8s}")
+    for name, r in enc.items():
+        print(f"{name:18s} {r['steps']:5d} {r['train_s']:8.0f} {r['loss_first']:8.3f}→{r['loss_last']:<8.3f} "
+              f"{r['cosine']:12.3f} {r['cosine_mismatched']:10.3f} {r['cosine_centred']:8.3f} "
+              f"{r['cosine_centred_mismatched']:8.3f}")  # fmt: skip
+    cols = [c for c, _, _ in TABLE2] + [c for c in next(iter(enc.values()))["table2"] if c.startswith("copy")]
+    print("\nTable 2 layout, PSNR (dB) / MSE on held-out frames, k =", results["k"])
+    print(f"{'':18s}" + "".join(f"{c:>20s}" for c in cols))
+    for name, r in enc.items():
+        print(f"{name:18s}" + "".join(f"{r['table2'][c]['psnr']:>11.2f} / {r['table2'][c]['mse']:.4f}" for c in cols))
+
+
+if __name__ == "__main__":
+    main()

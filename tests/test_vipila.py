@@ -1,0 +1,113 @@
+"""ViPILA: the contract, pseudo-pairing by language, the sampler, and that the loss goes down (tiny budgets)."""
+
+import csv
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from mvbench.demos import DemoData
+from mvbench.encoders.check import check_encoder
+from mvbench.encoders.registry import build_encoder
+from mvbench.errors import MvbenchError
+
+TARGETS = ["mvbench.encoders.vipila:ViPILAEncoder", "mvbench.encoders.vipila:ViPILASelfViewEncoder",
+           "mvbench.encoders.vipila:ViPILAPairOnlyEncoder"]  # fmt: skip
+TINY = {"dim": 64, "depth": 1, "latent_dim": 16, "channels": [16, 32, 32]}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """Two cores shared by several processes: one torch thread avoids spin-waiting (restored afterwards)."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+@pytest.fixture(scope="module")
+def unpaired(tmp_path_factory):
+    """Four unpaired Reach episodes: front, wrist, front, wrist."""
+    from mvbench.collect import CollectConfig, collect
+
+    root = tmp_path_factory.mktemp("unpaired") / "reach"
+    collect(CollectConfig(env="MultiView-Reach-v0", episodes=4, out=str(root), views=["front", "wrist"],
+                          jitter="small", mode="unpaired", seed=50), progress=False)  # fmt: skip
+    return DemoData.load(root)
+
+
+def _relabel(demos, instructions):
+    eps = [dataclasses.replace(ep, instruction=s) for ep, s in zip(demos.episodes, instructions)]
+    return DemoData(demos.root, eps, demos.config)
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_contract(target):
+    enc = build_encoder(target, **TINY)
+    check_encoder(enc)
+    z = enc.latent_action(*np.zeros((2, 3, 64, 64, 3), np.uint8), "front")
+    assert z.shape == (3, enc.latent_dim) and z.dtype == torch.float32
+
+
+def test_frozen_features_are_the_current_frame_inside_the_pair():
+    enc = build_encoder(TARGETS[0], **TINY).freeze()
+    a, b = torch.rand(2, 2, 3, 64, 64) * 2 - 1
+    with torch.no_grad():
+        assert torch.allclose(enc.idm.frame_features(a), enc.idm.tokens([a, b])[:, 0].mean(1), atol=1e-5)
+
+
+def test_pseudo_pairing_follows_language_and_weights_by_it(unpaired):
+    from mvbench.encoders.language import similarity
+    from mvbench.encoders.pseudo_pairs import pseudo_pair
+
+    reach, drawer = "move the gripper to the red goal", "pull the drawer open"
+    demos = _relabel(unpaired, [reach, drawer, "open the drawer", reach])  # exo, ego, exo, ego
+    pairs = {p.exo: p for p in pseudo_pair(demos, "wrist", "front")}
+    assert pairs[0].ego == 3 and pairs[2].ego == 1
+    assert pairs[0].weight == pytest.approx(1.0, abs=1e-5)
+    expected = float(similarity(["open the drawer"], [drawer])[0, 0])
+    assert 0.3 < expected < 0.99 and pairs[2].weight == pytest.approx(expected, abs=1e-5)
+    # swapping the ego instructions swaps the matches
+    pairs = {p.exo: p for p in pseudo_pair(_relabel(unpaired, [reach, reach, "open the drawer", drawer]),
+                                           "wrist", "front")}  # fmt: skip
+    assert pairs[0].ego == 1 and pairs[2].ego == 3
+
+    enc = build_encoder(TARGETS[0], **TINY)
+    batch = enc.sample_batch(demos, np.random.default_rng(0), 32)
+    assert np.allclose(np.unique(batch["weight"].numpy()), [expected, 1.0], atol=1e-5)
+    assert batch["ego_t"].shape == (32, 64, 64, 3) and batch["ego_t"].dtype == torch.uint8
+    assert batch["k"].min() >= enc.k_min and batch["k"].max() <= enc.k_max
+
+
+def test_dataset_checks(unpaired):
+    from mvbench.encoders.vipila import ViPILAEncoder, ViPILAPairOnlyEncoder
+
+    with pytest.raises(MvbenchError, match="no time-synchronised episodes"):
+        ViPILAPairOnlyEncoder.from_demos(unpaired, **TINY)  # unpaired data only
+    with pytest.raises(MvbenchError, match="no view 'left'"):
+        ViPILAEncoder.from_demos(unpaired, exo="left", **TINY)
+    assert len(ViPILAEncoder.from_demos(unpaired, **TINY).sources(unpaired)) == 2  # the two exo episodes
+
+
+def test_loss_is_reproducible_and_goes_down(tiny_demos, unpaired, tmp_path):
+    from mvbench.encoders.vipila import ViPILAEncoder
+    from mvbench.pretrain import PretrainConfig, pretrain
+
+    mixed = DemoData.load(tiny_demos)
+    mixed = DemoData(mixed.root, mixed.episodes + unpaired.episodes, mixed.config)
+    losses = []
+    for _ in range(2):
+        torch.manual_seed(0)
+        enc = ViPILAEncoder.from_demos(mixed, terms="all", **TINY)
+        loss, metrics = enc.training_loss(enc.sample_batch(mixed, np.random.default_rng(0), 4))
+        loss.backward()
+        losses.append(loss.item())
+    assert losses[0] == losses[1] and set(metrics) == {"self", "cross", "weight"}
+
+    out = pretrain(PretrainConfig(TARGETS[0], str(tiny_demos), str(tmp_path / "v"), steps=40, batch_size=4,
+                                  lr=2e-3, encoder_config=TINY), progress=False)  # fmt: skip
+    rows = list(csv.DictReader(open(out / "loss.csv")))
+    first = sum(float(r["loss"]) for r in rows[:8]) / 8
+    last = sum(float(r["loss"]) for r in rows[-8:]) / 8
+    assert last < 0.7 * first, (first, last)
