@@ -21,8 +21,10 @@ import mvbench  # noqa: F401
 from mvbench.encoders.registry import BUILTIN, build_encoder
 
 GOLDEN = Path(__file__).resolve().parents[1] / "tests" / "golden"
-#: Encoders with golden files: those that need no training data (trained ones get theirs with a checkpoint).
-GOLDEN_IDS = ("state", "pixels", "random-cnn")
+#: Every built-in encoder, built with torch's RNG seeded to 0 (trained weights would need shipped
+#: checkpoints; seeded initial weights still pin down each architecture's numerics).
+GOLDEN_IDS = tuple(BUILTIN)
+SEED = 0
 
 
 def render_inputs() -> dict[str, np.ndarray]:
@@ -47,7 +49,7 @@ def main(argv=None) -> None:
         np.savez_compressed(path, **render_inputs())
     batch = dict(np.load(path))
     for name in GOLDEN_IDS:
-        assert name in BUILTIN
+        torch.manual_seed(SEED)
         enc = build_encoder(name).freeze()
         with torch.no_grad():
             out = enc.encode(batch)
