@@ -28,6 +28,7 @@ BUILTIN: dict[str, str] = {
     "pixels": "mvbench.encoders.baselines:PixelsEncoder",
     "random-cnn": "mvbench.encoders.baselines:RandomCNNEncoder",
     "mae": "mvbench.encoders.mae:MAEEncoder",
+    "mv-mae": "mvbench.encoders.mvmae:MVMAEEncoder",
     "tcn": "mvbench.encoders.tcn:TCNEncoder",
     "vanp": "mvbench.encoders.vanp:VANPEncoder",
     "vipila": "mvbench.encoders.vipila:ViPILAEncoder",

@@ -1,0 +1,93 @@
+"""Evidence that MV-MAE learns: pretrain on all but the held-out episodes, then reconstruct masked views.
+
+    python scripts/evidence_mvmae.py --dataset data/pickplace --out runs/evidence_mvmae [--steps N]
+
+Trains with ``mvbench pretrain``'s own loop (the class defaults unless ``--steps`` / ``--batch-size``
+say otherwise) on a copy of the dataset without its last ``--held-out`` episodes, then, on clips of
+the held-out episodes, hides one whole view in every frame (the other views masked as in
+training) and compares the MSE of its reconstruction with that of predicting the per-pixel mean
+image of the training frames. Prints and writes ``OUT/evidence.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mvbench.demos import DemoData
+from mvbench.encoders.mvmae import MVMAEEncoder, masked_view_errors
+from mvbench.pretrain import PretrainConfig, pretrain
+
+TARGET = "mvbench.encoders.mvmae:MVMAEEncoder"
+
+
+def split_dataset(dataset: Path, held_out: int, out: Path) -> Path:
+    """A dataset directory of all but the last ``held_out`` episodes (links to them; the trainer reads a directory)."""
+    episodes = sorted((dataset / "episodes").glob("demo_*.hdf5"))
+    if len(episodes) <= held_out:
+        raise SystemExit(f"{dataset} has {len(episodes)} episodes; need more than --held-out {held_out}")
+    train_dir = out / "train_data"
+    if train_dir.exists():
+        shutil.rmtree(train_dir)
+    (train_dir / "episodes").mkdir(parents=True)
+    shutil.copy(dataset / "config.json", train_dir / "config.json")
+    for f in episodes[: len(episodes) - held_out]:
+        (train_dir / "episodes" / f.name).symlink_to(f.resolve())
+    return train_dir
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dataset", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--steps", type=int, default=None, help=f"default {MVMAEEncoder.defaults['steps']}")
+    ap.add_argument("--batch-size", type=int, default=None, help=f"default {MVMAEEncoder.defaults['batch_size']}")
+    ap.add_argument("--held-out", type=int, default=4, help="episodes kept out of training")
+    ap.add_argument("--clips", type=int, default=128, help="held-out clips to reconstruct")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    full = DemoData.load(args.dataset)
+    train_dir = split_dataset(Path(args.dataset), args.held_out, out)
+    train = DemoData.load(train_dir)
+    n_train = len(train.episodes)
+    held_out = DemoData(full.root, full.episodes[n_train:], full.config)  # episodes in file order, as loaded
+
+    start = time.perf_counter()
+    ckpt = pretrain(PretrainConfig(TARGET, str(train_dir), str(out / "checkpoint"), steps=args.steps,
+                                   batch_size=args.batch_size, seed=args.seed), progress=True)  # fmt: skip
+    seconds = time.perf_counter() - start
+
+    cfg = json.loads((ckpt / "config.json").read_text())
+    model = MVMAEEncoder(**cfg["config"])
+    from safetensors.torch import load_file
+
+    model.load_state_dict(load_file(str(ckpt / "model.safetensors")), strict=True)
+    errors = masked_view_errors(model, held_out, train, clips=args.clips, seed=args.seed)
+    rows = list(csv.DictReader(open(ckpt / "loss.csv")))
+    losses = np.array([float(r["loss"]) for r in rows])
+    k = max(1, min(50, len(losses) // 10))
+    report = {
+        "dataset": str(Path(args.dataset).resolve()), "env": full.config.get("env"), "views": list(model.views),
+        "train_episodes": n_train, "held_out_episodes": len(held_out.episodes),
+        "steps": int(cfg["training"]["steps"]), "batch_size": int(cfg["training"]["batch_size"]),
+        "train_seconds": round(seconds, 1), "seconds_per_step": round(seconds / len(losses), 3),
+        f"loss_first{k}": float(losses[:k].mean()), f"loss_last{k}": float(losses[-k:].mean()),
+        "final_pixel_loss": float(rows[-1]["pixel"]), "final_reward_loss": float(rows[-1]["reward"]),
+        "masked_view_mse": errors,
+        "beats_mean_image": {v: e["model"] < e["mean"] for v, e in errors.items()},
+    }  # fmt: skip
+    (out / "evidence.json").write_text(json.dumps(report, indent=2))
+    print(json.dumps(report, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,119 @@
+"""MV-MAE: the contract, view masking, clip sampling, and evidence that it learns (issue 3, sections 3 and 5)."""
+
+import csv
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from mvbench.demos import DemoData
+from mvbench.encoders.check import check_encoder, sample_batch
+from mvbench.encoders.mvmae import MVMAEEncoder, masked_view_errors
+from mvbench.encoders.registry import build_encoder
+from mvbench.errors import MvbenchError
+from mvbench.pretrain import PretrainConfig, pretrain
+
+TARGET = "mvbench.encoders.mvmae:MVMAEEncoder"
+
+
+def _train(demos, steps, batch_size, seed=0):
+    """The trainer's loop (AdamW at the class defaults) on an in-memory split; returns (model, losses)."""
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    model = MVMAEEncoder.from_demos(demos).train()
+    hp = MVMAEEncoder.defaults
+    opt = torch.optim.AdamW(model.parameters(), lr=hp["lr"], weight_decay=hp["weight_decay"])
+    losses = []
+    for _ in range(steps):
+        loss, _ = model.training_loss(model.sample_batch(demos, rng, batch_size))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    return model, losses
+
+
+def _split(demos):
+    d = DemoData.load(demos)
+    return DemoData(d.root, d.episodes[:-1], d.config), DemoData(d.root, d.episodes[-1:], d.config)
+
+
+def test_check_encoder_and_any_subset_of_views():
+    enc = build_encoder(TARGET)
+    check_encoder(enc)
+    assert enc.views == ("front", "wrist") and enc.fused_dim(["front", "wrist"]) == enc.feature_dim == 128
+    data = sample_batch(["front", "wrist"], batch=2)
+    with torch.no_grad():
+        both, front = enc.encode(data), enc.encode({"front": data["front"]})
+    assert torch.equal(both.per_view["front"], front.per_view["front"])  # single-view control: same features
+    assert both.fused.shape == front.fused.shape == (2, 128)
+    assert not torch.allclose(both.fused, front.fused)
+    with pytest.raises(MvbenchError, match="cannot encode 'left'"):
+        enc.encode({"left": data["front"]})
+
+
+def test_view_mask_hides_one_whole_view_per_frame():
+    enc = MVMAEEncoder(views=("front", "left", "wrist"), frames=3)
+    t, v, n = enc.frames, len(enc.views), enc.n_tokens
+    keep = enc.view_mask(5, "cpu")
+    visible = torch.zeros(5, t * v * n, dtype=torch.bool)
+    visible.scatter_(1, keep, True)
+    visible = visible.reshape(5, t, v, n)
+    assert 0.9 <= 1 - visible.float().mean() <= 0.95
+    assert (visible.sum(dim=(2, 3)) == enc.keep_per_frame).all()
+    assert ((~visible.any(dim=3)).sum(dim=2) >= 1).all()  # at least one whole view hidden in every frame
+    forced = enc.view_mask(5, "cpu", forced_view=1, generator=torch.Generator().manual_seed(0))
+    assert not ((forced % (v * n)) // n == 1).any()
+
+
+def test_from_demos_takes_the_paired_views(tiny_demos):
+    demos = DemoData.load(tiny_demos)
+    assert MVMAEEncoder.from_demos(demos).views == ("front", "wrist")
+    with pytest.raises(MvbenchError, match="no time-synchronised view 'left'"):
+        MVMAEEncoder.from_demos(demos, views=["front", "left"])
+    front_only = [dataclasses.replace(ep, images={"front": ep.images["front"]}) for ep in demos.episodes]
+    with pytest.raises(MvbenchError, match="at least two time-synchronised views"):
+        MVMAEEncoder.from_demos(DemoData(demos.root, front_only, demos.config))
+
+
+def test_sample_batch_clips(tiny_demos):
+    demos = DemoData.load(tiny_demos)
+    enc = MVMAEEncoder.from_demos(demos, frames=3, frame_gap=2)
+    a = enc.sample_batch(demos, np.random.default_rng(1), 6)
+    b = enc.sample_batch(demos, np.random.default_rng(1), 6)
+    assert a["images"].shape == (6, 3, 2, 64, 64, 3) and a["images"].dtype == torch.uint8
+    assert a["rewards"].shape == (6, 3) and torch.equal(a["images"], b["images"])
+    # every clip is frames 2 apart of one episode, all views at the same times
+    ep_rewards = {float(r) for ep in demos.episodes for r in ep.rewards}
+    assert all(float(r) in ep_rewards for r in a["rewards"].flatten())
+
+
+def test_pretrain_cli_path_writes_a_loadable_checkpoint(tiny_demos, tmp_path):
+    out = pretrain(PretrainConfig(TARGET, str(tiny_demos), str(tmp_path / "mv"), steps=3, batch_size=2), progress=False)
+    rows = list(csv.DictReader(open(out / "loss.csv")))
+    assert len(rows) == 3 and {"pixel", "reward"} <= set(rows[0])
+    import json
+
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["id"] == "mv-mae" and cfg["views"] == ["front", "wrist"] and cfg["config"]["frames"] == 2
+    enc = build_encoder(TARGET, **cfg["config"])
+    enc.load_state_dict(load_file(str(out / "model.safetensors")), strict=True)
+    check_encoder(enc)
+
+
+def test_loss_goes_down(tiny_demos):
+    train, _ = _split(tiny_demos)
+    _, losses = _train(train, steps=40, batch_size=8)
+    first, last = np.mean(losses[:10]), np.mean(losses[-10:])
+    assert last < 0.8 * first, (first, last)
+
+
+@pytest.mark.slow
+def test_masked_view_reconstruction_beats_the_mean_image(tiny_demos):
+    train, held_out = _split(tiny_demos)
+    model, _ = _train(train, steps=600, batch_size=8)
+    errors = masked_view_errors(model, held_out, train, clips=64)
+    for view, e in errors.items():
+        assert e["model"] < e["mean"], (view, errors)
