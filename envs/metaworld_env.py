@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import pickle
 import warnings
 from collections.abc import Mapping, Sequence
@@ -226,7 +227,6 @@ class MultiViewMetaWorldEnv(gym.Env):
 
     def camera_info(self, poses: Mapping, offsets: Mapping[str, ViewOffset]) -> dict[str, dict]:
         out = {}
-        nominal = self.camera_poses({})
         for v in self.views:
             pose, off = poses[v.name], offsets[v.name]
             extr = pose.extrinsics()
@@ -241,7 +241,7 @@ class MultiViewMetaWorldEnv(gym.Env):
                 "extrinsics": extr,
                 "params": params,
                 "offset": off.as_dict(),
-                "angular_distance": angular_distance(extr, nominal[v.name].extrinsics()),
+                "angular_distance": _offset_angle(v, off),
             }
         return out
 
@@ -319,6 +319,16 @@ class MultiViewMetaWorldEnv(gym.Env):
         for key, (field_name, row) in state["mw_views"].items():
             setattr(self._mw, key, getattr(self.data, field_name)[row])
         self.set_sim_state(state["sim_state"])
+
+
+@functools.lru_cache(maxsize=4096)
+def _offset_angle(view: View, off: ViewOffset) -> float:
+    """Degrees between a view's nominal orientation and its orientation with ``off`` (independent
+    of where a mounted camera's body is, so it is computed in the body frame)."""
+    if isinstance(view, MountView):
+        at, eye = np.zeros(3), np.eye(3)
+        return angular_distance(mount_pose(view, at, eye, off).extrinsics(), mount_pose(view, at, eye).extrinsics())
+    return angular_distance(orbit_pose(view, off).extrinsics(), orbit_pose(view).extrinsics())
 
 
 def get_sim_state(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:

@@ -26,6 +26,12 @@ def _views(text: str | None) -> list[str] | None:
     return None if text is None else [v.strip() for v in text.split(",") if v.strip()]
 
 
+def _write_json(path: str | None, obj) -> None:
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(obj, indent=2))
+
+
 def cmd_ls(args) -> int:
     from mvbench.envs.tasks import METAWORLD_VIEWS, TASKS
     from mvbench.jitter import PRESETS
@@ -77,9 +83,7 @@ def cmd_bench(args) -> int:
     print(f"  baseline: {res['baseline_steps_per_s']:8.2f} env steps/s  ({res['baseline_steps']} steps, "
           "Meta-World + gymnasium MujocoRenderer, default quality)")  # fmt: skip
     print(f"  ratio   : {res['ratio']:.1f}x")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(res, indent=2))
+    _write_json(args.json, res)
     return 0
 
 
@@ -91,9 +95,7 @@ def cmd_bench_encoders(args) -> int:
           f"{rows[0]['torch_threads']} torch threads)")  # fmt: skip
     for r in rows:
         print(f"{r['encoder']:14s} {r['frames_per_s']:10.0f}")
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(rows, indent=2))
+    _write_json(args.json, rows)
     return 0
 
 
