@@ -14,6 +14,7 @@ from gymnasium import spaces
 
 from mvbench._mujoco import mujoco
 from mvbench.cameras import (
+    PARAMS,
     MountView,
     View,
     ViewOffset,
@@ -163,6 +164,9 @@ class MultiViewMetaWorldEnv(gym.Env):
         for name, given in ((options or {}).get("offsets") or {}).items():
             if name not in self._offsets:
                 raise unknown("view", name, self._offsets)
+            bad = sorted(set(given) - set(PARAMS))
+            if bad:
+                raise unknown("offset parameter", bad[0], PARAMS)
             self._offsets[name] = ViewOffset(**given)
         for shake in self._shakes.values():
             shake.reset()

@@ -99,3 +99,9 @@ def test_images_are_upright(make_env):
 def test_bad_view_values(kwargs):
     with pytest.raises(MvbenchError):
         OrbitView("bad", **kwargs)
+
+
+def test_bad_offset_option_is_one_clear_error(make_env):
+    env = make_env(views=["front"])
+    with pytest.raises(MvbenchError, match="unknown offset parameter 'yaw'.*azimuth"):
+        env.reset(seed=0, options={"offsets": {"front": {"yaw": 3}}})
