@@ -27,6 +27,11 @@ from mvbench.errors import MvbenchError
 PRIVILEGED = "privileged_state"
 
 
+def to_unit_float(images: torch.Tensor) -> torch.Tensor:
+    """uint8 images with channels last ``(..., H, W, 3)`` -> float32 ``(..., 3, H, W)`` in [0, 1]."""
+    return images.movedim(-1, -3).float() / 255.0
+
+
 @dataclass
 class EncoderOutput:
     """What :meth:`FrozenEncoder.encode` returns."""
@@ -69,7 +74,7 @@ class FrozenEncoder(nn.Module):
                 f"encoder {self.id!r} expects {self.image_size}x{self.image_size} images, got "
                 f"{x.shape[1]}x{x.shape[2]}; render the env at that size"
             )
-        return x.to(self.device).permute(0, 3, 1, 2).float().div_(255.0)
+        return to_unit_float(x.to(self.device))
 
     @property
     def device(self) -> torch.device:

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from mvbench.encoders.base import FrozenEncoder
+from mvbench.encoders.base import FrozenEncoder, to_unit_float
 from mvbench.encoders.vit import ConvStem, keep_count, patchify, random_keep, sincos_2d, transformer
 from mvbench.pretrain import Pretrainable
 
@@ -73,7 +73,7 @@ class MAEEncoder(Pretrainable, FrozenEncoder):
         return self.head(self.decoder(full + self.pos))
 
     def training_loss(self, batch):
-        x = batch["images"].permute(0, 3, 1, 2).float() / 255.0
+        x = to_unit_float(batch["images"])
         keep = random_keep(self.n_tokens, keep_count(self.n_tokens, self.mask_ratio), x.shape[0], x.device)
         pred = self.reconstruct(x, keep)
         target = patchify(x, self.patch)

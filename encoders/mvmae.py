@@ -47,7 +47,7 @@ import torch
 from torch import nn
 
 from mvbench.demos import DemoData
-from mvbench.encoders.base import PRIVILEGED, EncoderOutput, FrozenEncoder
+from mvbench.encoders.base import PRIVILEGED, EncoderOutput, FrozenEncoder, to_unit_float
 from mvbench.encoders.vit import ConvStem, keep_count, patchify, sincos_2d, transformer
 from mvbench.errors import MvbenchError
 from mvbench.pretrain import Pretrainable
@@ -208,7 +208,7 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
 
     def _targets(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """uint8 ``(B, T, V, H, W, 3)`` -> standardised inputs ``(B, T, V, 3, H, W)`` and their patches."""
-        x = self.standardize(images.permute(0, 1, 2, 5, 3, 4).float() / 255.0)
+        x = self.standardize(to_unit_float(images))
         b, t, v = x.shape[:3]
         return x, patchify(x.flatten(0, 2), self.patch).reshape(b, t, v, self.n_tokens, -1)
 
@@ -245,7 +245,7 @@ def masked_view_errors(model: MVMAEEncoder, held_out: DemoData, train: DemoData,
     device = model.device
     batch = model.sample_batch(held_out, np.random.default_rng(seed), clips)
     x, _ = model._targets(batch["images"].to(device))
-    images = batch["images"].to(device).permute(0, 1, 2, 5, 3, 4).float() / 255.0
+    images = to_unit_float(batch["images"].to(device))
     target = patchify(images.flatten(0, 2), model.patch).reshape(*images.shape[:3], model.n_tokens, -1)
     gen = torch.Generator(device=device).manual_seed(seed)
     out = {}

@@ -28,7 +28,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mvbench.encoders.base import FrozenEncoder
+from mvbench.encoders.base import FrozenEncoder, to_unit_float
 from mvbench.errors import MvbenchError
 from mvbench.pretrain import Pretrainable
 
@@ -103,7 +103,7 @@ class TCNEncoder(Pretrainable, FrozenEncoder):
         ``shift > 0`` augments every image by a random translation of up to ``shift`` pixels (DrQ's
         pad-and-crop, torch's global RNG), which the tiny datasets need to generalise across episodes.
         """
-        x = torch.cat([batch["anchor"], batch["positive"], batch["negative"]]).permute(0, 3, 1, 2).float() / 255.0
+        x = to_unit_float(torch.cat([batch["anchor"], batch["positive"], batch["negative"]]))
         if shift:
             x = random_shift(x, shift)
         a, p, n = self.encode_view(x, "").chunk(3)

@@ -40,7 +40,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from mvbench.encoders.base import FrozenEncoder
+from mvbench.encoders.base import FrozenEncoder, to_unit_float
 from mvbench.encoders.resnet import ResNet18
 from mvbench.encoders.ssl_losses import barlow_twins, cross_correlation, vicreg
 from mvbench.encoders.vit import transformer
@@ -138,7 +138,7 @@ class VANPEncoder(Pretrainable, FrozenEncoder):
     def _frames(self, images: torch.Tensor) -> torch.Tensor:
         """uint8 ``(B, ..., H, W, 3)`` -> image features ``(B, ..., feature_dim)``."""
         lead = images.shape[:-3]
-        x = images.reshape(-1, *images.shape[-3:]).permute(0, 3, 1, 2).float() / 255.0
+        x = to_unit_float(images.reshape(-1, *images.shape[-3:]))
         return self.image_encoder(x).reshape(*lead, -1)
 
     def embed_history(self, images: torch.Tensor) -> torch.Tensor:
