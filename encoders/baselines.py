@@ -1,4 +1,4 @@
-"""Baselines that need no pretraining: the privileged-state oracle, raw pixels, a random CNN."""
+"""Baselines that need no pretraining: the privileged-state oracle, raw pixels, a random CNN, and blind."""
 
 from __future__ import annotations
 
@@ -87,3 +87,16 @@ class RandomCNNEncoder(FrozenEncoder):
 
     def encode_view(self, x: torch.Tensor, view: str) -> torch.Tensor:
         return self.net(x)
+
+
+class BlindEncoder(FrozenEncoder):
+    """The floor: one constant feature, so the policy acts on proprioception alone (it sees no pixels).
+
+    A pixel encoder whose row is not above ``blind``'s has given the policy nothing it could use.
+    """
+
+    id = "blind"
+    feature_dim = 1
+
+    def encode_view(self, x: torch.Tensor, view: str) -> torch.Tensor:
+        return torch.zeros(x.shape[0], 1, device=x.device)

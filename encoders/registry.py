@@ -27,6 +27,7 @@ BUILTIN: dict[str, str] = {
     "state": "mvbench.encoders.baselines:StateEncoder",
     "pixels": "mvbench.encoders.baselines:PixelsEncoder",
     "random-cnn": "mvbench.encoders.baselines:RandomCNNEncoder",
+    "blind": "mvbench.encoders.baselines:BlindEncoder",
     "mae": "mvbench.encoders.mae:MAEEncoder",
     "mv-mae": "mvbench.encoders.mvmae:MVMAEEncoder",
     "tcn": "mvbench.encoders.tcn:TCNEncoder",

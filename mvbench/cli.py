@@ -7,6 +7,11 @@
     mvbench collect --env MultiView-PickPlace-v0 --episodes 50 --out data/pickplace [--mode unpaired]
     mvbench rerender --dataset data/pickplace --out data/pickplace-left --views left --jitter medium
     mvbench pretrain --encoder mae --dataset data/pickplace --steps 1500 --out runs/mae
+    mvbench evaluate --encoder vipila            # the quick preset (docs/evaluation.md)
+    mvbench evaluate --encoder random-cnn --env MultiView-ButtonPress-v0 --train-views front \
+        --eval-views front,front@+30,left --protocol bc --seeds 0,1 --out runs/eval
+    mvbench leaderboard runs/eval --out leaderboard/
+    mvbench probe --encoder random-cnn --views front,left,wrist
 
 Every subcommand builds a typed config and calls a library function, so tests call those without
 argv. Bad input prints one line (``mvbench: error: ...``) and exits with status 2.
@@ -129,6 +134,62 @@ def cmd_rerender(args) -> int:
     return 0
 
 
+def _seeds(text: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise MvbenchError(f"--seeds must be comma-separated integers, got {text!r}") from None
+
+
+def _checkpoint(encoder: str, checkpoint: str | None, env: str, width: int, quality: str) -> str | None:
+    """The given checkpoint, or for a pretrainable encoder without one, its cached default."""
+    from mvbench.quick import default_checkpoint, needs_checkpoint
+
+    if checkpoint or not needs_checkpoint(encoder):
+        return checkpoint
+    return str(default_checkpoint(encoder, env, width, quality))
+
+
+def cmd_evaluate(args) -> int:
+    from mvbench.evaluate import EvalConfig, evaluate, plan
+    from mvbench.leaderboard import format_table, write_leaderboard
+
+    cfg = EvalConfig(encoder=args.encoder, checkpoint=args.checkpoint, env=args.env, train_views=args.train_views,
+                     eval_views=args.eval_views, train_jitter=args.train_jitter, eval_jitter=args.eval_jitter,
+                     protocol=args.protocol, demos=args.demos, episodes=args.episodes, seeds=_seeds(args.seeds),
+                     budget=args.budget, curve=args.curve, prompt_views=args.prompt_views, width=args.width,
+                     quality=args.quality, out=args.out, threads=args.threads)  # fmt: skip
+    plan(cfg)  # every id and number checked before any work
+    cfg.checkpoint = _checkpoint(cfg.encoder, cfg.checkpoint, cfg.env, cfg.width, cfg.quality)
+    rows = evaluate(cfg)
+    print(format_table(rows))
+    paths = write_leaderboard([cfg.out], cfg.out)
+    print(f"wrote {len(rows)} cells to {Path(cfg.out) / 'cells'}; tables: {', '.join(str(p) for p in paths[:3])}")
+    return 0
+
+
+def cmd_probe(args) -> int:
+    from mvbench.probe import ProbeConfig, format_probe, run_probe
+
+    cfg = ProbeConfig(encoder=args.encoder, checkpoint=args.checkpoint, env=args.env, views=_views(args.views),
+                      episodes=args.episodes, jitter=args.jitter, seed=args.seed, frames=args.frames, out=args.json)  # fmt: skip
+    cfg.checkpoint = _checkpoint(cfg.encoder, cfg.checkpoint, cfg.env, 64, "fast")
+    print(format_probe(run_probe(cfg)))
+    if args.json:
+        print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_leaderboard(args) -> int:
+    from mvbench.leaderboard import format_table, load_rows, write_leaderboard
+
+    paths = write_leaderboard(args.dirs, args.out, name=args.name)
+    print(format_table(load_rows(args.dirs)))
+    for path in paths:
+        print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from mvbench.envs.tasks import DEFAULT_ENV
 
@@ -160,7 +221,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--steps", type=int, default=200, help="mvbench steps per round")
     sp.add_argument("--baseline-steps", type=int, default=20, help="baseline steps per round")
     sp.add_argument("--rounds", type=int, default=3)
-    sp.add_argument("--threads", type=int, default=None, help="mvbench render threads (default: one per view, up to the cores)")
+    sp.add_argument(
+        "--threads", type=int, default=None, help="mvbench render threads (default: one per view, up to the cores)"
+    )
     sp.add_argument("--json", default=None, help="also write the numbers to this JSON file")
     sp.set_defaults(fn=cmd_bench)
 
@@ -200,6 +263,66 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--jitter", default=None, help="jitter for the new views, sampled once per episode")
     sp.add_argument("--seed", type=int, default=0)
     sp.set_defaults(fn=cmd_rerender)
+
+    from mvbench.evaluate import EvalConfig
+    from mvbench.policies import PROTOCOLS
+
+    d = EvalConfig(encoder="")
+    sp = sub.add_parser("evaluate", help="train policies on frozen features from some views, test them on others")
+    sp.add_argument(
+        "--encoder", required=True, help="encoder id (`mvbench ls encoders`), module:Class or file.py:Class"
+    )
+    sp.add_argument(
+        "--checkpoint",
+        default=None,
+        help="encoder checkpoint dir (default for pretrainable encoders: pretrain one with the CPU defaults, cached)",
+    )
+    sp.add_argument("--env", default=d.env, help=f"env id (default {d.env})")
+    sp.add_argument("--train-views", default=d.train_views, help=f"view sets to train on (default {d.train_views})")
+    sp.add_argument(
+        "--eval-views",
+        default=d.eval_views,
+        help=f"view sets to evaluate on, one cell each; v@+30 turns view v by 30 deg (default {d.eval_views})",
+    )
+    sp.add_argument("--train-jitter", default=d.train_jitter)
+    sp.add_argument("--eval-jitter", default=d.eval_jitter)
+    sp.add_argument("--protocol", default=d.protocol, help=f"one of {', '.join(PROTOCOLS)} (default {d.protocol})")
+    sp.add_argument("--demos", type=int, default=d.demos, help=f"expert demos to train on (default {d.demos})")
+    sp.add_argument(
+        "--episodes", type=int, default=d.episodes, help=f"evaluation episodes per cell (default {d.episodes})"
+    )
+    sp.add_argument("--seeds", default=",".join(map(str, d.seeds)), help="comma-separated run seeds (default 0)")
+    sp.add_argument("--budget", type=int, default=None, help="policy gradient steps (default: the protocol's)")
+    sp.add_argument("--curve", type=int, default=0, help="also evaluate N policy checkpoints (AUC, max, last-4)")
+    sp.add_argument("--prompt-views", default=d.prompt_views, help="latent-prompt: prompt views (first: training)")
+    sp.add_argument("--width", type=int, default=d.width, help="square image size")
+    sp.add_argument("--quality", default=d.quality)
+    sp.add_argument("--threads", type=int, default=d.threads, help="torch threads (default 1)")
+    sp.add_argument("--out", default=d.out, help=f"results directory (default {d.out})")
+    sp.set_defaults(fn=cmd_evaluate)
+
+    from mvbench.probe import ProbeConfig
+
+    pd_ = ProbeConfig(encoder="")
+    sp = sub.add_parser("probe", help="policy-free cross-view diagnostics of a frozen encoder (seconds to minutes)")
+    sp.add_argument(
+        "--encoder", required=True, help="encoder id (`mvbench ls encoders`), module:Class or file.py:Class"
+    )
+    sp.add_argument("--checkpoint", default=None, help="encoder checkpoint dir (default as for evaluate)")
+    sp.add_argument("--env", default=pd_.env, help=f"env id (default {pd_.env})")
+    sp.add_argument("--views", default=None, help="comma-separated views (default front,left,right,top,wrist)")
+    sp.add_argument("--episodes", type=int, default=pd_.episodes, help="paired expert episodes (cached)")
+    sp.add_argument("--jitter", default=pd_.jitter)
+    sp.add_argument("--seed", type=int, default=pd_.seed)
+    sp.add_argument("--frames", type=int, default=pd_.frames, help="frames subsampled for the metrics")
+    sp.add_argument("--json", default=None, help="also write the results to this JSON file")
+    sp.set_defaults(fn=cmd_probe)
+
+    sp = sub.add_parser("leaderboard", help="CSV, Markdown and plots from result directories")
+    sp.add_argument("dirs", nargs="+", help="results directories written by mvbench evaluate")
+    sp.add_argument("--out", default="leaderboard", help="where to write the tables (default leaderboard/)")
+    sp.add_argument("--name", default="results", help="file name stem (default results)")
+    sp.set_defaults(fn=cmd_leaderboard)
     return p
 
 

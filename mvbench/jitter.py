@@ -89,6 +89,14 @@ class Jitter:
             ranges[param] = tuple((lo * factor, hi * factor) for lo, hi in ranges[param])
         return Jitter(ranges, self.name)
 
+    def shifted(self, azimuth: float) -> Jitter:
+        """The same distribution with ``azimuth`` degrees added to every azimuth offset (a swept view)."""
+        if azimuth == 0:
+            return self
+        ranges = dict(self.ranges)
+        ranges["azimuth"] = tuple((lo + azimuth, hi + azimuth) for lo, hi in ranges.get("azimuth", ((0.0, 0.0),)))
+        return Jitter(ranges, f"{self.name}@{azimuth:+g}")
+
 
 def _sym(a: float) -> tuple[Interval, ...]:
     return ((-a, a),)
@@ -107,7 +115,12 @@ _TABLE: dict[str, tuple[dict[str, tuple[Interval, ...]], dict[str, tuple[Interva
     ),
     "small": (
         {"azimuth": _sym(5), "elevation": _sym(1), "distance": _sym(0.1), "roll": _sym(5)},
-        {"azimuth": _ring(7.5, 10), "elevation": _ring(1.5, 2.5), "distance": _ring(0.12, 0.15), "roll": _ring(7.5, 10)},
+        {
+            "azimuth": _ring(7.5, 10),
+            "elevation": _ring(1.5, 2.5),
+            "distance": _ring(0.12, 0.15),
+            "roll": _ring(7.5, 10),
+        },
     ),
     "medium": (
         {"azimuth": _sym(15), "elevation": _sym(5), "distance": _sym(0.15), "roll": _sym(10)},
@@ -173,7 +186,9 @@ def _parse_mapping(spec: Mapping[str, Any]) -> Jitter:
         elif arr.ndim == 1 and arr.shape == (2,):
             arr = arr[None]
         if arr.ndim != 2 or arr.shape[1] != 2:
-            raise MvbenchError(f"jitter range for {param!r} must be a number, [lo, hi] or [[lo, hi], ...]; got {value!r}")
+            raise MvbenchError(
+                f"jitter range for {param!r} must be a number, [lo, hi] or [[lo, hi], ...]; got {value!r}"
+            )
         ranges[param] = tuple((float(lo), float(hi)) for lo, hi in arr)
     return Jitter(ranges)
 
@@ -198,7 +213,7 @@ def parse_jitter(spec: str | Mapping[str, Any] | Jitter | None) -> Jitter:
 
 def for_view_kind(jitter: Jitter, kind: str) -> Jitter:
     """The jitter a view of ``kind`` actually gets (presets scale distance for mounted views)."""
-    if kind == "mount" and jitter.name in PRESETS:
+    if kind == "mount" and jitter.name.split("@")[0] in PRESETS:  # presets, also when shifted
         return jitter.scaled("distance", MOUNT_DISTANCE_SCALE)
     return jitter
 

@@ -2,6 +2,7 @@
 
     python scripts/make_golden.py            # inputs too, only if tests/golden/inputs.npz is missing
     python scripts/make_golden.py --inputs   # re-render the input images as well
+    python scripts/make_golden.py --only blind,vipila   # just these encoders
 
 Encoders whose golden features exist must reproduce them within tests/test_golden.py's tolerance;
 run this after a deliberate change to an encoder and say why in the commit.
@@ -42,13 +43,18 @@ def render_inputs() -> dict[str, np.ndarray]:
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--inputs", action="store_true", help="re-render the input images")
+    p.add_argument("--only", default=None, help="comma-separated encoder ids (default: every built-in)")
     args = p.parse_args(argv)
+    ids = args.only.split(",") if args.only else GOLDEN_IDS
+    unknown_ids = [i for i in ids if i not in GOLDEN_IDS]
+    if unknown_ids:
+        p.error(f"not built-in encoders: {', '.join(unknown_ids)}; valid: {', '.join(GOLDEN_IDS)}")
     GOLDEN.mkdir(parents=True, exist_ok=True)
     path = GOLDEN / "inputs.npz"
     if args.inputs or not path.exists():
         np.savez_compressed(path, **render_inputs())
     batch = dict(np.load(path))
-    for name in GOLDEN_IDS:
+    for name in ids:
         torch.manual_seed(SEED)
         enc = build_encoder(name).freeze()
         with torch.no_grad():

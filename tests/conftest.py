@@ -31,3 +31,27 @@ def tiny_demos(tmp_path_factory):
     collect(CollectConfig(env="MultiView-Reach-v0", episodes=4, out=str(root), views=["front", "wrist"],
                           jitter="small"), progress=False)  # fmt: skip
     return root
+
+
+@pytest.fixture(scope="module")
+def module_cache(tmp_path_factory):
+    """One MVBENCH_CACHE per test module (demos recorded once per module)."""
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture
+def mvbench_cache(module_cache, monkeypatch):
+    """Point mvbench's cache (demos, features, default checkpoints) at the module's directory."""
+    monkeypatch.setenv("MVBENCH_CACHE", str(module_cache))
+    return module_cache
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Two cores shared by several processes: one torch thread avoids spin-waiting (restored afterwards)."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

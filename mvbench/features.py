@@ -1,0 +1,143 @@
+"""Demonstrations for policy training, and their frozen features, cached on disk.
+
+    root = demo_set("MultiView-ButtonPress-v0", demos=50, views=["front"], jitter="none")
+    feats = episode_features(encoder, root, ("front",))      # list of (T, F) float32, one per episode
+
+Demos are collected once per (env, count, size, quality) from the expert, recorded from the front
+view, and every training view set is *re-rendered* from the stored simulator states
+(:func:`mvbench.collect.rerender`), so every encoder and every view sees the very same
+trajectories. Features are cached under ``cache_dir("features")``, keyed by (encoder weights hash,
+dataset — whose config fixes its views and jitter —, view set), so a second evaluation of the same
+encoder does not recompute them.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from mvbench import dataset as ds
+from mvbench.cache import cache_dir
+from mvbench.collect import CollectConfig, collect, rerender
+from mvbench.encoders.base import PRIVILEGED, FrozenEncoder, LatentActionEncoder
+from mvbench.errors import MvbenchError
+from mvbench.locks import file_lock
+from mvbench.results import stable_hash, write_atomic
+
+DEMO_SEED = 0
+"""Demos use episode seeds 0..N-1; evaluation episodes use seeds from :data:`mvbench.closed_loop.EVAL_SEED`."""
+BATCH = 256
+
+
+def demo_set(env: str, demos: int, views: Sequence[str], jitter: str = "none", width: int = 64,
+             quality: str = "fast", progress: bool = True) -> Path:  # fmt: skip
+    """A dataset of ``demos`` expert episodes of ``env`` rendered from ``views`` with ``jitter`` (cached)."""
+    base_key = {"env": env, "episodes": demos, "seed": DEMO_SEED, "width": width, "quality": quality}
+    base = cache_dir("demos") / f"{env}-{demos}-{stable_hash(base_key, 10)}"
+    with file_lock(base.with_suffix(".lock")):
+        if len(ds.finished_episodes(base) if base.exists() else []) < demos:
+            collect(CollectConfig(env=env, episodes=demos, out=str(base), views=["front"], jitter="none",
+                                  seed=DEMO_SEED, width=width, height=width, quality=quality), progress=progress)  # fmt: skip
+    key = {**base_key, "views": list(views), "jitter": jitter}
+    root = cache_dir("demos") / f"{env}-{demos}-{'+'.join(views)}-{jitter}-{stable_hash(key, 10)}"
+    with file_lock(root.with_suffix(".lock")):
+        if len(ds.finished_episodes(root) if root.exists() else []) < demos:
+            rerender(base, root, views=list(views), jitter=jitter, seed=DEMO_SEED, progress=progress)
+    return root
+
+
+def dataset_key(root: Path) -> str:
+    return stable_hash({"config": ds.load_config(root), "episodes": ds.finished_episodes(root)})
+
+
+def check_finite(x: torch.Tensor | np.ndarray, encoder: FrozenEncoder, what: str) -> None:
+    arr = x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
+    if not np.isfinite(arr).all():
+        raise MvbenchError(f"encoder {encoder.id!r} produced NaN or infinite {what}; its weights or inputs are broken")
+
+
+def encode_frames(encoder: FrozenEncoder, images: dict[str, np.ndarray], privileged: np.ndarray | None) -> np.ndarray:
+    """Fused features ``(N, F)`` float32 of N frames (``images``: view -> uint8 ``(N, H, W, 3)``), batched."""
+    n = len(next(iter(images.values())))
+    out = []
+    with torch.no_grad():
+        for i in range(0, n, BATCH):
+            batch = {v: x[i : i + BATCH] for v, x in images.items()}
+            if privileged is not None:
+                batch[PRIVILEGED] = privileged[i : i + BATCH]
+            f = encoder.encode(batch).fused
+            check_finite(f, encoder, f"features of views {'+'.join(images)}")
+            out.append(f.float().cpu().numpy())
+    return np.concatenate(out)
+
+
+def _cached(path: Path, compute, progress_desc: str, progress: bool) -> list[np.ndarray]:
+    if path.exists():
+        with np.load(path, allow_pickle=False) as z:
+            return [z[f"ep{i:05d}"] for i in range(int(z["n"]))]
+    with file_lock(path.with_suffix(".lock")):
+        if path.exists():
+            return _cached(path, compute, progress_desc, progress)
+        arrays = compute(tqdm(desc=progress_desc, unit="ep", disable=not progress, leave=False))
+        buf = io.BytesIO()
+        np.savez(buf, n=np.array(len(arrays)), **{f"ep{i:05d}": a for i, a in enumerate(arrays)})
+        write_atomic(path, buf.getvalue())
+        return arrays
+
+
+def episode_features(
+    encoder: FrozenEncoder, root: Path, views: Sequence[str], progress: bool = True
+) -> list[np.ndarray]:
+    """Fused features of every episode of ``root`` seen from ``views`` (cached)."""
+    path = cache_dir("features", encoder.weights_hash[:16]) / f"{dataset_key(root)}-{'+'.join(views)}.npz"
+
+    def compute(bar):
+        out = []
+        for _, ep in ds.iter_episodes(root):
+            out.append(encode_frames(encoder, {v: ep.images[v] for v in views}, ep.privileged))
+            bar.update(1)
+        bar.close()
+        return out
+
+    return _cached(path, compute, f"features {encoder.id} {'+'.join(views)}", progress)
+
+
+def latent_window(t: np.ndarray, k: int, length: int) -> np.ndarray:
+    """Index of the frame ``k`` steps after each ``t``, clipped to the episode (the last frame repeats)."""
+    return np.minimum(t + k, length - 1)
+
+
+def episode_latents(
+    encoder: LatentActionEncoder, root: Path, view: str, k: int, progress: bool = True
+) -> list[np.ndarray]:
+    """z_t = E(o_t, o_min(t+k, T-1)) of every step of every episode of ``root`` from ``view`` (cached)."""
+    path = cache_dir("features", encoder.weights_hash[:16]) / f"{dataset_key(root)}-{view}-latent-k{k}.npz"
+
+    def compute(bar):
+        out = []
+        for _, ep in ds.iter_episodes(root):
+            frames = ep.images[view]
+            out.append(prompt_latents(encoder, frames, view, k))
+            bar.update(1)
+        bar.close()
+        return out
+
+    return _cached(path, compute, f"latents {encoder.id} {view}", progress)
+
+
+def prompt_latents(encoder: LatentActionEncoder, frames: np.ndarray, view: str, k: int) -> np.ndarray:
+    """Latent actions of one frame sequence ``(T, H, W, 3)``: ``(T, Z)`` float32."""
+    t = np.arange(len(frames))
+    nxt = latent_window(t, k, len(frames))
+    out = []
+    with torch.no_grad():
+        for i in range(0, len(t), BATCH):
+            z = encoder.latent_action(frames[t[i : i + BATCH]], frames[nxt[i : i + BATCH]], view)
+            check_finite(z, encoder, f"latent actions of view {view}")
+            out.append(z.float().cpu().numpy())
+    return np.concatenate(out)

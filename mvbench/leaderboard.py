@@ -1,0 +1,568 @@
+"""The leaderboard: CSV, Markdown and plots derived from per-cell result files, never edited by hand.
+
+Every evaluation cell leaves one row in ``DIR/cells/<cell_hash>.json`` (:mod:`mvbench.results`).
+This module reads those rows, pools the seeds of each configuration and writes the tables that
+``leaderboard/README.md`` documents column by column::
+
+    from mvbench.leaderboard import write_leaderboard, format_table, load_rows
+    write_leaderboard(["runs/eval"], "leaderboard/")   # results.csv, results-summary.csv, results.md, PNGs
+    print(format_table(load_rows(["runs/eval"])))      # the cross-view table ``mvbench evaluate`` prints
+
+The headline number of a cell is the success of the policy's final checkpoint at the cell's fixed
+budget, as the harness wrote it; nothing here picks a best checkpoint or a best seed.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from mvbench.errors import MvbenchError
+from mvbench.results import ROW_FIELDS, read_rows, stable_hash, wilson, write_atomic
+
+#: The configuration a summary row pools seeds over (everything but the seed).
+GROUP_KEYS = ("env", "encoder", "weights_hash", "protocol", "train_views", "train_jitter", "eval_view",
+              "eval_jitter", "azimuth_offset", "demos", "budget")  # fmt: skip
+
+#: The columns of ``<name>-summary.csv``, in order.
+SUMMARY_FIELDS = ("env", "encoder", "weights_hash", "protocol", "train_views", "train_jitter", "eval_view",
+                  "eval_jitter", "azimuth_offset", "shift_deg", "demos", "budget", "seeds", "n_seeds", "cells",
+                  "n", "successes", "success", "ci_low", "ci_high", "success_seed_std")  # fmt: skip
+
+_FLOAT_FIELDS = ("azimuth_offset", "shift_deg", "success", "ci_low", "ci_high", "auc", "max", "last4",
+                 "mean_length", "wall_s")  # fmt: skip
+_INT_FIELDS = ("seed", "demos", "budget", "n", "successes", "schema")
+_STR_FIELDS = ("env", "env_version", "encoder", "weights_hash", "protocol", "train_views", "eval_view",
+               "train_jitter", "eval_jitter", "mvbench_version", "git_sha", "config_hash", "cell_hash", "date")  # fmt: skip
+# Keys that split one (env, protocol, train views) table into several when they vary.
+_TABLE_EXTRAS = ("train_jitter", "eval_jitter", "demos", "budget")
+_MISSING = "—"
+
+
+# --------------------------------------------------------------------------------------------- reading
+
+
+def _as_dirs(dirs: str | os.PathLike | Iterable[str | os.PathLike]) -> list[Path]:
+    if isinstance(dirs, (str, os.PathLike)):
+        dirs = [dirs]
+    return [Path(d) for d in dirs]
+
+
+def _clean(row: Mapping[str, Any]) -> dict[str, Any]:
+    """One row with its numbers as numbers (30 and 30.0 are one offset) and null as None."""
+    out = dict(row)
+    for k in _FLOAT_FIELDS:
+        v = out.get(k)
+        out[k] = None if v is None else float(v)
+    for k in _INT_FIELDS:
+        v = out.get(k)
+        out[k] = None if v is None else int(v)
+    for k in _STR_FIELDS:
+        v = out.get(k)
+        out[k] = None if v is None else str(v)
+    return out
+
+
+def load_rows(dirs: str | os.PathLike | Iterable[str | os.PathLike]) -> pd.DataFrame:
+    """Every finished cell under the results directories, one row per cell (by hash), sorted.
+
+    The columns are :data:`~mvbench.results.ROW_FIELDS` in order, then any extra keys the rows
+    carry (a nested ``config``, a ``curve``), sorted by name. A cell found in several directories
+    counts once (the first directory given wins).
+
+    Raises:
+        MvbenchError: a directory does not exist, or none holds a finished result cell.
+    """
+    paths = _as_dirs(dirs)
+    if not paths:
+        raise MvbenchError("no results directories given")
+    missing = [str(p) for p in paths if not p.is_dir()]
+    if missing:
+        raise MvbenchError(f"results directory does not exist: {', '.join(missing)}")
+    rows = [_clean(r) for r in read_rows(paths)]
+    if not rows:
+        raise MvbenchError(
+            f"no finished result cells under {', '.join(str(p) for p in paths)} (looked for DIR/cells/*.json)"
+        )
+    rows.sort(key=_row_key)
+    extras = sorted({k for r in rows for k in r} - set(ROW_FIELDS))
+    df = pd.DataFrame.from_records(rows, columns=[*ROW_FIELDS, *extras])
+    return _typed(df, ROW_FIELDS)
+
+
+def _typed(df: pd.DataFrame, fields: Sequence[str]) -> pd.DataFrame:
+    for k in fields:
+        if k in _INT_FIELDS and k in df:
+            df[k] = df[k].astype("Int64")
+        elif k in _FLOAT_FIELDS and k in df:
+            df[k] = df[k].astype("float64")
+    return df.reset_index(drop=True)
+
+
+# ----------------------------------------------------------------------------------------- view order
+
+
+def _train_sets(train_views: Any) -> list[str]:
+    return [s for s in str(train_views or "").split(",") if s]
+
+
+def _base(eval_view: Any) -> str:
+    return str(eval_view or "").split("@", 1)[0]
+
+
+def _offset(v: Any) -> float:
+    return 0.0 if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
+
+
+def _shifted(eval_view: Any, azimuth_offset: Any) -> bool:
+    return "@" in str(eval_view or "") or _offset(azimuth_offset) != 0.0
+
+
+def _view_key(train_sets: Sequence[str], eval_view: Any, azimuth_offset: Any) -> tuple:
+    """Column order: the train view(s) first, then the other named views (by name), then the
+    azimuth-shifted ones (those of a train view first), each base view by offset."""
+    base = _base(eval_view)
+    own = base in train_sets
+    rank = train_sets.index(base) if own else 0
+    return (int(_shifted(eval_view, azimuth_offset)), int(not own), rank, base, _offset(azimuth_offset),
+            str(eval_view))  # fmt: skip
+
+
+def _s(v: Any) -> str:
+    return "" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
+
+
+def _n(v: Any) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return -math.inf
+    return -math.inf if math.isnan(f) else f
+
+
+def _row_key(r: Mapping[str, Any]) -> tuple:
+    """A total, deterministic order of cell rows (the cell hash breaks every tie)."""
+    return (_s(r.get("env")), _s(r.get("protocol")), _s(r.get("train_views")), _s(r.get("encoder")),
+            _s(r.get("weights_hash")), _s(r.get("train_jitter")), _s(r.get("eval_jitter")), _n(r.get("demos")),
+            _n(r.get("budget")), _view_key(_train_sets(r.get("train_views")), r.get("eval_view"),
+                                           r.get("azimuth_offset")),
+            _n(r.get("seed")), _s(r.get("cell_hash")))  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------------- summary
+
+
+def _records(data: pd.DataFrame | Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    if isinstance(data, pd.DataFrame):
+        recs = data.to_dict("records")
+    else:
+        recs = [dict(r) for r in data]
+    return [{k: (None if _isna(v) else v) for k, v in r.items()} for r in recs]
+
+
+def _isna(v: Any) -> bool:
+    return v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v))
+
+
+def summarise(df: pd.DataFrame | Iterable[Mapping[str, Any]]) -> pd.DataFrame:
+    """Pool the seeds of each configuration (:data:`GROUP_KEYS`) into one row (:data:`SUMMARY_FIELDS`).
+
+    ``n`` and ``successes`` are summed over the seeds' cells and the Wilson interval is taken of the
+    pooled counts, which treats all episodes as one binomial sample (an approximation: it ignores
+    seed-to-seed variation of the policy; ``success_seed_std`` shows that spread, NaN for one seed).
+    ``shift_deg`` is the mean over the cells (the same for every seed in practice).
+    """
+    rows = [_clean(r) for r in _records(df)]
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r.get(k) for k in GROUP_KEYS), []).append(r)
+    out = []
+    for key, cells in groups.items():
+        n = sum(c["n"] or 0 for c in cells)
+        k = sum(c["successes"] or 0 for c in cells)
+        per_seed: dict[Any, list[int]] = {}
+        for c in cells:
+            acc = per_seed.setdefault(c["seed"], [0, 0])
+            acc[0] += c["successes"] or 0
+            acc[1] += c["n"] or 0
+        seeds = sorted(per_seed, key=_n)
+        rates = [per_seed[s][0] / per_seed[s][1] for s in seeds if per_seed[s][1] > 0]
+        std = pd.Series(rates, dtype="float64").std(ddof=1) if len(rates) > 1 else math.nan
+        shifts = [c["shift_deg"] for c in cells if c["shift_deg"] is not None]
+        lo, hi = wilson(k, n)
+        out.append({**dict(zip(GROUP_KEYS, key)), "shift_deg": math.fsum(shifts) / len(shifts) if shifts else None,
+                    "seeds": ",".join(_s(s) for s in seeds), "n_seeds": len(seeds), "cells": len(cells), "n": n,
+                    "successes": k, "success": k / n if n else math.nan, "ci_low": lo, "ci_high": hi,
+                    "success_seed_std": std})  # fmt: skip
+    out.sort(key=_row_key)
+    frame = pd.DataFrame.from_records(out, columns=list(SUMMARY_FIELDS))
+    frame = _typed(frame, SUMMARY_FIELDS)
+    for c in ("n_seeds", "cells"):
+        frame[c] = frame[c].astype("Int64")
+    frame["success_seed_std"] = frame["success_seed_std"].astype("float64")
+    return frame
+
+
+def _summary_records(data: pd.DataFrame | Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Summary rows from cell rows or from an existing summary."""
+    if isinstance(data, pd.DataFrame):
+        is_summary = "n_seeds" in data.columns
+    else:
+        data = list(data)
+        is_summary = bool(data) and "n_seeds" in data[0]
+    return _records(data if is_summary else summarise(data))
+
+
+# -------------------------------------------------------------------------------------- text helpers
+
+
+def _fmt(v: Any) -> str:
+    return _MISSING if _isna(v) else f"{float(v):.2f}"
+
+
+def _deg(values: Iterable[Any]) -> str:
+    vals = sorted({round(float(v), 1) for v in values if not _isna(v)})
+    if not vals:
+        return "?"
+    if len(vals) == 1:
+        return f"{vals[0]:g}°"
+    return f"{vals[0]:g}–{vals[-1]:g}°"
+
+
+def _columns(recs: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The eval views of some summary rows, in :func:`_view_key` order."""
+    train: list[str] = []
+    for r in recs:
+        for s in _train_sets(r["train_views"]):
+            if s not in train:
+                train.append(s)
+    keys = {}
+    for r in recs:
+        keys.setdefault(r["eval_view"], _view_key(train, r["eval_view"], r["azimuth_offset"]))
+    return sorted(keys, key=lambda v: keys[v])
+
+
+def _varying(recs: Sequence[Mapping[str, Any]], fields: Iterable[str]) -> list[str]:
+    """The fields that differ between rows; ``weights_hash`` only where one encoder has several."""
+    out = []
+    for f in fields:
+        if f == "weights_hash":
+            seen: dict[str, set[str]] = {}
+            for r in recs:
+                seen.setdefault(_s(r.get("encoder")), set()).add(_s(r.get(f)))
+            if any(len(v) > 1 for v in seen.values()):
+                out.append(f)
+        elif len({_s(r.get(f)) for r in recs}) > 1:
+            out.append(f)
+    return out
+
+
+def _label(r: Mapping[str, Any], extras: Sequence[str]) -> str:
+    """An encoder's row label, with its weights hash when one table holds several."""
+    name = _s(r["encoder"])
+    return f"{name} ({_s(r['weights_hash'])[:8]})" if "weights_hash" in extras else name
+
+
+def _extras_text(r: Mapping[str, Any]) -> str:
+    return (f"train jitter `{_s(r['train_jitter'])}`, eval jitter `{_s(r['eval_jitter'])}`, "
+            f"{_s(r['demos'])} demos, budget {_s(r['budget'])} steps")  # fmt: skip
+
+
+# ------------------------------------------------------------------------------------- format_table
+
+
+def format_table(data: pd.DataFrame | Iterable[Mapping[str, Any]], width: int = 100) -> str:
+    """A plain-text cross-view table, one block per env, for printing after ``mvbench evaluate``.
+
+    Rows are ``encoder [protocol, train views]`` (plus any of weights hash, jitters, demos and budget
+    that differ between rows); columns are eval views with the train-to-eval camera shift under the
+    name. A cell is the seed-pooled success with its Wilson 95% interval, ``0.85 [0.64,0.95]``, or
+    ``0.85 ±0.15`` (the interval's half-width) when the bounds do not fit in ``width`` characters;
+    columns that still do not fit go on to a further block.
+
+    Args:
+        data: cell rows (:func:`load_rows`, or a list of row dicts) or a :func:`summarise` frame.
+        width: the terminal width to fit.
+    """
+    recs = _summary_records(data)
+    if not recs:
+        return "no finished result cells"
+    blocks = []
+    for env in sorted({_s(r["env"]) for r in recs}):
+        blocks.append(_env_block(env, [r for r in recs if _s(r["env"]) == env], width))
+    return "\n\n".join(blocks)
+
+
+def _env_block(env: str, recs: list[dict[str, Any]], width: int) -> str:
+    extras = _varying(recs, ("weights_hash", *_TABLE_EXTRAS))
+    cols = _columns(recs)
+    rows: dict[str, dict[str, dict[str, Any]]] = {}
+    for r in sorted(recs, key=_row_key):
+        label = f"{_s(r['encoder'])} [{_s(r['protocol'])}, {_s(r['train_views'])}]"
+        if extras:
+            label += " " + " ".join(f"{f}={_s(r[f])[:8] if f == 'weights_hash' else _s(r[f])}" for f in extras)
+        rows.setdefault(label, {})[r["eval_view"]] = r
+    shifts = {c: _deg(r["shift_deg"] for rr in rows.values() for v, r in rr.items() if v == c) for c in cols}
+
+    def cell(r: Mapping[str, Any] | None, bounds: bool) -> str:
+        if r is None or _isna(r["success"]):
+            return _MISSING
+        if bounds:
+            return f"{_fmt(r['success'])} [{_fmt(r['ci_low'])},{_fmt(r['ci_high'])}]"
+        return f"{_fmt(r['success'])} ±{(float(r['ci_high']) - float(r['ci_low'])) / 2:.2f}"
+
+    def render(bounds: bool, chunk: Sequence[str]) -> list[str]:
+        lw = max([len("encoder [protocol, train views]"), *map(len, rows)])
+        body = [[cell(rr.get(c), bounds) for c in chunk] for rr in rows.values()]
+        ws = [max(len(c), len(f"shift {shifts[c]}"), *(len(b[i]) for b in body)) for i, c in enumerate(chunk)]
+        lines = ["  ".join(["encoder [protocol, train views]".ljust(lw), *(c.rjust(w) for c, w in zip(chunk, ws))]),
+                 "  ".join(["".ljust(lw), *(f"shift {shifts[c]}".rjust(w) for c, w in zip(chunk, ws))])]  # fmt: skip
+        lines.append("-" * len(lines[0]))
+        lines += ["  ".join([lab.ljust(lw), *(v.rjust(w) for v, w in zip(b, ws))]) for lab, b in zip(rows, body)]
+        return [ln.rstrip() for ln in lines]
+
+    bounds = max(map(len, render(True, cols))) <= width
+    chunks: list[list[str]] = [[]]
+    for c in cols:
+        if chunks[-1] and max(map(len, render(bounds, [*chunks[-1], c]))) > width:
+            chunks.append([])
+        chunks[-1].append(c)
+    out = [f"{env}: success pooled over seeds"]
+    for chunk in chunks:
+        out += ["", *render(bounds, chunk)]
+    out += ["", "[low,high]: Wilson 95% interval" if bounds else "±: half-width of the Wilson 95% interval"]
+    return "\n".join(out)
+
+
+# ------------------------------------------------------------------------------------------ Markdown
+
+
+def _md_escape(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def _tables(recs: Sequence[dict[str, Any]]) -> dict[tuple, list[dict[str, Any]]]:
+    """Summary rows by (env, protocol, train views, train jitter, eval jitter, demos, budget)."""
+    out: dict[tuple, list[dict[str, Any]]] = {}
+    for r in sorted(recs, key=_row_key):
+        key = (_s(r["env"]), _s(r["protocol"]), _s(r["train_views"]), *(_s(r[k]) for k in _TABLE_EXTRAS))
+        out.setdefault(key, []).append(r)
+    return out
+
+
+def to_markdown(summary: pd.DataFrame, n_cells: int) -> str:
+    """``<name>.md``: one table per (env, protocol, train views) (and per jitter, demos and budget
+    where those differ): rows are encoders, columns eval views, cells ``0.85 [0.64, 0.95]``."""
+    recs = _records(summary)
+    out = ["# Cross-view success", "",
+           f"Derived by `mvbench leaderboard` from {n_cells} result cells; do not edit by hand. Each cell is the "
+           "success rate of the final policy checkpoint at a fixed budget, episodes pooled over seeds, with its "
+           "Wilson 95% interval in brackets; the column header gives the eval view and its angular shift from the "
+           "train camera. See leaderboard/README.md for the columns of the CSV files."]  # fmt: skip
+    for (env, protocol, train_views, *_), rs in _tables(recs).items():
+        extras = _varying(rs, ("weights_hash",))
+        cols = _columns(rs)
+        ns = sorted({int(r["n"]) for r in rs})
+        seeds = sorted({_s(r["seeds"]) for r in rs})
+        out += ["", f"## {_md_escape(env)} · {_md_escape(protocol)} · train `{_md_escape(train_views)}`", "",
+                f"{_extras_text(rs[0])}; seeds {' / '.join(seeds)}; "
+                f"{ns[0] if len(ns) == 1 else f'{ns[0]}–{ns[-1]}'} episodes per cell.", ""]  # fmt: skip
+        heads = [f"{c} ({_deg(r['shift_deg'] for r in rs if r['eval_view'] == c)})" for c in cols]
+        out.append("| encoder | " + " | ".join(_md_escape(h) for h in heads) + " |")
+        out.append("|---|" + "---:|" * len(cols))
+        table: dict[str, dict[str, dict[str, Any]]] = {}
+        for r in rs:
+            table.setdefault(_label(r, extras), {})[r["eval_view"]] = r
+        for label, cells in table.items():
+            vals = []
+            for c in cols:
+                r = cells.get(c)
+                vals.append(_MISSING if r is None or _isna(r["success"]) else
+                            f"{_fmt(r['success'])} [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]")  # fmt: skip
+            out.append(f"| {_md_escape(label)} | " + " | ".join(vals) + " |")
+    return "\n".join(out) + "\n"
+
+
+# --------------------------------------------------------------------------------------------- plots
+
+
+def _figure(w: float, h: float):
+    """A matplotlib figure on the Agg canvas (no pyplot, no global backend switch)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(w, h), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save_png(fig, path: Path) -> Path:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    write_atomic(path, buf.getvalue())
+    return path
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "encoder"
+
+
+def _heatmap(encoder: str, recs: list[dict[str, Any]], path: Path) -> Path:
+    """Train view set x eval view of pooled success, one panel per (env, protocol, ...)."""
+    panels: dict[tuple, list[dict[str, Any]]] = {}
+    for r in sorted(recs, key=_row_key):
+        key = (_s(r["env"]), _s(r["protocol"]), _s(r["weights_hash"]), *(_s(r[k]) for k in _TABLE_EXTRAS))
+        panels.setdefault(key, []).append(r)
+    sizes = []
+    for rs in panels.values():
+        sizes.append((len(_columns(rs)), len({r["train_views"] for r in rs})))
+    w = max(4.0, 1.2 + 1.15 * max(c for c, _ in sizes))
+    h = sum(1.6 + 0.75 * t for _, t in sizes)
+    fig = _figure(w, h)
+    axes = fig.subplots(len(panels), 1, squeeze=False, height_ratios=[1.6 + 0.75 * t for _, t in sizes])[:, 0]
+    varying_w = len({k[2] for k in panels}) > 1
+    image = None
+    for ax, (key, rs) in zip(axes, panels.items()):
+        cols = _columns(rs)
+        trains = sorted({_s(r["train_views"]) for r in rs})
+        grid = [[math.nan] * len(cols) for _ in trains]
+        for r in rs:
+            if not _isna(r["success"]):
+                grid[trains.index(_s(r["train_views"]))][cols.index(r["eval_view"])] = float(r["success"])
+        image = ax.imshow(grid, vmin=0.0, vmax=1.0, cmap="viridis", aspect="auto")
+        for i, row in enumerate(grid):
+            for j, v in enumerate(row):
+                if not math.isnan(v):
+                    ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=9,
+                            color="black" if v > 0.6 else "white")  # fmt: skip
+        ax.set_xticks(range(len(cols)), cols, rotation=30, ha="right", fontsize=8)
+        ax.set_yticks(range(len(trains)), trains, fontsize=8)
+        ax.set_xlabel("eval view", fontsize=8)
+        ax.set_ylabel("train views", fontsize=8)
+        env, protocol, wh, tj, ej, demos, budget = key
+        title = f"{env} · {protocol} · jitter {tj}→{ej} · {demos} demos · {budget} steps"
+        ax.set_title(title + (f" · weights {wh[:8]}" if varying_w else ""), fontsize=8)
+    fig.suptitle(f"{encoder}: success (episodes pooled over seeds)", fontsize=10)
+    fig.colorbar(image, ax=list(axes), shrink=0.8, label="success")
+    return _save_png(fig, path)
+
+
+def _shift_rows(recs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows whose eval view is a train view, shifted in azimuth or not."""
+    return [r for r in recs if _base(r["eval_view"]) in _train_sets(r["train_views"])]
+
+
+def _shift_plot(recs: list[dict[str, Any]], path: Path) -> Path | None:
+    """Success vs azimuth offset per encoder (Wilson band) for each (env, protocol, train views)."""
+    panels: dict[tuple, list[dict[str, Any]]] = {}
+    for r in sorted(_shift_rows(recs), key=_row_key):
+        panels.setdefault((_s(r["env"]), _s(r["protocol"]), _s(r["train_views"])), []).append(r)
+    panels = {k: rs for k, rs in panels.items() if any(_shifted(r["eval_view"], r["azimuth_offset"]) for r in rs)}
+    if not panels:
+        return None
+    ncols = min(3, len(panels))
+    nrows = math.ceil(len(panels) / ncols)
+    fig = _figure(5.0 * ncols, 3.6 * nrows)
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    palette = [f"C{i}" for i in range(10)]
+    encoders = sorted({_s(r["encoder"]) for rs in panels.values() for r in rs})
+    colour = {e: palette[i % len(palette)] for i, e in enumerate(encoders)}  # one colour per encoder everywhere
+    styles, markers = ["-", "--", ":", "-."], ["o", "s", "^", "D"]  # several curves of one encoder
+    for ax, ((env, protocol, train_views), rs) in zip(axes, panels.items()):
+        extras = _varying(rs, ("weights_hash", *_TABLE_EXTRAS))
+        bases = {_base(r["eval_view"]) for r in rs}
+        curves: dict[str, list[dict[str, Any]]] = {}
+        encoder_of: dict[str, str] = {}
+        for r in rs:
+            label = _s(r["encoder"])
+            if len(bases) > 1:
+                label += f" ({_base(r['eval_view'])})"
+            if extras:
+                label += " " + " ".join(f"{f}={_s(r[f])[:8]}" for f in extras)
+            curves.setdefault(label, []).append(r)
+            encoder_of[label] = _s(r["encoder"])
+        used: dict[str, int] = {}
+        for label, pts in curves.items():
+            pts = sorted((p for p in pts if not _isna(p["success"])), key=lambda p: _offset(p["azimuth_offset"]))
+            x = [_offset(p["azimuth_offset"]) for p in pts]
+            y, lo, hi = ([float(p[k]) for p in pts] for k in ("success", "ci_low", "ci_high"))
+            c = colour[encoder_of[label]]
+            i = used.get(c, 0)
+            used[c] = i + 1
+            ax.plot(x, y, marker=markers[i % len(markers)], color=c, linestyle=styles[i % len(styles)], label=label)
+            if len(x) > 1:
+                ax.fill_between(x, lo, hi, color=c, alpha=0.2, linewidth=0)
+            else:  # a band needs two offsets; one point gets an error bar
+                ax.errorbar(x, y, yerr=[[y[0] - lo[0]], [hi[0] - y[0]]], color=c, capsize=3)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel("azimuth offset of the eval camera (degrees)", fontsize=8)
+        ax.set_ylabel("success", fontsize=8)
+        ax.set_title(f"{env} · {protocol} · train {train_views}", fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    for ax in axes[len(panels) :]:
+        ax.set_visible(False)
+    fig.suptitle("Viewpoint shift: success, Wilson 95% band\n(episodes pooled over seeds)", fontsize=9)
+    return _save_png(fig, path)
+
+
+# ------------------------------------------------------------------------------------ write_leaderboard
+
+
+def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out_dir: str | os.PathLike,
+                      name: str = "results") -> list[Path]:  # fmt: skip
+    """Write the leaderboard files derived from the result cells under ``dirs`` into ``out_dir``.
+
+    Files: ``{name}.csv`` (every cell, :data:`~mvbench.results.ROW_FIELDS` columns),
+    ``{name}-summary.csv`` (seeds pooled, :data:`SUMMARY_FIELDS`), ``{name}.md`` (cross-view tables),
+    ``{name}-heatmap-<encoder>.png`` per encoder, and ``{name}-shift.png`` when there are
+    azimuth-shifted eval views of a train view. Every file is written atomically; the CSV and
+    Markdown files are byte-identical for the same input. Heatmaps or a shift plot of ``name`` left
+    by an earlier run that this input no longer produces are removed.
+
+    Returns:
+        The paths written, in the order above.
+
+    Raises:
+        MvbenchError: a directory does not exist, none holds a finished cell, or ``name`` is not a plain name.
+    """
+    if not name or not re.fullmatch(r"[A-Za-z0-9._-]+", name) or name.startswith("."):
+        raise MvbenchError(f"leaderboard name {name!r} must be a plain file name (letters, digits, '.', '_', '-')")
+    cells = load_rows(dirs)
+    summary = summarise(cells)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    def text(path: Path, content: str) -> None:
+        write_atomic(path, content)
+        written.append(path)
+
+    text(out / f"{name}.csv", cells[list(ROW_FIELDS)].to_csv(index=False, lineterminator="\n"))
+    text(out / f"{name}-summary.csv", summary.to_csv(index=False, lineterminator="\n"))
+    text(out / f"{name}.md", to_markdown(summary, len(cells)))
+
+    recs = _records(summary)
+    encoders = sorted({_s(r["encoder"]) for r in recs})
+    slugs = {e: _slug(e) for e in encoders}
+    for e in encoders:
+        if list(slugs.values()).count(slugs[e]) > 1:
+            slugs[e] = f"{slugs[e]}-{stable_hash(e, 6)}"
+    pngs = []
+    for e in encoders:
+        pngs.append(_heatmap(e, [r for r in recs if _s(r["encoder"]) == e], out / f"{name}-heatmap-{slugs[e]}.png"))
+    shift = _shift_plot(recs, out / f"{name}-shift.png")
+    if shift is not None:
+        pngs.append(shift)
+    keep = set(pngs)
+    for stale in [*out.glob(f"{name}-heatmap-*.png"), out / f"{name}-shift.png"]:
+        if stale not in keep and stale.is_file():
+            stale.unlink()
+    return written + pngs

@@ -1,0 +1,50 @@
+"""Default checkpoints: what ``mvbench evaluate --encoder vipila`` uses when no ``--checkpoint`` is given.
+
+A pretrainable encoder without a checkpoint is pretrained once, with its CPU defaults
+(``mvbench pretrain``'s), on :data:`PRETRAIN_DEMOS` paired expert episodes of the evaluated env
+seen from :data:`PRETRAIN_VIEWS` with ``small`` jitter, and cached under
+``cache_dir("checkpoints")``. The exact equivalent commands are::
+
+    mvbench collect --env ENV --views front,wrist --jitter small --episodes 20 --out DATA
+    mvbench pretrain --encoder ID --dataset DATA --seed 0 --out CKPT
+
+Nothing is downloaded. Pretraining is resumable like ``mvbench pretrain`` itself.
+"""
+
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+
+from mvbench.cache import cache_dir
+from mvbench.encoders.registry import encoder_class
+from mvbench.locks import file_lock
+from mvbench.results import stable_hash
+
+PRETRAIN_DEMOS = 20
+PRETRAIN_VIEWS = ("front", "wrist")
+PRETRAIN_JITTER = "small"
+
+
+def needs_checkpoint(encoder: str) -> bool:
+    from mvbench.pretrain import Pretrainable
+
+    return issubclass(encoder_class(encoder), Pretrainable)
+
+
+def default_checkpoint(encoder: str, env: str, width: int = 64, quality: str = "fast", progress: bool = True) -> Path:
+    """The cached default checkpoint of ``encoder`` for ``env`` (pretrained now if missing)."""
+    from mvbench.features import demo_set
+    from mvbench.pretrain import PretrainConfig, pretrain
+
+    cls = encoder_class(encoder)
+    data = demo_set(env, PRETRAIN_DEMOS, list(PRETRAIN_VIEWS), PRETRAIN_JITTER, width, quality, progress)
+    init = {k: repr(v.default) for k, v in inspect.signature(cls.__init__).parameters.items() if k != "self"}
+    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": str(data), "seed": 0}
+    out = cache_dir("checkpoints") / f"{cls.id}-{env}-{stable_hash(key, 10)}"
+    with file_lock(out.with_suffix(".lock")):
+        if progress and not (out / "config.json").exists():
+            print(f"mvbench: no --checkpoint for {encoder!r}: pretraining one with its CPU defaults on "
+                  f"{PRETRAIN_DEMOS} paired demos of {env} (cached in {out})")  # fmt: skip
+        return pretrain(PretrainConfig(encoder=encoder, dataset=str(data), out=str(out), seed=0, device="cpu"),
+                        progress=progress)  # fmt: skip

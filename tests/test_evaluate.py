@@ -1,0 +1,196 @@
+"""The evaluation harness on tiny budgets: cells, result files, resume, concurrency, bad input."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mvbench.errors import MvbenchError
+from mvbench.evaluate import EvalConfig, evaluate, plan
+from mvbench.results import CELLS, ROW_FIELDS, read_rows
+
+ENV = "MultiView-Reach-v0"
+FAKES = Path(__file__).parent / "fakes"
+VOLATILE = ("date", "wall_s", "git_sha")
+
+
+pytestmark = pytest.mark.usefixtures("mvbench_cache")
+
+
+@pytest.fixture
+def cache(module_cache):
+    return module_cache
+
+
+def tiny(out, **kw) -> EvalConfig:
+    base = dict(encoder="state", env=ENV, train_views="front", eval_views="front,front@+30", demos=3, episodes=2,
+                budget=200, out=str(out))  # fmt: skip
+    return EvalConfig(**{**base, **kw})
+
+
+def stable(row):
+    return {k: v for k, v in row.items() if k not in VOLATILE}
+
+
+def test_rows_have_every_field_and_an_honest_interval(tmp_path):
+    rows = evaluate(tiny(tmp_path), progress=False)
+    assert [r["eval_view"] for r in rows] == ["front", "front@+30"]
+    for r in rows:
+        assert all(k in r for k in ROW_FIELDS)
+        assert r["n"] == 2 and 0 <= r["successes"] <= 2 and r["success"] == r["successes"] / 2
+        assert 0 <= r["ci_low"] <= r["success"] <= r["ci_high"] <= 1 and r["ci_high"] - r["ci_low"] > 0.3
+        assert r["env_version"] == "v0" and len(r["weights_hash"]) == 64 and r["protocol"] == "bc"
+    assert rows[0]["shift_deg"] == pytest.approx(0, abs=1e-6)
+    assert rows[1]["shift_deg"] == pytest.approx(30, abs=0.01) and rows[1]["azimuth_offset"] == 30
+    assert len(list((tmp_path / CELLS).glob("*.json"))) == 2
+
+
+def test_same_seed_same_rows_and_rerun_skips_finished_cells(tmp_path):
+    a = evaluate(tiny(tmp_path / "a", encoder="pixels"), progress=False)
+    b = evaluate(tiny(tmp_path / "b", encoder="pixels"), progress=False)
+    assert [stable(r) for r in a] == [stable(r) for r in b]
+    files = sorted((tmp_path / "a" / CELLS).glob("*.json"))
+    before = {f: f.stat().st_mtime_ns for f in files}
+    t0 = time.perf_counter()
+    again = evaluate(tiny(tmp_path / "a", encoder="pixels"), progress=False)
+    assert time.perf_counter() - t0 < 5  # nothing recomputed: no training, no rollouts
+    assert {f: f.stat().st_mtime_ns for f in files} == before and again == a
+
+
+def test_seeds_are_separate_cells_with_separate_policies(tmp_path):
+    rows = evaluate(tiny(tmp_path, seeds=[0, 1], eval_views="front"), progress=False)
+    assert [r["seed"] for r in rows] == [0, 1]
+    assert len({r["cell_hash"] for r in rows}) == 2
+    assert len(list((tmp_path / "policies").glob("*.safetensors"))) == 2
+    assert rows[0]["outcomes"][0]["seed"] != rows[1]["outcomes"][0]["seed"]  # different eval episodes
+
+
+def test_curve_reports_auc_max_last4(tmp_path):
+    (row,) = evaluate(tiny(tmp_path, eval_views="front", curve=4, episodes=1), progress=False)
+    assert [c["step"] for c in row["curve"]] == [50, 100, 150, 200]
+    rates = [c["success"] for c in row["curve"]]
+    assert row["auc"] == pytest.approx(sum(rates) / 4) and row["max"] == max(rates)
+    assert row["curve"][-1]["success"] == row["success"]  # the headline is the final checkpoint
+
+
+def _cli(out, *extra, cache):
+    env = {**os.environ, "MVBENCH_CACHE": str(cache)}
+    cmd = [sys.executable, "-m", "mvbench.cli", "evaluate", "--encoder", "state", "--env", ENV, "--demos", "3",
+           "--episodes", "2", "--budget", "200", "--eval-views", "front,front@+15,front@+30", "--out", str(out), *extra]  # fmt: skip
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.timeout(300)
+def test_kill_9_then_rerun_loses_and_duplicates_nothing(tmp_path, cache):
+    evaluate(tiny(tmp_path / "warm", eval_views="front"), progress=False)  # demos and features cached
+    out = tmp_path / "run"
+    proc = _cli(out, cache=cache)
+    deadline = time.time() + 240
+    while time.time() < deadline and len(list((out / CELLS).glob("*.json"))) < 1:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    first = {p.name: p.read_text() for p in (out / CELLS).glob("*.json")}
+    assert 1 <= len(first) < 3
+    proc = _cli(out, cache=cache)
+    stdout, stderr = proc.communicate(timeout=240)
+    assert proc.returncode == 0, stderr
+    files = list((out / CELLS).glob("*.json"))
+    assert len(files) == 3 and not list((out / CELLS).glob("*.tmp"))
+    assert all((out / CELLS / name).read_text() == text for name, text in first.items())  # finished cells kept
+    assert len(list((out / "policies").glob("*.safetensors"))) == 1
+
+
+@pytest.mark.timeout(300)
+def test_two_processes_share_one_results_dir(tmp_path, cache):
+    evaluate(tiny(tmp_path / "warm", eval_views="front"), progress=False)
+    out = tmp_path / "shared"
+    procs = [_cli(out, cache=cache) for _ in range(2)]
+    for p in procs:
+        _, stderr = p.communicate(timeout=280)
+        assert p.returncode == 0, stderr
+    rows = read_rows([out])
+    assert sorted(r["eval_view"] for r in rows) == ["front", "front@+15", "front@+30"]
+    assert len(list((out / CELLS).glob("*.json"))) == 3
+
+
+# ------------------------------------------------------------------------------------ bad input
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"env": "MultiView-Nope-v0"}, "unknown env id"),
+        ({"protocol": "dagger"}, "unknown protocol"),
+        ({"eval_views": "front,lefty"}, "did you mean 'left'"),
+        ({"train_views": "front+wrist"}, "same number of views"),
+        ({"eval_views": "front@x"}, "bad view set"),
+        ({"train_jitter": "huge"}, "unknown jitter preset"),
+        ({"demos": 0}, "--demos must be positive"),
+        ({"curve": 500}, "--curve"),
+    ],
+)
+def test_bad_config_is_one_clear_error_before_any_work(tmp_path, change, message):
+    with pytest.raises(MvbenchError, match=message):
+        plan(tiny(tmp_path, **change))
+    assert not (tmp_path / CELLS).exists()
+
+
+def test_encoder_errors_write_nothing(tmp_path, cache):
+    with pytest.raises(MvbenchError, match="did you mean"):
+        evaluate(tiny(tmp_path, encoder="random-cn"), progress=False)
+    with pytest.raises(MvbenchError, match="must be pretrained"):
+        evaluate(tiny(tmp_path, encoder="mae"), progress=False)
+    with pytest.raises(MvbenchError, match="NaN or infinite"):
+        evaluate(tiny(tmp_path, encoder=f"{FAKES / 'nan_encoder.py'}:NaNEncoder"), progress=False)
+    assert not list((tmp_path / CELLS).glob("*.json")) if (tmp_path / CELLS).exists() else True
+
+
+def test_encoder_without_the_views_and_a_checkpoint_of_another_encoder(tmp_path):
+    from mvbench.encoders.registry import build_encoder
+    from mvbench.encoders.weights import save_encoder
+
+    ckpt = save_encoder(build_encoder("mv-mae"), tmp_path / "mvmae")
+    with pytest.raises(MvbenchError, match="cannot encode 'left'|covers views"):
+        evaluate(tiny(tmp_path, encoder="mv-mae", checkpoint=str(ckpt), eval_views="left"), progress=False)
+    with pytest.raises(MvbenchError, match="holds encoder 'mv-mae', not 'vipila'"):
+        evaluate(tiny(tmp_path, encoder="vipila", checkpoint=str(ckpt)), progress=False)
+    with pytest.raises(MvbenchError, match="needs a latent-action encoder"):
+        evaluate(tiny(tmp_path, protocol="latent-prompt"), progress=False)
+
+
+def test_cli_bad_input_exit_code_and_one_line(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "mvbench.cli", "evaluate", "--encoder", "state", "--protocol",
+                           "bcc", "--out", str(tmp_path / "o")], capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "unknown protocol 'bcc'" in proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_result_files_are_plain_json_with_provenance(tmp_path):
+    evaluate(tiny(tmp_path, eval_views="front"), progress=False)
+    (path,) = (tmp_path / CELLS).glob("*.json")
+    row = json.loads(path.read_text())
+    assert path.stem == row["cell_hash"]
+    for key in ("mvbench_version", "git_sha", "config_hash", "date", "weights_hash", "config"):
+        assert row[key]
+
+
+@pytest.fixture(scope="module")
+def tiny_vipila(tiny_demos, tmp_path_factory):
+    from mvbench.pretrain import PretrainConfig, pretrain
+
+    out = tmp_path_factory.mktemp("vipila") / "ckpt"
+    return pretrain(PretrainConfig(encoder="vipila", dataset=str(tiny_demos), out=str(out), steps=2, device="cpu"),
+                    progress=False)  # fmt: skip
+
+
+def test_latent_prompt_cells_per_prompt_view(tmp_path, tiny_vipila):
+    rows = evaluate(tiny(tmp_path, encoder="vipila", checkpoint=str(tiny_vipila), protocol="latent-prompt",
+                         eval_views="front", prompt_views="front,wrist", episodes=1, budget=50), progress=False)  # fmt: skip
+    assert [r["eval_view"] for r in rows] == ["front[prompt:front]", "front[prompt:wrist]"]
+    assert [r["prompt_view"] for r in rows] == ["front", "wrist"]
+    assert all(r["protocol"] == "latent-prompt" and r["n"] == 1 for r in rows)

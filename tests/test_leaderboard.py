@@ -1,0 +1,171 @@
+"""The leaderboard derived from result files: pooling, interval, determinism, plots, errors."""
+
+import csv
+import io
+import json
+
+import matplotlib.image
+import pytest
+
+from mvbench.errors import MvbenchError
+from mvbench.leaderboard import SUMMARY_FIELDS, format_table, load_rows, summarise, write_leaderboard
+from mvbench.results import ROW_FIELDS, stable_hash, wilson, write_row
+
+ENV = "MultiView-ButtonPress-v0"
+VIEWS = {"front": (0.0, 0.0), "left": (0.0, 90.0), "front@+30": (30.0, 30.0), "front@+60": (60.0, 60.0)}
+# (encoder, seed, eval view) -> successes out of N; enc-a on front pools to 8/10, std of (1.0, 0.6)
+N = 5
+SUCCESSES = {
+    ("enc-a", 0): {"front": 5, "left": 1, "front@+30": 4, "front@+60": 2},
+    ("enc-a", 1): {"front": 3, "left": 0, "front@+30": 3, "front@+60": 1},
+    ("enc-b", 0): {"front": 4, "left": 2, "front@+30": 4, "front@+60": 3},
+    ("enc-b", 1): {"front": 4, "left": 2, "front@+30": 3, "front@+60": 3},
+}
+
+
+def make_row(encoder, seed, eval_view, successes, n=N, train_views="front", **over):
+    offset, shift = VIEWS[eval_view]
+    config = {"env": ENV, "encoder": encoder, "weights_hash": f"w-{encoder}", "protocol": "bc",
+              "train_views": train_views, "eval_view": eval_view, "train_jitter": "none", "eval_jitter": "none",
+              "azimuth_offset": offset, "seed": seed, "demos": 10, "budget": 200, "n": n} | over  # fmt: skip
+    lo, hi = wilson(successes, n)
+    return config | {
+        "env_version": "v0", "shift_deg": shift, "successes": successes, "success": successes / n, "ci_low": lo,
+        "ci_high": hi, "auc": None, "max": None, "last4": None, "mean_length": 42.0, "mvbench_version": "0.1.0",
+        "git_sha": "abc", "config_hash": stable_hash(config), "cell_hash": stable_hash(config),
+        "date": "2025-01-01T00:00:00+00:00", "wall_s": 1.5, "schema": 1, "config": config, "curve": [0.1, 0.2],
+    }  # fmt: skip
+
+
+def all_rows():
+    return [make_row(enc, seed, view, k) for (enc, seed), views in SUCCESSES.items() for view, k in views.items()]
+
+
+@pytest.fixture
+def results(tmp_path):
+    root = tmp_path / "eval"
+    for row in all_rows():
+        write_row(root, row)
+    return root
+
+
+def _summary_row(summary, encoder, eval_view):
+    sel = summary[(summary.encoder == encoder) & (summary.eval_view == eval_view)]
+    assert len(sel) == 1
+    return sel.iloc[0]
+
+
+def test_pooled_counts_and_wilson(results):
+    cells = load_rows([results])
+    assert len(cells) == 16 and list(cells.columns[: len(ROW_FIELDS)]) == list(ROW_FIELDS)
+    summary = summarise(cells)
+    assert list(summary.columns) == list(SUMMARY_FIELDS) and len(summary) == 8
+    r = _summary_row(summary, "enc-a", "front")
+    assert (r.n, r.successes, r.n_seeds, r.seeds) == (10, 8, 2, "0,1")
+    assert r.success == pytest.approx(0.8)
+    # The textbook Wilson 95% interval of 8/10, not the mean of the two seeds' intervals.
+    assert (r.ci_low, r.ci_high) == pytest.approx((0.4902, 0.9433), abs=1e-4)
+    assert r.success_seed_std == pytest.approx(0.2828427, abs=1e-6)
+    z = _summary_row(summary, "enc-a", "left")
+    assert (z.successes, z.n) == (1, 10) and z.shift_deg == 90.0
+    zero = summarise([make_row("enc-c", 0, "left", 0, n=20)]).iloc[0]
+    assert zero.ci_low == 0.0 and zero.ci_high == pytest.approx(3.8415 / 23.8415, abs=1e-4)
+    assert zero.n_seeds == 1 and zero.success_seed_std != zero.success_seed_std  # NaN for one seed
+
+
+def test_duplicate_cells_across_dirs_count_once(tmp_path, results):
+    other = tmp_path / "copy"
+    for row in all_rows()[:4]:  # enc-a seed 0, again
+        write_row(other, row)
+    write_row(other, make_row("enc-a", 2, "front", 0))  # a genuinely new seed
+    summary = summarise(load_rows([results, other]))
+    r = _summary_row(summary, "enc-a", "front")
+    assert (r.n, r.successes, r.seeds) == (15, 8, "0,1,2")
+    assert len(load_rows([other, results])) == 17
+
+
+def test_outputs_deterministic_and_complete(tmp_path, results):
+    a = write_leaderboard([results], tmp_path / "a")
+    b = write_leaderboard([results], tmp_path / "b", name="results")
+    names = [p.name for p in a]
+    assert names == ["results.csv", "results-summary.csv", "results.md", "results-heatmap-enc-a.png",
+                     "results-heatmap-enc-b.png", "results-shift.png"]  # fmt: skip
+    for pa, pb in zip(a, b):
+        if pa.suffix in (".csv", ".md"):
+            assert pa.read_bytes() == pb.read_bytes(), pa.name
+        else:
+            assert pa.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+            img = matplotlib.image.imread(pa)
+            assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100
+    rows = list(csv.DictReader(io.StringIO(a[0].read_text())))
+    assert list(rows[0]) == list(ROW_FIELDS) and len(rows) == 16  # extra keys (config, curve) left out
+    assert [(r["encoder"], r["eval_view"], r["seed"]) for r in rows[:3]] == [
+        ("enc-a", "front", "0"), ("enc-a", "front", "1"), ("enc-a", "left", "0")]  # fmt: skip
+    assert [r["eval_view"] for r in rows[:8:2]] == ["front", "left", "front@+30", "front@+60"]
+    summary_rows = list(csv.DictReader(io.StringIO(a[1].read_text())))
+    assert list(summary_rows[0]) == list(SUMMARY_FIELDS) and len(summary_rows) == 8
+    md = a[2].read_text()
+    header = next(line for line in md.splitlines() if line.startswith("| encoder"))
+    assert header == "| encoder | front (0°) | left (90°) | front@+30 (30°) | front@+60 (60°) |"
+    assert "| enc-a | 0.80 [0.49, 0.94] | 0.10 [0.02, 0.40] |" in md
+    assert f"## {ENV} · bc · train `front`" in md
+
+
+def test_same_output_whatever_the_order_rows_were_written(tmp_path):
+    first, second = tmp_path / "x", tmp_path / "y"
+    for row in all_rows():
+        write_row(first, row)
+    for row in reversed(all_rows()):
+        write_row(second, row)
+    a = write_leaderboard(first, tmp_path / "a")
+    b = write_leaderboard(second, tmp_path / "b")
+    assert [p.read_bytes() for p in a[:3]] == [p.read_bytes() for p in b[:3]]
+
+
+def test_stale_plots_are_removed_and_no_shift_plot_without_shifted_views(tmp_path, results):
+    out = tmp_path / "out"
+    write_leaderboard(results, out)
+    (out / "results-heatmap-gone.png").write_bytes(b"old")
+    only = tmp_path / "only"
+    write_row(only, make_row("enc-b", 0, "left", 3))
+    paths = write_leaderboard(only, out)
+    assert [p.name for p in paths][3:] == ["results-heatmap-enc-b.png"]
+    assert sorted(p.name for p in out.glob("*.png")) == ["results-heatmap-enc-b.png"]
+
+
+def test_format_table_lists_every_encoder_and_view(results):
+    cells = load_rows([results])
+    text = format_table(cells)
+    for word in ["enc-a [bc, front]", "enc-b [bc, front]", "front@+30", "front@+60", "left", "shift 90°", ENV]:
+        assert word in text
+    assert max(map(len, text.splitlines())) <= 100
+    assert "0.80 [0.49,0.94]" in text or "0.80 ±0.23" in text
+    assert format_table(summarise(cells)) == text == format_table([json.loads(json.dumps(r)) for r in all_rows()])
+    narrow = format_table(cells, width=60)
+    assert max(map(len, narrow.splitlines())) <= 60 and "front@+60" in narrow and "±" in narrow
+
+
+def test_several_train_views_and_extras_get_their_own_rows(tmp_path):
+    root = tmp_path / "r"
+    write_row(root, make_row("enc-a", 0, "front", 4))
+    write_row(root, make_row("enc-a", 0, "left", 2, train_views="front,left"))
+    write_row(root, make_row("enc-a", 0, "left", 1, eval_jitter="small-heldout"))
+    text = format_table(load_rows(root))
+    assert "enc-a [bc, front,left]" in text and "eval_jitter=small-heldout" in text
+    md = write_leaderboard(root, tmp_path / "o")[2].read_text()
+    assert md.count("\n## ") == 3  # (front, none), (front, small-heldout), (front,left, none)
+
+
+@pytest.mark.parametrize("kind", ["empty", "missing", "incomplete"])
+def test_no_result_cells_is_one_clear_error(tmp_path, kind):
+    root = tmp_path / "runs"
+    if kind != "missing":
+        (root / "cells").mkdir(parents=True)
+    if kind == "incomplete":
+        (root / "cells" / "abc.json").write_text('{"env": "x"}')
+    with pytest.raises(MvbenchError) as err:
+        write_leaderboard([root], tmp_path / "out")
+    msg = str(err.value)
+    assert str(root) in msg and "\n" not in msg
+    assert ("does not exist" if kind == "missing" else "no finished result cells under") in msg
+    assert not (tmp_path / "out").exists()
