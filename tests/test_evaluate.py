@@ -194,3 +194,8 @@ def test_latent_prompt_cells_per_prompt_view(tmp_path, tiny_vipila):
     assert [r["eval_view"] for r in rows] == ["front[prompt:front]", "front[prompt:wrist]"]
     assert [r["prompt_view"] for r in rows] == ["front", "wrist"]
     assert all(r["protocol"] == "latent-prompt" and r["n"] == 1 for r in rows)
+
+
+def test_diffusion_protocol_runs_a_cell(tmp_path):
+    (row,) = evaluate(tiny(tmp_path, protocol="diffusion", eval_views="front", episodes=1, budget=20), progress=False)
+    assert row["protocol"] == "diffusion" and row["n"] == 1 and row["budget"] == 20

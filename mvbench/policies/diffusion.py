@@ -3,8 +3,8 @@
 The policy denoises a whole *sequence* of future actions, conditioned on the last few observations:
 
 * **Condition**: the last ``obs_horizon`` (2) steps of [standardised features; standardised proprio]
-  (statistics of the training demos, stored with the policy), flattened; at an episode's start the
-  first observation is repeated.
+  (and the prompt, when ``prompt_dim`` > 0; statistics of the training demos, stored with the policy),
+  flattened; at an episode's start the first observation is repeated.
 * **Prediction**: ``pred_horizon`` (16) actions starting at the current step, normalised per dimension
   to [-1, 1] with the min/max of the training actions (buffers). Demo windows that run past the end
   of an episode repeat its last action. (Chi et al. start the predicted window ``obs_horizon - 1``
@@ -12,8 +12,8 @@ The policy denoises a whole *sequence* of future actions, conditioned on the las
 * **Execution**: the first ``action_horizon`` (8) actions of a plan are executed one per :meth:`act`
   call, then the policy re-plans from the newest observations (receding horizon).
 * **Denoiser**: a 1-D temporal convolutional U-Net over the action sequence, with FiLM conditioning
-  (a per-channel scale and bias computed from [sinusoidal diffusion-step embedding; condition]) in
-  every residual block. It is written here (:class:`ConditionalUnet1D`) because diffusers'
+  (a per-channel scale and bias computed from [sinusoidal diffusion-step embedding; condition], applied
+  as ``h * (1 + scale) + bias``) in every residual block. It is written here (:class:`ConditionalUnet1D`) because diffusers'
   ``UNet1DModel`` has no conditioning input besides the timestep (no FiLM from a global vector, no
   way to pass the observations), so it cannot be a conditional action denoiser; the blocks follow
   Chi et al.'s ``ConditionalUnet1D`` (Conv1d-GroupNorm-Mish residual blocks, stride-2 down path and
@@ -35,10 +35,12 @@ Determinism: ``fit`` draws the initial weights inside ``torch.random.fork_rng`` 
 depend only on the state dict and the observations since the last ``reset`` (a reloaded policy acts
 identically).
 
-Sizes: the defaults (U-Net ``down_dims`` (64, 128), step embedding 64, batch 256, ``default_steps``
-below) are sized to train on ~50 demos x ~100 steps in about 3 minutes on a 2-core CPU. The paper's
-setting, for a GPU, is ``down_dims=(256, 512, 1024)``, ``step_embed_dim=256``, 100 DDPM steps and
-hundreds of epochs (ema_decay 0.9999, lr 1e-4 with warm-up).
+Sizes: the defaults (U-Net ``down_dims`` (64, 128), step embedding 64, ~1.4M parameters, batch 128,
+lr 1e-3 with cosine decay, ``default_steps`` 1500) are a CPU setting: on 50 demos x 100 steps
+(features 128, proprio 4) one gradient step costs ~0.14 s of one core, so the fit takes ~3.5 min on one
+thread (less with both cores of a 2-core CPU). The paper's setting, for a GPU, is
+``down_dims=(256, 512, 1024)``, ``step_embed_dim=256`` (~69M parameters here), 100 DDPM steps, batch 256,
+lr 1e-4 with warm-up, ``ema_decay`` 0.9999, and far longer training.
 
     policy = DiffusionPolicy(obs_dim=128, proprio_dim=4, action_dim=4)
     history = policy.fit(train_episodes, steps=policy.default_steps, seed=0)
@@ -71,7 +73,11 @@ class Conv1dBlock(nn.Sequential):
 
 
 class FiLMResBlock1D(nn.Module):
-    """Two conv blocks; between them the conditioning vector scales and shifts every channel (FiLM)."""
+    """Two conv blocks; between them the conditioning vector scales and shifts every channel (FiLM).
+
+    The scale is applied as ``1 + scale`` (as diffusers' ``scale_shift`` resnets do), so that a block starts
+    near the identity modulation; Chi et al. multiply by ``scale`` itself.
+    """
 
     def __init__(self, c_in: int, c_out: int, cond_dim: int, kernel_size: int, n_groups: int):
         super().__init__()
@@ -132,7 +138,7 @@ class ConditionalUnet1D(nn.Module):
             x = down(x)
         for block in self.mid:
             x = block(x, c)
-        # One up level fewer than down levels: as in Chi et al., the first level's output is no skip.
+        # One up level fewer than down levels: as in Chi et al., the first level's output is not used.
         for res1, res2, up in self.up:
             x = up(res2(res1(torch.cat([x, skips.pop()], dim=1), c), c))
         return self.final(x).transpose(1, 2)
@@ -140,7 +146,7 @@ class ConditionalUnet1D(nn.Module):
 
 class DiffusionPolicy(Policy):
     name = "diffusion"
-    default_steps = 2000
+    default_steps = 1500
 
     def __init__(self, obs_dim: int, proprio_dim: int, action_dim: int, prompt_dim: int = 0,
                  obs_horizon: int = 2, pred_horizon: int = 16, action_horizon: int = 8,
@@ -293,11 +299,11 @@ class DiffusionPolicy(Policy):
     @torch.no_grad()
     def act(self, features, proprio, prompts=None):
         o = self.norm(torch.as_tensor(self._obs(features, proprio, prompts), device=self.action_min.device))
+        if self._batch is None:
+            self.reset(len(o))
+        if len(o) != self._batch:
+            raise ValueError(f"act() got a batch of {len(o)} observations after reset(batch={self._batch})")
         if self._history is None:
-            if self._batch is None:
-                self.reset(len(o))
-            if len(o) != self._batch:
-                raise ValueError(f"act() got a batch of {len(o)} observations after reset(batch={self._batch})")
             self._history = o[:, None].repeat(1, self.obs_horizon, 1)
         else:
             self._history = torch.cat([self._history[:, 1:], o[:, None]], dim=1)
