@@ -199,3 +199,22 @@ def test_latent_prompt_cells_per_prompt_view(tmp_path, tiny_vipila):
 def test_diffusion_protocol_runs_a_cell(tmp_path):
     (row,) = evaluate(tiny(tmp_path, protocol="diffusion", eval_views="front", episodes=1, budget=20), progress=False)
     assert row["protocol"] == "diffusion" and row["n"] == 1 and row["budget"] == 20
+
+
+def test_features_are_cached_per_encoder_dataset_and_views(tmp_path, monkeypatch):
+    import mvbench.features as features
+    from mvbench.frozen import load_frozen
+
+    root = features.demo_set(ENV, 3, ["front"], "none", progress=False)
+    enc = load_frozen("random-cnn")
+    first = features.episode_features(enc, root, ("front",), progress=False)
+
+    def fail(*a, **k):
+        raise AssertionError("features recomputed")
+
+    monkeypatch.setattr(features, "encode_frames", fail)
+    again = features.episode_features(enc, root, ("front",), progress=False)
+    assert all((a == b).all() for a, b in zip(first, again, strict=True))
+    other = load_frozen("pixels")  # another weights hash: another cache entry, so it must compute
+    with pytest.raises(AssertionError, match="recomputed"):
+        features.episode_features(other, root, ("front",), progress=False)
