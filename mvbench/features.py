@@ -55,10 +55,14 @@ def dataset_key(root: Path) -> str:
     return stable_hash({"config": ds.load_config(root), "episodes": ds.finished_episodes(root)})
 
 
-def check_finite(x: torch.Tensor | np.ndarray, encoder: FrozenEncoder, what: str) -> None:
+def check_finite(x: torch.Tensor | np.ndarray, encoder: FrozenEncoder, what: str) -> np.ndarray:
+    """``x`` as a numpy array; NaN or inf is an error naming the encoder and ``what`` it was."""
     arr = x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
     if not np.isfinite(arr).all():
-        raise MvbenchError(f"encoder {encoder.id!r} produced NaN or infinite {what}; its weights or inputs are broken")
+        raise MvbenchError(
+            f"encoder {encoder.id!r} produced non-finite (NaN or infinite) {what}; its weights or inputs are broken"
+        )
+    return arr
 
 
 def encode_frames(encoder: FrozenEncoder, images: dict[str, np.ndarray], privileged: np.ndarray | None) -> np.ndarray:

@@ -43,6 +43,7 @@ from tqdm import tqdm
 from mvbench import dataset as ds
 from mvbench.encoders.base import PRIVILEGED, FrozenEncoder, LatentActionEncoder
 from mvbench.errors import MvbenchError, unknown
+from mvbench.features import check_finite
 
 DEFAULT_VIEWS = ["front", "left", "right", "top", "wrist"]
 TEST_FRACTION = 0.3
@@ -134,14 +135,6 @@ def _collect(cfg: ProbeConfig, views: list[str], image_size: int, progress: bool
 
 
 # ---------------------------------------------------------------------------- features
-def _finite(x: torch.Tensor | np.ndarray, enc: FrozenEncoder, view: str, what: str = "features") -> np.ndarray:
-    a = x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
-    a = a.astype(np.float64, copy=False)
-    if not np.isfinite(a).all():
-        raise MvbenchError(f"encoder {enc.id!r} returned non-finite (NaN or inf) {what} for view {view!r}")
-    return a
-
-
 @torch.no_grad()
 def _encode(
     enc: FrozenEncoder, episodes: list[ds.Episode], idx: np.ndarray, views: list[str], progress: bool
@@ -166,7 +159,7 @@ def _encode(
             raise MvbenchError(
                 f"encoder {enc.id!r} returned features of shape {tuple(f.shape)} for {len(rows)} {v!r} frames"
             )
-        feats[v].append(_finite(f, enc, v))
+        feats[v].append(check_finite(f, enc, f"features for view {v!r}").astype(np.float64, copy=False))
     return {v: np.concatenate(f) for v, f in feats.items()}, used_fused
 
 
@@ -347,7 +340,7 @@ def latent_action_metrics(
         z[v] = torch.cat(
             [enc.latent_action(o_t[s : s + BATCH], o_tk[s : s + BATCH], v) for s in range(0, len(rows), BATCH)]
         )
-        _finite(z[v], enc, v, "latent actions")
+        check_finite(z[v], enc, f"latent actions for view {v!r}")
     keys = ("cosine", "cosine_mismatched", "cosine_centred", "cosine_centred_mismatched")
     out: dict[str, Any] = {k: {a: {} for a in views} for k in keys}
     for a in views:
