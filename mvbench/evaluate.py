@@ -80,10 +80,6 @@ class Plan:
     policy_cls: type[Policy]
     budget: int
 
-    @property
-    def n_views(self) -> int:
-        return len(self.train_sets[0].views)
-
 
 def _check_views(sets: list[ViewSet], what: str) -> None:
     for vs in sets:
