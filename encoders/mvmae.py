@@ -30,11 +30,20 @@ decoder                       d 256, 6 blocks               d 128, 2 blocks
 frames per clip               4                             2 (``frames``)
 mask ratio                    0.95 (multi-view)             0.9 (``mask_ratio``)
 optimiser                     Adam 3e-4, wd 1e-6, warmup    AdamW 1e-3, wd 0.05, no warmup
-batch / steps                 1024 / 10k, then online RL    16 clips (64 images) / 1000
+batch / steps                 1024 / 10k, then online RL    16 clips / 1500 (``defaults``)
 input and target pixels       ImageNet mean/std             the same (as the code)
 proprio into encoder          yes (for the agent)           no (images only)
-view/time embedding init      not stated (MAE: 0.02)        0.5 (``EMBED_STD``), to learn in 1000 steps
+view/time embedding init      not stated (MAE: 0.02)        0.5 (``EMBED_STD``), to learn in CPU budgets
+reward loss weight            1                             0.1 (``reward_weight``)
+stem tokens                   added to the embeddings       LayerNorm first (``stem_norm``)
+pixel output bias             zero                          starts at the mean image (``pixel_bias``)
 ============================  ============================  ====================
+
+The last three rows are what makes a CPU budget learn anything (docs/encoders.md): with reward
+weight 1 the symlog reward error dominates the early gradient and after 200 steps the decoder
+reproduces not even the *visible* patches better than the mean image (standardised MSE 0.384 vs
+0.383; 0.31 with weight 0.1, 0.16 with 0); unnormalised, the stem's tokens (norm ~0.6) are a 5%
+perturbation of the embeddings (~11).
 """
 
 from __future__ import annotations
@@ -63,11 +72,15 @@ def symlog(x: torch.Tensor) -> torch.Tensor:
 
 class MVMAEEncoder(Pretrainable, FrozenEncoder):
     id = "mv-mae"
-    defaults = {"steps": 1000, "batch_size": 16, "lr": 1e-3, "weight_decay": 0.05}
+    defaults = {"steps": 1500, "batch_size": 16, "lr": 1e-3, "weight_decay": 0.05}
+    # MV-MWM code: d 256, 8 + 6 layers, T 4, ~5% of tokens kept, reward weight 1, Adam 3e-4, 10k steps
+    gpu_settings = {"steps": 10000, "batch_size": 32, "lr": 3e-4, "weight_decay": 1e-6,
+                    "config": {"dim": 256, "depth": 8, "decoder_depth": 6, "frames": 4, "mask_ratio": 0.95,
+                               "reward_weight": 1.0}}  # fmt: skip
 
     def __init__(self, views: Sequence[str] = ("front", "wrist"), dim: int = 128, depth: int = 3,
                  decoder_depth: int = 2, heads: int = 4, mask_ratio: float = 0.9, frames: int = 2,
-                 frame_gap: int = 1, reward_weight: float = 1.0, image_size: int = 64):  # fmt: skip
+                 frame_gap: int = 1, reward_weight: float = 0.1, image_size: int = 64):  # fmt: skip
         super().__init__()
         self.views = tuple(views)
         if len(self.views) < 2 or len(set(self.views)) != len(self.views):
@@ -78,6 +91,9 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
         self.mask_ratio, self.frames, self.frame_gap = float(mask_ratio), int(frames), int(frame_gap)
         self.reward_weight, self.image_size, self.feature_dim = float(reward_weight), int(image_size), dim
         self.stem = ConvStem(dim)
+        # The conv stem's tokens start at norm ~0.6, the position + view + time embeddings at ~11: without a
+        # norm the images are a 1% perturbation of the embeddings and the decoder learns only the mean image.
+        self.stem_norm = nn.LayerNorm(dim)
         self.patch = self.stem.stride  # one pixel patch per token
         grid = image_size // self.patch
         self.n_tokens = grid * grid
@@ -102,6 +118,9 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
         self.decoder = transformer(dim, decoder_depth, heads)
         self.dec_norm = nn.LayerNorm(dim)
         self.pixel_head = nn.Linear(dim, self.patch * self.patch * 3)
+        # A learnable output bias per view and patch; from_demos starts it at the training frames' mean image
+        # (standardised), so the decoder learns what the other views tell beyond that mean.
+        self.pixel_bias = nn.Parameter(torch.zeros(n_views, self.n_tokens, self.patch * self.patch * 3))
         self.reward_head = nn.Linear(dim, 1)
 
     def config(self) -> dict[str, Any]:
@@ -121,7 +140,12 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
                     f"{', '.join(views) or 'none'} in every episode (views seen: {', '.join(demos.views)})"
                 )
         demos.require_views(list(views), paired=True)
-        return cls(views=views, **config)
+        model = cls(views=views, **config)
+        with torch.no_grad():
+            for j, view in enumerate(model.views):
+                mean = model.standardize(torch.as_tensor(mean_image(demos, view)).permute(2, 0, 1))
+                model.pixel_bias[j] = patchify(mean[None], model.patch)[0]
+        return model
 
     def fused_dim(self, views: Sequence[str]) -> int:
         return self.dim
@@ -129,7 +153,7 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
     # ------------------------------------------------------------------ frozen features
     def _frame_tokens(self, x: torch.Tensor, view: str) -> torch.Tensor:
         """One view's standardised images ``(B, 3, H, W)`` -> encoder input tokens at time 0, ``(B, N, d)``."""
-        return self.stem(x) + self.pos + self.view_embed[self.views.index(view)] + self.time_embed[0]
+        return self.stem_norm(self.stem(x)) + self.pos + self.view_embed[self.views.index(view)] + self.time_embed[0]
 
     def _pool(self, tokens: torch.Tensor) -> torch.Tensor:
         return self.norm(self.encoder(tokens)).mean(dim=1)
@@ -173,29 +197,27 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
             "rewards": torch.as_tensor(np.stack(rews), dtype=torch.float32),
         }
 
-    def view_mask(self, batch: int, device, forced_view: int | None = None,
+    def view_mask(self, batch: int, device, hidden: torch.Tensor | None = None,
                   generator: torch.Generator | None = None) -> torch.Tensor:  # fmt: skip
         """Indices of the visible tokens ``(B, T * keep_per_frame)`` into the flat ``(T, V, N)`` token sequence.
 
-        Per frame one view (``forced_view``, else drawn at random) is hidden entirely and
-        ``keep_per_frame`` random tokens of the other views stay visible. Uses torch's global RNG
-        unless a ``generator`` is given.
+        Per frame one view (``hidden[b, t]``, a view index, else drawn at random) is hidden entirely and
+        ``keep_per_frame`` random tokens of the other views stay visible. Drawn on the CPU, from torch's
+        global RNG (the one the trainer saves) unless a ``generator`` is given, on any device.
         """
         t, v, n = self.frames, len(self.views), self.n_tokens
-        noise = torch.rand(batch, t, v, n, device=device, generator=generator)
-        if forced_view is None:
-            hidden = torch.randint(v, (batch, t), device=device, generator=generator)
-        else:
-            hidden = torch.full((batch, t), forced_view, device=device)
-        noise = noise + 2.0 * (torch.arange(v, device=device) == hidden[..., None]).float()[..., None]
+        noise = torch.rand(batch, t, v, n, generator=generator)
+        if hidden is None:
+            hidden = torch.randint(v, (batch, t), generator=generator)
+        noise = noise + 2.0 * (torch.arange(v) == hidden.cpu()[..., None]).float()[..., None]
         keep = noise.flatten(2).argsort(dim=2)[:, :, : self.keep_per_frame]  # the hidden view sorts last
-        return (keep + torch.arange(t, device=device)[:, None] * v * n).flatten(1)
+        return (keep + torch.arange(t)[:, None] * v * n).flatten(1).to(device)
 
     def reconstruct(self, x: torch.Tensor, keep: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Standardised clips ``(B, T, V, 3, H, W)`` and visible indices -> patches ``(B, T, V, N, p*p*3)``, rewards ``(B, T)``."""
         b, t, v = x.shape[:3]
         n, d = self.n_tokens, self.dim
-        tokens = self.stem(x.flatten(0, 2)).reshape(b, t, v, n, d) + self.pos
+        tokens = self.stem_norm(self.stem(x.flatten(0, 2))).reshape(b, t, v, n, d) + self.pos
         tokens = (tokens + self.view_embed[:, None] + self.time_embed[:, None, None]).flatten(1, 3)
         index = keep[..., None].expand(-1, -1, d)
         latent = self.dec_in(self.norm(self.encoder(torch.gather(tokens, 1, index))))
@@ -203,7 +225,7 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
         full = full + self.pos + self.dec_view_embed[:, None] + self.dec_time_embed[:, None, None]
         rewards = self.reward_token + self.dec_time_embed[None]
         out = self.dec_norm(self.decoder(torch.cat([full.flatten(1, 3), rewards.expand(b, -1, -1)], dim=1)))
-        patches = self.pixel_head(out[:, : t * v * n]).reshape(b, t, v, n, -1)
+        patches = self.pixel_head(out[:, : t * v * n]).reshape(b, t, v, n, -1) + self.pixel_bias
         return patches, self.reward_head(out[:, t * v * n :]).squeeze(-1)
 
     def _targets(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -231,14 +253,38 @@ def mean_image(demos: DemoData, view: str) -> np.ndarray:
     return (total / count / 255.0).astype(np.float32)
 
 
+MASKINGS = ("clip", "frame")
+
+
+def held_out_hiding(masking: str, view: int, n_views: int, clips: int, frames: int,
+                    generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    """Which view each frame hides ``(clips, frames)`` and which frames are scored ``(frames,)`` bool.
+
+    ``clip``: ``view`` is hidden in every frame and every frame is scored — the hidden camera is
+    never seen, so only the other views can tell what it shows. ``frame``: ``view`` is hidden in the
+    last frame only (the scored one); each earlier frame hides one of the *other* views at random, as
+    training's view masking may, so the model can also use the hidden camera's earlier frames.
+    """
+    if masking not in MASKINGS:
+        raise MvbenchError(f"unknown masking {masking!r}; choose one of {', '.join(MASKINGS)}")
+    hidden = torch.full((clips, frames), view)
+    scored = torch.ones(frames, dtype=torch.bool)
+    if masking == "frame":
+        others = torch.tensor([i for i in range(n_views) if i != view])
+        hidden[:, :-1] = others[torch.randint(len(others), (clips, frames - 1), generator=generator)]
+        scored[:-1] = False
+    return hidden, scored
+
+
 @torch.no_grad()
 def masked_view_errors(model: MVMAEEncoder, held_out: DemoData, train: DemoData, clips: int = 64,
-                       seed: int = 0) -> dict[str, dict[str, float]]:  # fmt: skip
-    """Per view: MSE of reconstructing that view hidden in every frame of held-out clips, vs the mean image.
+                       seed: int = 0, masking: str = "clip") -> dict[str, dict[str, float]]:  # fmt: skip
+    """Per view: MSE of reconstructing that view where it is hidden, in held-out clips, vs the mean image.
 
-    The other views are masked as in training (``keep_per_frame`` random visible tokens per
-    frame); ``mean`` is the MSE of predicting the per-pixel mean image of ``train``'s frames.
-    Both are over all pixels of the hidden view in all frames of the clip, in [0, 1] units.
+    ``masking`` says where the view is hidden (see :func:`held_out_hiding`); the other views are
+    masked as in training (``keep_per_frame`` random visible tokens per frame). ``mean`` is the MSE
+    of predicting the per-pixel mean image of ``train``'s frames. Both are over all pixels of the
+    hidden view in the scored frames, in [0, 1] units.
     """
     was_training = model.training
     model.eval()
@@ -247,13 +293,14 @@ def masked_view_errors(model: MVMAEEncoder, held_out: DemoData, train: DemoData,
     x, _ = model._targets(batch["images"].to(device))
     images = to_unit_float(batch["images"].to(device))
     target = patchify(images.flatten(0, 2), model.patch).reshape(*images.shape[:3], model.n_tokens, -1)
-    gen = torch.Generator(device=device).manual_seed(seed)
+    gen = torch.Generator().manual_seed(seed)
     out = {}
     for j, view in enumerate(model.views):
-        pred, _ = model.reconstruct(x, model.view_mask(clips, device, forced_view=j, generator=gen))
-        pred = model.unstandardize_patches(pred)
+        hidden, scored = held_out_hiding(masking, j, len(model.views), clips, model.frames, gen)
+        pred, _ = model.reconstruct(x, model.view_mask(clips, device, hidden=hidden.to(device), generator=gen))
+        pred = model.unstandardize_patches(pred)[:, scored.to(device), j]
+        truth = target[:, scored.to(device), j]
         mean = patchify(torch.as_tensor(mean_image(train, view), device=device).permute(2, 0, 1)[None], model.patch)
-        out[view] = {"model": float(((pred[:, :, j] - target[:, :, j]) ** 2).mean()),
-                     "mean": float(((mean - target[:, :, j]) ** 2).mean())}  # fmt: skip
+        out[view] = {"model": float(((pred - truth) ** 2).mean()), "mean": float(((mean - truth) ** 2).mean())}
     model.train(was_training)
     return out

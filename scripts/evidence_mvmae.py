@@ -4,9 +4,11 @@
 
 Trains with ``mvbench pretrain``'s own loop (the class defaults unless ``--steps`` / ``--batch-size``
 say otherwise) on a copy of the dataset without its last ``--held-out`` episodes, then, on clips of
-the held-out episodes, hides one whole view in every frame (the other views masked as in
-training) and compares the MSE of its reconstruction with that of predicting the per-pixel mean
-image of the training frames. Prints and writes ``OUT/evidence.json``.
+the held-out episodes, hides one whole view (the other views masked as in training) and compares
+the MSE of its reconstruction with that of predicting the per-pixel mean image of the training
+frames, for both held-out maskings (``mvbench.encoders.mvmae.held_out_hiding``): ``clip``, the view
+hidden in every frame, and ``frame``, hidden in the last frame only. Prints and writes
+``OUT/evidence.json``.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from mvbench.demos import DemoData
-from mvbench.encoders.mvmae import MVMAEEncoder, masked_view_errors
+from mvbench.encoders.mvmae import MASKINGS, MVMAEEncoder, masked_view_errors
 from mvbench.pretrain import PretrainConfig, pretrain
 
 TARGET = "mvbench.encoders.mvmae:MVMAEEncoder"
@@ -71,7 +73,7 @@ def main() -> None:
     from safetensors.torch import load_file
 
     model.load_state_dict(load_file(str(ckpt / "model.safetensors")), strict=True)
-    errors = masked_view_errors(model, held_out, train, clips=args.clips, seed=args.seed)
+    errors = {m: masked_view_errors(model, held_out, train, clips=args.clips, seed=args.seed, masking=m) for m in MASKINGS}
     rows = list(csv.DictReader(open(ckpt / "loss.csv")))
     losses = np.array([float(r["loss"]) for r in rows])
     k = max(1, min(50, len(losses) // 10))
@@ -83,7 +85,7 @@ def main() -> None:
         f"loss_first{k}": float(losses[:k].mean()), f"loss_last{k}": float(losses[-k:].mean()),
         "final_pixel_loss": float(rows[-1]["pixel"]), "final_reward_loss": float(rows[-1]["reward"]),
         "masked_view_mse": errors,
-        "beats_mean_image": {v: e["model"] < e["mean"] for v, e in errors.items()},
+        "beats_mean_image": {m: {v: e["model"] < e["mean"] for v, e in errs.items()} for m, errs in errors.items()},
     }  # fmt: skip
     (out / "evidence.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report, indent=2))

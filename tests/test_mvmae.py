@@ -10,7 +10,7 @@ from safetensors.torch import load_file
 
 from mvbench.demos import DemoData
 from mvbench.encoders.check import check_encoder, sample_batch
-from mvbench.encoders.mvmae import MVMAEEncoder, masked_view_errors
+from mvbench.encoders.mvmae import MASKINGS, MVMAEEncoder, held_out_hiding, masked_view_errors
 from mvbench.encoders.registry import build_encoder
 from mvbench.errors import MvbenchError
 from mvbench.pretrain import PretrainConfig, pretrain
@@ -64,8 +64,23 @@ def test_view_mask_hides_one_whole_view_per_frame():
     assert 0.9 <= 1 - visible.float().mean() <= 0.95
     assert (visible.sum(dim=(2, 3)) == enc.keep_per_frame).all()
     assert ((~visible.any(dim=3)).sum(dim=2) >= 1).all()  # at least one whole view hidden in every frame
-    forced = enc.view_mask(5, "cpu", forced_view=1, generator=torch.Generator().manual_seed(0))
+    forced = enc.view_mask(5, "cpu", hidden=torch.ones(5, t, dtype=torch.long), generator=torch.Generator().manual_seed(0))
     assert not ((forced % (v * n)) // n == 1).any()
+
+
+@pytest.mark.parametrize("masking", MASKINGS)
+def test_held_out_hiding_hides_the_scored_view_where_it_is_scored(masking):
+    enc = MVMAEEncoder(views=("front", "left", "wrist"), frames=3)
+    t, v, n = enc.frames, len(enc.views), enc.n_tokens
+    hidden, scored = held_out_hiding(masking, 2, v, 8, t, torch.Generator().manual_seed(0))
+    visible = torch.zeros(8, t * v * n, dtype=torch.bool)
+    visible.scatter_(1, enc.view_mask(8, "cpu", hidden=hidden), True)
+    seen = visible.reshape(8, t, v, n)[:, :, 2].any(dim=2)  # (clip, frame): any token of view 2 visible
+    assert scored[-1] and not seen[:, scored].any()
+    if masking == "frame":
+        assert scored.sum() == 1 and seen[:, :-1].any()  # the earlier frames show it somewhere
+    else:
+        assert scored.all()
 
 
 def test_from_demos_takes_the_paired_views(tiny_demos):
@@ -101,6 +116,26 @@ def test_pretrain_cli_path_writes_a_loadable_checkpoint(tiny_demos, tmp_path):
     enc = build_encoder(TARGET, **cfg["config"])
     enc.load_state_dict(load_file(str(out / "model.safetensors")), strict=True)
     check_encoder(enc)
+
+
+def test_decoder_starts_at_the_training_mean_image(tiny_demos):
+    """from_demos starts the output bias at the mean image: a decoder that outputs nothing predicts exactly it."""
+    train, held_out = _split(tiny_demos)
+    torch.manual_seed(0)
+    model = MVMAEEncoder.from_demos(train)
+    assert MVMAEEncoder().pixel_bias.abs().max() == 0  # built directly (as a checkpoint is loaded): zeros
+    torch.nn.init.zeros_(model.pixel_head.weight)
+    torch.nn.init.zeros_(model.pixel_head.bias)
+    for view, e in masked_view_errors(model, held_out, train, clips=8).items():
+        assert e["model"] == pytest.approx(e["mean"], rel=1e-5), view
+
+
+def test_image_tokens_are_not_swamped_by_the_embeddings():
+    """The stem's tokens are layer-normalised to the embeddings' scale (unnormalised they are ~1/20 of it)."""
+    enc = MVMAEEncoder()
+    x = enc.standardize(torch.rand(2, 3, 64, 64))
+    tokens = enc.stem_norm(enc.stem(x))
+    assert tokens.norm(dim=-1).mean() > 0.5 * (enc.pos + enc.view_embed[0]).norm(dim=-1).mean()
 
 
 def test_loss_goes_down(tiny_demos):
