@@ -1,7 +1,7 @@
 """``vipila``: viewpoint-invariant latent actions (ViPILA), UniSkill's IDM/FDM scaled to this CPU.
 
 * Inverse dynamics E(o_t, o_t+k) -> z and a pixel-space diffusion forward model D(o_t, z) -> o_t+k
-  (:mod:`mvbench.encoders.vipila_nets`), trained jointly with the noise-prediction loss; the frame
+  (:mod:`mvbench.encoders.vipila_nets`), trained jointly with the DDPM loss; the frame
   gap k is drawn per sample from ``[k_min, k_max]`` (default 4-12 control steps, 50-150 ms at
   Meta-World's 80 Hz: a few pixels of motion, while Reach's ~50-step episodes keep most frames as
   starting points; UniSkill's 5-10 frames on Bridge or 20-40 on LIBERO are 1-2 s, longer than a
@@ -21,6 +21,15 @@
   LayerNorm), its 8x8 tokens mean-pooled: ``dim`` (128) features. ``latent_action`` gives z.
 
 Ablations: ``vipila-self-view`` (self-view terms only) and ``vipila-pair-only`` (no pseudo-pairs).
+
+Departures from UniSkill's FDM, for CPU budgets (measured in docs/encoders.md): by default the
+forward model diffuses the *change* (o_t+k - o_t) / 2 (``residual``) and its U-Net predicts that
+clean change (``prediction="sample"``, the x0 parameterisation of the same DDPM objective), and z
+is standardised over the batch (``z_norm``, a non-affine BatchNorm). With UniSkill's setting
+(``prediction="epsilon", residual=False, z_norm=False``) or with epsilon prediction of the change,
+300 CPU steps give a forward model that ignores z and predicts worse than copying o_t. The
+training metric ``z_gain`` (1 - loss with the sample's own z / loss with another sample's z, the
+same noise) says whether z is used at all.
 """
 
 from __future__ import annotations
@@ -45,6 +54,10 @@ def to_unit(images: torch.Tensor) -> torch.Tensor:
 class ViPILAEncoder(Pretrainable, LatentActionEncoder):
     id = "vipila"
     defaults = {"steps": 300, "batch_size": 8, "lr": 3e-4, "weight_decay": 1e-2}
+    # UniSkill sizes (d 256, 8 ST blocks, z 64), every loss term, DDPM 1000 steps, AdamW 1e-4 / 1e-2
+    gpu_settings = {"steps": 20000, "batch_size": 64, "lr": 1e-4, "weight_decay": 1e-2,
+                    "config": {"dim": 256, "depth": 8, "latent_dim": 64, "channels": [64, 128, 256],
+                               "train_timesteps": 1000, "sample_steps": 20, "terms": "all"}}  # fmt: skip
     cross_view_default = True
     unpaired_default = True
 
@@ -52,12 +65,15 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
                  channels: tuple[int, ...] = (32, 64, 128), train_timesteps: int = 100, sample_steps: int = 10,
                  k_min: int = 4, k_max: int = 12, z_dropout: float = 0.1, ego: str = "wrist", exo: str = "front",
                  cross_view: bool | None = None, use_unpaired: bool | None = None, terms: str = "sampled",
+                 prediction: str = "sample", residual: bool = True, z_norm: bool = True,
                  image_size: int = 64):  # fmt: skip
         super().__init__()
         if not 1 <= k_min <= k_max:
             raise MvbenchError(f"ViPILA needs 1 <= k_min <= k_max, got {k_min} and {k_max}")
         if terms not in ("all", "sampled"):
             raise MvbenchError(f"ViPILA terms must be 'all' or 'sampled', got {terms!r}")
+        if prediction not in ("epsilon", "sample", "v_prediction"):
+            raise MvbenchError(f"ViPILA prediction must be 'epsilon', 'sample' or 'v_prediction', got {prediction!r}")
         if ego == exo:
             raise MvbenchError(f"ViPILA needs two different views, got ego = exo = {ego!r}")
         self.dim, self.depth, self.heads, self.latent_dim = int(dim), int(depth), int(heads), int(latent_dim)
@@ -67,8 +83,10 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
         self.cross_view = self.cross_view_default if cross_view is None else bool(cross_view)
         self.use_unpaired = self.unpaired_default if use_unpaired is None else bool(use_unpaired)
         self.terms, self.image_size, self.feature_dim = terms, int(image_size), self.dim
-        self.idm = InverseDynamics(self.dim, self.depth, self.heads, self.latent_dim, self.image_size)
-        self.fdm = ForwardDynamics(self.latent_dim, self.channels, self.image_size, train_timesteps)
+        self.prediction, self.residual, self.z_norm = prediction, bool(residual), bool(z_norm)
+        self.idm = InverseDynamics(self.dim, self.depth, self.heads, self.latent_dim, self.image_size, self.z_norm)
+        self.fdm = ForwardDynamics(self.latent_dim, self.channels, self.image_size, train_timesteps,
+                                   prediction=prediction, residual=self.residual)  # fmt: skip
         self._sources: tuple[int, list[PairSource], np.ndarray] | None = None
 
     def config(self) -> dict[str, Any]:
@@ -76,7 +94,8 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
                 "channels": list(self.channels), "train_timesteps": self.train_timesteps,
                 "sample_steps": self.sample_steps, "k_min": self.k_min, "k_max": self.k_max,
                 "z_dropout": self.z_dropout, "ego": self.ego, "exo": self.exo, "cross_view": self.cross_view,
-                "use_unpaired": self.use_unpaired, "terms": self.terms, "image_size": self.image_size}  # fmt: skip
+                "use_unpaired": self.use_unpaired, "terms": self.terms, "prediction": self.prediction,
+                "residual": self.residual, "z_norm": self.z_norm, "image_size": self.image_size}  # fmt: skip
 
     # ------------------------------------------------------------------ frozen use
     def encode_view(self, x: torch.Tensor, view: str) -> torch.Tensor:
@@ -157,13 +176,16 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
             rows = torch.arange(b)
         cur, fut = torch.stack([et, xt]), torch.stack([ek, xk])  # (2, B, 3, H, W)
         z = self.idm(cur[src, rows], fut[src, rows])
-        d = self.fdm.loss(cur[tgt, rows], fut[tgt, rows], z, self.z_dropout)
+        # z_gain: the first quarter of the samples again with another sample's latent (another transition)
+        m = max(1, len(z) // 4)
+        d, d_other = self.fdm.loss(cur[tgt, rows], fut[tgt, rows], z, self.z_dropout, z_other=z.roll(1, dims=0)[:m])
         w = batch["weight"].to(d)[rows]
         # L_paired = 1/2 sum over the terms; sampling one of n terms per sample estimates it as n/2 * that term
         loss = (w * d).sum() / (2 * b) * (len(pairs) if self.terms == "sampled" else 1)
         d, is_cross = d.detach(), (tgt != src).to(d)
         metrics = {"self": float((d * (1 - is_cross)).sum() / (1 - is_cross).sum().clamp(min=1)),
-                   "cross": float((d * is_cross).sum() / is_cross.sum().clamp(min=1)), "weight": float(w.mean())}  # fmt: skip
+                   "cross": float((d * is_cross).sum() / is_cross.sum().clamp(min=1)), "weight": float(w.mean()),
+                   "z_gain": float(1 - d[:m].sum() / d_other.sum().clamp(min=1e-12))}  # fmt: skip
         return loss, metrics
 
 

@@ -81,3 +81,27 @@ def next_frame_table(model, trans: dict[str, np.ndarray], steps: int | None = No
         table[f"copy o_t ({dst.capitalize()})"] = _psnr_mse(model.preprocess(trans[f"{dst}_t"]).cpu(),
                                                              model.preprocess(trans[f"{dst}_tk"]).cpu())  # fmt: skip
     return table
+
+
+@torch.no_grad()
+def z_gain(model, trans: dict[str, np.ndarray], seed: int = 0, repeats: int = 4) -> dict[str, float]:
+    """Does the forward model use z? Its held-out diffusion loss with each transition's own latent vs another's.
+
+    Per (latent view, predicted view) of Table 2: ``1 - loss(own z) / loss(z of another transition)``, the
+    same noise and diffusion timesteps for both (``repeats`` draws per transition, seeded), no z-dropout.
+    Near 0: z is ignored; a collapsed latent scores 0 whatever the forward model does.
+    """
+    model.eval()
+    z = latents(model, trans)
+    cur = {v: model.preprocess(trans[f"{v}_t"]) * 2 - 1 for v in ("ego", "exo")}
+    fut = {v: model.preprocess(trans[f"{v}_tk"]) * 2 - 1 for v in ("ego", "exo")}
+    out = {}
+    with torch.random.fork_rng():
+        torch.manual_seed(seed)
+        for name, src, dst in TABLE2:
+            own, other = 0.0, 0.0
+            for _ in range(repeats):
+                d, d_other = model.fdm.loss(cur[dst], fut[dst], z[src], 0.0, z_other=z[src].roll(1, dims=0))
+                own, other = own + float(d.sum()), other + float(d_other.sum())
+            out[name] = 1 - own / max(other, 1e-12)
+    return out

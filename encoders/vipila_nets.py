@@ -7,9 +7,12 @@
   first frame's tokens never see the second frame: run on one frame (T = 1) the same network gives
   that frame's own features, which is what the frozen encoder exposes.
 * :class:`ForwardDynamics` D(o_t, z) -> o_t+k: a small pixel-space diffusers ``UNet2DModel``
-  (channels 32/64/128) on [noisy o_t+k; o_t] (6 input channels) predicting the noise, with z
-  projected onto the time embedding (added, then FiLM scale/shift in every ResNet block). DDPM
-  training, DDIM sampling; z is dropped to a learned null latent for classifier-free guidance.
+  (channels 32/64/128) on [noisy x; o_t] (6 input channels), with z projected onto the time
+  embedding (added, then FiLM scale/shift in every ResNet block). x is the next frame, or with
+  ``residual`` (the default) the change (o_t+k - o_t) / 2; the U-Net predicts what the scheduler's
+  ``prediction`` type says (noise, the clean x, or velocity). DDPM training, DDIM sampling; z is
+  dropped to a learned null latent for classifier-free guidance. The IDM's z is optionally
+  standardised by a non-affine BatchNorm (running statistics once frozen).
 
 Images enter both networks in [-1, 1], ``(B, 3, H, W)``.
 """
@@ -47,7 +50,8 @@ class STBlock(nn.Module):
 
 
 class InverseDynamics(nn.Module):
-    def __init__(self, dim: int = 128, depth: int = 2, heads: int = 4, latent_dim: int = 32, image_size: int = 64):
+    def __init__(self, dim: int = 128, depth: int = 2, heads: int = 4, latent_dim: int = 32, image_size: int = 64,
+                 z_norm: bool = True):  # fmt: skip
         super().__init__()
         self.stem = ConvStem(dim)
         n = (image_size // self.stem.stride) ** 2
@@ -56,6 +60,8 @@ class InverseDynamics(nn.Module):
         self.blocks = nn.ModuleList(STBlock(dim, heads) for _ in range(depth))
         self.norm = nn.LayerNorm(dim)
         self.head = nn.Sequential(nn.Linear(dim, dim), nn.LayerNorm(dim), nn.Linear(dim, latent_dim))
+        # z standardised over the batch (running statistics when frozen), see the module docstring
+        self.z_norm = nn.BatchNorm1d(latent_dim, affine=False, eps=1e-8) if z_norm else None
 
     def tokens(self, frames: list[torch.Tensor]) -> torch.Tensor:
         """Frames (each ``(B, 3, H, W)`` in [-1, 1]) -> normalised tokens ``(B, T, N, d)``."""
@@ -70,14 +76,17 @@ class InverseDynamics(nn.Module):
         return self.tokens([x])[:, 0].mean(dim=1)
 
     def forward(self, o_t: torch.Tensor, o_tk: torch.Tensor) -> torch.Tensor:
-        return self.head(self.tokens([o_t, o_tk])[:, -1].mean(dim=1))
+        z = self.head(self.tokens([o_t, o_tk])[:, -1].mean(dim=1))
+        return z if self.z_norm is None else self.z_norm(z)
 
 
 class ForwardDynamics(nn.Module):
     def __init__(self, latent_dim: int = 32, channels: tuple[int, ...] = (32, 64, 128), image_size: int = 64,
-                 train_timesteps: int = 100, mid_attention: bool = True):  # fmt: skip
+                 train_timesteps: int = 100, mid_attention: bool = True, prediction: str = "sample",
+                 residual: bool = True):  # fmt: skip
         super().__init__()
         emb = channels[0] * 4
+        self.residual, self.prediction = bool(residual), prediction
         self.unet = UNet2DModel(
             sample_size=image_size, in_channels=6, out_channels=3, block_out_channels=tuple(channels),
             down_block_types=("DownBlock2D",) * len(channels), up_block_types=("UpBlock2D",) * len(channels),
@@ -88,20 +97,48 @@ class ForwardDynamics(nn.Module):
         self.null_z = nn.Parameter(torch.zeros(latent_dim))
         self.train_timesteps = int(train_timesteps)
         self.scheduler = DDPMScheduler(num_train_timesteps=self.train_timesteps, beta_schedule="squaredcos_cap_v2",
-                                       clip_sample=True, prediction_type="epsilon")  # fmt: skip
+                                       clip_sample=True, prediction_type=prediction)  # fmt: skip
 
-    def eps(self, noisy: torch.Tensor, t: torch.Tensor, o_t: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+    def target(self, o_t: torch.Tensor, o_tk: torch.Tensor) -> torch.Tensor:
+        """What is diffused: the next frame, or (``residual``) the change (o_t+k - o_t) / 2, both in [-1, 1]."""
+        return (o_tk - o_t) / 2 if self.residual else o_tk
+
+    def frame(self, o_t: torch.Tensor, x0: torch.Tensor) -> torch.Tensor:
+        return (o_t + 2 * x0).clamp(-1, 1) if self.residual else x0
+
+    def net(self, noisy: torch.Tensor, t: torch.Tensor, o_t: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """The U-Net's output (noise, x0 or velocity, as ``prediction`` says) for [noisy; o_t] given z."""
         return self.unet(torch.cat([noisy, o_t], dim=1), t, class_labels=self.z_proj(z)).sample
 
-    def loss(self, o_t: torch.Tensor, o_tk: torch.Tensor, z: torch.Tensor, z_dropout: float = 0.1) -> torch.Tensor:
-        """Per-sample noise-prediction MSE ``(B,)``; noise, timesteps and z-dropout from torch's global RNG."""
+    def loss(self, o_t: torch.Tensor, o_tk: torch.Tensor, z: torch.Tensor, z_dropout: float = 0.1,
+             z_other: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:  # fmt: skip
+        """Per-sample diffusion MSE ``(B,)``; noise, timesteps and z-dropout from torch's global RNG.
+
+        With ``z_other`` (``(M, latent)``, M <= B: e.g. the latents of other transitions) also the loss of
+        the first M samples, same noise, timesteps and dropout, given ``z_other`` instead of z (no
+        gradient): how much z tells the forward model.
+        """
         b, dev = o_t.shape[0], o_t.device  # drawn on the CPU generator (the one the trainer saves), on any device
-        noise = torch.randn(o_tk.shape).to(dev)
+        x0 = self.target(o_t, o_tk)
+        noise = torch.randn(x0.shape).to(dev)
         t = torch.randint(0, self.train_timesteps, (b,)).to(dev)
         drop = (torch.rand(b) < z_dropout).to(dev)
-        z = torch.where(drop[:, None], self.null_z.expand_as(z), z)
-        noisy = self.scheduler.add_noise(o_tk, noise, t)
-        return ((self.eps(noisy, t, o_t, z) - noise) ** 2).mean(dim=(1, 2, 3))
+        null = self.null_z.expand_as(z)
+        noisy = self.scheduler.add_noise(x0, noise, t)
+        if self.prediction == "epsilon":
+            want = noise
+        elif self.prediction == "sample":
+            want = x0
+        else:
+            want = self.scheduler.get_velocity(x0, noise, t)
+        d = ((self.net(noisy, t, o_t, torch.where(drop[:, None], null, z)) - want) ** 2).mean(dim=(1, 2, 3))
+        if z_other is None:
+            return d, None
+        m = z_other.shape[0]
+        with torch.no_grad():
+            zo = torch.where(drop[:m, None], null[:m], z_other.detach())
+            d_other = ((self.net(noisy[:m], t[:m], o_t[:m], zo) - want[:m]) ** 2).mean(dim=(1, 2, 3))
+        return d, d_other
 
     @torch.no_grad()
     def sample(self, o_t: torch.Tensor, z: torch.Tensor, steps: int = 10, guidance: float = 1.0,
@@ -113,8 +150,8 @@ class ForwardDynamics(nn.Module):
         null = self.null_z.expand_as(z)
         for t in ddim.timesteps:
             tt = t.expand(o_t.shape[0])
-            e = self.eps(x, tt, o_t, z)
+            e = self.net(x, tt, o_t, z)
             if guidance != 1.0:
-                e = self.eps(x, tt, o_t, null) + guidance * (e - self.eps(x, tt, o_t, null))
+                e = self.net(x, tt, o_t, null) + guidance * (e - self.net(x, tt, o_t, null))
             x = ddim.step(e, t, x).prev_sample
-        return x.clamp(-1, 1)
+        return self.frame(o_t, x.clamp(-1, 1))

@@ -20,7 +20,7 @@ from safetensors.torch import load_file
 
 from mvbench import dataset as ds
 from mvbench.demos import DemoData
-from mvbench.encoders.vipila_eval import TABLE2, cross_view_cosine, heldout_transitions, next_frame_table
+from mvbench.encoders.vipila_eval import TABLE2, cross_view_cosine, heldout_transitions, next_frame_table, z_gain
 from mvbench.pretrain import PretrainConfig, pretrain
 
 TARGETS = {"vipila": "mvbench.encoders.vipila:ViPILAEncoder",
@@ -57,7 +57,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--batch-size", type=int)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--heldout", type=int, default=4, help="paired episodes held out for evaluation")
-    ap.add_argument("--n-eval", type=int, default=64, help="held-out transitions")
+    ap.add_argument("--n-eval", type=int, default=128, help="held-out transitions")
+    ap.add_argument("--eval-seed", type=int, default=0, help="which held-out transitions (the same for every --seed)")
     ap.add_argument("--k", type=int, default=8, help="frame gap of the held-out transitions")
     ap.add_argument("--ddim-steps", type=int, default=10)
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
@@ -85,15 +86,17 @@ def main(argv=None) -> dict:
         if not timing.exists():
             timing.write_text(json.dumps({"train_s": time.time() - t0}))
         model = load_trained(target, ckpt)
-        trans = heldout_transitions(paired, model.ego, model.exo, args.n_eval, args.k, args.seed, episodes=held)
+        trans = heldout_transitions(paired, model.ego, model.exo, args.n_eval, args.k, args.eval_seed, episodes=held)
         rows = list(csv.DictReader(open(ckpt / "loss.csv")))
         m = max(1, len(rows) // 10)
         t1 = time.time()
         res = {"steps": len(rows), "train_s": json.loads(timing.read_text())["train_s"],
                "loss_first": sum(float(r["loss"]) for r in rows[:m]) / m,
                "loss_last": sum(float(r["loss"]) for r in rows[-m:]) / m,
+               "z_gain_train_last": sum(float(r["z_gain"]) for r in rows[-m:]) / m if "z_gain" in rows[0] else None,
+               "z_gain_heldout": z_gain(model, trans, args.eval_seed),
                "pseudo_pairs": [vars(s) for s in model.sources(DemoData.load(train_dir)) if not s.paired],
-               **cross_view_cosine(model, trans), "table2": next_frame_table(model, trans, args.ddim_steps, args.seed)}  # fmt: skip
+               **cross_view_cosine(model, trans), "table2": next_frame_table(model, trans, args.ddim_steps, args.eval_seed)}  # fmt: skip
         res["eval_s"] = time.time() - t1
         results["encoders"][name] = res
         (out / "evidence.json").write_text(json.dumps(results, indent=2))
@@ -103,11 +106,12 @@ def main(argv=None) -> dict:
 
 def print_table(results: dict) -> None:
     enc = results["encoders"]
-    print(f"\n{'encoder':18s} {'steps':>5s} {'train s':>8s} {'loss first→last':>17s} {'cos(ego,exo)':>12s} {'mismatched':>10s} {'centred':>8s} {'c. mism.':>8s}")
+    print(f"\n{'encoder':18s} {'steps':>5s} {'train s':>8s} {'loss first→last':>17s} {'cos(ego,exo)':>12s} {'mismatched':>10s} "
+          f"{'centred':>8s} {'c. mism.':>8s}  z_gain held out ({', '.join(c for c, _, _ in TABLE2)})")
     for name, r in enc.items():
         print(f"{name:18s} {r['steps']:5d} {r['train_s']:8.0f} {r['loss_first']:8.3f}→{r['loss_last']:<8.3f} "
               f"{r['cosine']:12.3f} {r['cosine_mismatched']:10.3f} {r['cosine_centred']:8.3f} "
-              f"{r['cosine_centred_mismatched']:8.3f}")  # fmt: skip
+              f"{r['cosine_centred_mismatched']:8.3f}  " + " ".join(f"{r['z_gain_heldout'][c]:.3f}" for c, _, _ in TABLE2))  # fmt: skip
     cols = [c for c, _, _ in TABLE2] + [c for c in next(iter(enc.values()))["table2"] if c.startswith("copy")]
     print("\nTable 2 layout, PSNR (dB) / MSE on held-out frames, k =", results["k"])
     print(f"{'':18s}" + "".join(f"{c:>20s}" for c in cols))

@@ -103,7 +103,7 @@ def test_loss_is_reproducible_and_goes_down(tiny_demos, unpaired, tmp_path):
         loss, metrics = enc.training_loss(enc.sample_batch(mixed, np.random.default_rng(0), 4))
         loss.backward()
         losses.append(loss.item())
-    assert losses[0] == losses[1] and set(metrics) == {"self", "cross", "weight"}
+    assert losses[0] == losses[1] and set(metrics) == {"self", "cross", "weight", "z_gain"}
 
     out = pretrain(PretrainConfig(TARGETS[0], str(tiny_demos), str(tmp_path / "v"), steps=40, batch_size=4,
                                   lr=2e-3, encoder_config=TINY), progress=False)  # fmt: skip
@@ -111,3 +111,35 @@ def test_loss_is_reproducible_and_goes_down(tiny_demos, unpaired, tmp_path):
     first = sum(float(r["loss"]) for r in rows[:8]) / 8
     last = sum(float(r["loss"]) for r in rows[-8:]) / 8
     assert last < 0.7 * first, (first, last)
+
+
+@pytest.mark.parametrize("residual", [True, False])
+def test_forward_model_target_and_frame_invert_each_other(residual):
+    from mvbench.encoders.vipila_nets import ForwardDynamics
+
+    fdm = ForwardDynamics(16, (16, 32, 32), 64, 10, residual=residual)
+    o_t, o_tk = torch.rand(2, 3, 64, 64) * 2 - 1, torch.rand(2, 3, 64, 64) * 2 - 1
+    x0 = fdm.target(o_t, o_tk)
+    assert x0.abs().max() <= 1  # what is diffused stays in the scheduler's clip range
+    torch.testing.assert_close(fdm.frame(o_t, x0), o_tk)
+
+
+@pytest.mark.parametrize("prediction", ["epsilon", "sample", "v_prediction"])
+def test_z_gain_compares_own_and_other_latents_on_the_same_noise(prediction):
+    from mvbench.encoders.vipila_nets import ForwardDynamics
+
+    torch.manual_seed(0)
+    fdm = ForwardDynamics(16, (16, 32, 32), 64, 10, prediction=prediction)
+    o_t, o_tk, z = torch.rand(4, 3, 64, 64) * 2 - 1, torch.rand(4, 3, 64, 64) * 2 - 1, torch.randn(4, 16)
+    d, same = fdm.loss(o_t, o_tk, z, 0.0, z_other=z[:2])
+    assert d.shape == (4,) and same.shape == (2,)
+    torch.testing.assert_close(same, d[:2].detach())  # the same latent gives the same loss: z_gain 0
+    _, other = fdm.loss(o_t, o_tk, z, 0.0, z_other=torch.randn(2, 16) * 10)
+    assert not torch.allclose(other, d[:2].detach())  # another latent changes the prediction
+
+
+def test_bad_prediction_is_refused():
+    from mvbench.encoders.vipila import ViPILAEncoder
+
+    with pytest.raises(MvbenchError, match="'epsilon', 'sample' or 'v_prediction', got 'x0'"):
+        ViPILAEncoder(prediction="x0", **TINY)
