@@ -24,6 +24,9 @@ from mvbench.pretrain import Pretrainable
 class MAEEncoder(Pretrainable, FrozenEncoder):
     id = "mae"
     defaults = {"steps": 1500, "batch_size": 64, "lr": 5e-4, "weight_decay": 0.05}
+    # MWM sizes (d 256, 4 + 3 layers); steps, batch and lr are mvbench's choice
+    gpu_settings = {"steps": 20000, "batch_size": 256, "lr": 3e-4,
+                    "config": {"dim": 256, "depth": 4, "decoder_depth": 3}}  # fmt: skip
 
     def __init__(self, dim: int = 128, depth: int = 3, decoder_depth: int = 2, heads: int = 4,
                  mask_ratio: float = 0.75, patch: int = 8, image_size: int = 64):  # fmt: skip

@@ -44,6 +44,7 @@ def random_shift(x: torch.Tensor, pad: int) -> torch.Tensor:
 class TCNEncoder(Pretrainable, FrozenEncoder):
     id = "tcn"
     defaults = {"steps": 300, "batch_size": 32, "lr": 1e-3, "weight_decay": 0.0}
+    gpu_settings = {"steps": 10000, "batch_size": 128, "lr": 3e-4}  # a longer run (mvbench's choice)
 
     def __init__(self, dim: int = 128, margin: float = 0.2, neg_gap: int = 10, pair: list[str] | None = None,
                  shift: int = 4, image_size: int = 64):  # fmt: skip

@@ -78,6 +78,11 @@ def projector(dim_in: int, dim: int) -> nn.Sequential:
 class VANPEncoder(Pretrainable, FrozenEncoder):
     id = "vanp"
     defaults = {"steps": 400, "batch_size": 64, "lr": 5e-4, "weight_decay": 0.03}
+    # official code: VICReg, 6 history frames, goal = frame +12 (0.7 goal / 0.3 action), 4-layer transformers,
+    # projector 1024, batch 128, AdamW 5e-4 / 0.03; full-width ResNet-18 (the code's default is ResNet-50)
+    gpu_settings = {"steps": 20000, "batch_size": 128, "lr": 5e-4, "weight_decay": 0.03,
+                    "config": {"width": 64, "tau": 20, "history": 6, "goal_gap": 12, "loss": "vicreg",
+                               "action_depth": 4, "history_depth": 4, "proj_dim": 1024}}  # fmt: skip
 
     def __init__(self, width: int = 32, action_dim: int = 4, tau: int = 8, history: int = 1, goal_gap: int = 0,
                  loss: str = "barlow", lambd: float = 0.0051, action_width: int = 128, action_depth: int = 2,

@@ -115,12 +115,27 @@ def cmd_collect(args) -> int:
     return 0
 
 
+def parse_settings(items: list[str]) -> dict:
+    """``["depth=8", "terms=all", "channels=[64,128]"]`` -> a dict; values are JSON where they parse, else strings."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise MvbenchError(f"--set takes KEY=VALUE, got {item!r}")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
+
+
 def cmd_pretrain(args) -> int:
     from mvbench.pretrain import PretrainConfig, pretrain
 
     cfg = PretrainConfig(encoder=args.encoder, dataset=args.dataset, out=args.out, steps=args.steps, seed=args.seed,
                          device=args.device, batch_size=args.batch_size, lr=args.lr,
-                         checkpoint_every=args.checkpoint_every)  # fmt: skip
+                         checkpoint_every=args.checkpoint_every, preset=args.preset,
+                         encoder_config=parse_settings(args.set))  # fmt: skip
     out = pretrain(cfg)
     print(f"wrote {out} (model.safetensors, config.json, loss.csv, loss.png)")
     return 0
@@ -254,6 +269,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--lr", type=float, default=None)
     sp.add_argument("--checkpoint-every", type=int, default=250)
     sp.add_argument("--device", default="auto", help="auto (a GPU when present), cpu or cuda")
+    sp.add_argument("--preset", default="cpu", help="cpu (the defaults: minutes on 2 cores) or gpu (closer to the paper)")
+    sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="an encoder constructor argument, e.g. --set depth=8 (repeatable; JSON values)")
     sp.set_defaults(fn=cmd_pretrain)
 
     sp = sub.add_parser("rerender", help="re-render a dataset from its stored states, from any viewpoint")

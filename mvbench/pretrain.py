@@ -15,6 +15,7 @@ from it and ends with the same weights as an uninterrupted run; a finished ``OUT
 from __future__ import annotations
 
 import csv
+import inspect
 import json
 import os
 from dataclasses import asdict, dataclass, field
@@ -38,6 +39,9 @@ class Pretrainable:
 
     #: Small defaults that train in minutes on a 2-core CPU (override per method).
     defaults: ClassVar[dict[str, Any]] = {"steps": 1000, "batch_size": 32, "lr": 3e-4, "weight_decay": 0.0}
+    #: ``--preset gpu``: settings closer to the paper's, for a GPU. Training keys as in ``defaults``
+    #: plus ``config``, constructor arguments (e.g. sizes). Empty: no GPU preset.
+    gpu_settings: ClassVar[dict[str, Any]] = {}
 
     @classmethod
     def from_demos(cls, demos: DemoData, **config: Any):
@@ -64,6 +68,7 @@ class PretrainConfig:
     lr: float | None = None
     checkpoint_every: int = 250
     encoder_config: dict = field(default_factory=dict)
+    preset: str = "cpu"
 
     def identity(self) -> dict:
         d = asdict(self)
@@ -155,16 +160,41 @@ def _write_curve(out: Path, history: list[dict]) -> None:
     os.replace(out / "loss.png.tmp.png", out / "loss.png")
 
 
+PRESETS = ("cpu", "gpu")
+
+
+def preset_settings(cls, preset: str, overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(training settings, constructor arguments) of a preset, with ``overrides`` (``--set``) applied.
+
+    Every constructor argument is checked against the encoder's signature, so a misspelt ``--set``
+    is one clear error before anything is written.
+    """
+    if preset not in PRESETS:
+        raise MvbenchError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    if preset == "gpu" and not cls.gpu_settings:
+        raise MvbenchError(f"encoder {cls.id!r} has no gpu preset")
+    extra = dict(cls.gpu_settings) if preset == "gpu" else {}
+    config = {**extra.pop("config", {}), **overrides}
+    params = inspect.signature(cls.__init__).parameters
+    if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        valid = [n for n in params if n != "self"]
+        for key in config:
+            if key not in valid:
+                raise MvbenchError(f"unknown setting {key!r} for encoder {cls.id!r}; valid: {', '.join(valid)}")
+    return {**cls.defaults, **extra}, config
+
+
 # ---------------------------------------------------------------------------- the loop
 def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
     """Train (or resume, or skip if finished) and return the checkpoint directory."""
     cls = encoder_class(cfg.encoder)
     if not issubclass(cls, Pretrainable):
         raise MvbenchError(f"encoder {cfg.encoder!r} has nothing to pretrain; pretrainable: {', '.join(pretrainable())}")
+    base, encoder_config = preset_settings(cls, cfg.preset, cfg.encoder_config)
     device = resolve_device(cfg.device)
     demos = DemoData.load(cfg.dataset)
-    hp = {**cls.defaults, **{k: v for k, v in (("steps", cfg.steps), ("batch_size", cfg.batch_size),
-                                                ("lr", cfg.lr)) if v is not None}}  # fmt: skip
+    hp = {**base, **{k: v for k, v in (("steps", cfg.steps), ("batch_size", cfg.batch_size),
+                                       ("lr", cfg.lr)) if v is not None}}  # fmt: skip
     if hp["steps"] <= 0 or hp["batch_size"] <= 0:
         raise MvbenchError(f"steps and batch size must be positive, got {hp['steps']} and {hp['batch_size']}")
     out = Path(cfg.out)
@@ -178,7 +208,7 @@ def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
 
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    model = cls.from_demos(demos, **cfg.encoder_config).to(device)
+    model = cls.from_demos(demos, **encoder_config).to(device)
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=hp["lr"], weight_decay=hp.get("weight_decay", 0.0))
     step, history = 0, []

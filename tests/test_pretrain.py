@@ -70,3 +70,46 @@ def test_bad_pretrain_inputs(tiny_demos, tmp_path):
         pretrain(PretrainConfig("mae", str(tmp_path / "nope"), str(tmp_path / "p")), progress=False)
     with pytest.raises(MvbenchError, match="device"):
         pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / "p"), device="tpu"), progress=False)
+    with pytest.raises(MvbenchError, match="unknown preset 'tpu'; choose one of cpu, gpu"):
+        pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / "p"), preset="tpu"), progress=False)
+    with pytest.raises(MvbenchError, match="unknown setting 'dpeth' for encoder 'mae'; valid: dim, depth"):
+        pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / "p"), encoder_config={"dpeth": 2}),
+                 progress=False)  # fmt: skip
+    assert not (tmp_path / "p").exists()  # nothing half written
+
+
+GPU_PRESETS = ["mae", "mv-mae", "tcn", "vanp", "vipila", "vipila-self-view", "vipila-pair-only"]
+
+
+@pytest.mark.parametrize("encoder", GPU_PRESETS)
+def test_gpu_preset_builds_and_takes_a_training_step(encoder, tiny_demos):
+    """The documented GPU settings are valid: each builds on real demos and takes one step (batch 2, CPU)."""
+    import numpy as np
+
+    from mvbench.demos import DemoData
+    from mvbench.encoders.registry import encoder_class
+    from mvbench.pretrain import preset_settings
+
+    cls = encoder_class(encoder)
+    train, config = preset_settings(cls, "gpu", {})
+    assert train["steps"] > cls.defaults["steps"] and config == cls.gpu_settings.get("config", {})
+    torch.manual_seed(0)
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        demos = DemoData.load(tiny_demos)
+        model = cls.from_demos(demos, **config).train()
+        loss, _ = model.training_loss(model.sample_batch(demos, np.random.default_rng(0), 2))
+        loss.backward()
+    finally:
+        torch.set_num_threads(n)
+    assert torch.isfinite(loss)
+
+
+def test_cli_set_parses_json_values_and_refuses_a_bad_item():
+    from mvbench.cli import parse_settings
+
+    assert parse_settings(["depth=8", "terms=all", "channels=[64,128]", "residual=false"]) == {
+        "depth": 8, "terms": "all", "channels": [64, 128], "residual": False}  # fmt: skip
+    with pytest.raises(MvbenchError, match="--set takes KEY=VALUE, got 'depth'"):
+        parse_settings(["depth"])
