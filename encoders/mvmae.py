@@ -92,7 +92,7 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
         self.reward_weight, self.image_size, self.feature_dim = float(reward_weight), int(image_size), dim
         self.stem = ConvStem(dim)
         # The conv stem's tokens start at norm ~0.6, the position + view + time embeddings at ~11: without a
-        # norm the images are a 1% perturbation of the embeddings and the decoder learns only the mean image.
+        # norm the images start as a ~5% perturbation of what the encoder sees.
         self.stem_norm = nn.LayerNorm(dim)
         self.patch = self.stem.stride  # one pixel patch per token
         grid = image_size // self.patch
