@@ -58,7 +58,7 @@ from torch import nn
 from mvbench.demos import DemoData
 from mvbench.encoders.base import PRIVILEGED, EncoderOutput, FrozenEncoder, to_unit_float
 from mvbench.encoders.vit import ConvStem, keep_count, patchify, sincos_2d, transformer
-from mvbench.errors import MvbenchError
+from mvbench.errors import MvbenchError, unknown
 from mvbench.pretrain import Pretrainable
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -266,7 +266,7 @@ def held_out_hiding(masking: str, view: int, n_views: int, clips: int, frames: i
     training's view masking may, so the model can also use the hidden camera's earlier frames.
     """
     if masking not in MASKINGS:
-        raise MvbenchError(f"unknown masking {masking!r}; choose one of {', '.join(MASKINGS)}")
+        raise unknown("masking", masking, MASKINGS)
     hidden = torch.full((clips, frames), view)
     scored = torch.ones(frames, dtype=torch.bool)
     if masking == "frame":

@@ -29,7 +29,7 @@ from tqdm import tqdm
 from mvbench.demos import DemoData
 from mvbench.encoders.registry import encoder_class
 from mvbench.encoders.weights import CONFIG, save_encoder
-from mvbench.errors import MvbenchError
+from mvbench.errors import MvbenchError, unknown
 
 STATE_DIR = "train_state"
 
@@ -170,7 +170,7 @@ def preset_settings(cls, preset: str, overrides: dict[str, Any]) -> tuple[dict[s
     is one clear error before anything is written.
     """
     if preset not in PRESETS:
-        raise MvbenchError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+        raise unknown("preset", preset, PRESETS)
     if preset == "gpu" and not cls.gpu_settings:
         raise MvbenchError(f"encoder {cls.id!r} has no gpu preset")
     extra = dict(cls.gpu_settings) if preset == "gpu" else {}
@@ -180,7 +180,7 @@ def preset_settings(cls, preset: str, overrides: dict[str, Any]) -> tuple[dict[s
         valid = [n for n in params if n != "self"]
         for key in config:
             if key not in valid:
-                raise MvbenchError(f"unknown setting {key!r} for encoder {cls.id!r}; valid: {', '.join(valid)}")
+                raise unknown(f"{cls.id} setting", key, valid)
     return {**cls.defaults, **extra}, config
 
 

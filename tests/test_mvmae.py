@@ -152,3 +152,8 @@ def test_masked_view_reconstruction_beats_the_mean_image(tiny_demos):
     errors = masked_view_errors(model, held_out, train, clips=64)
     for view, e in errors.items():
         assert e["model"] < e["mean"], (view, errors)
+
+
+def test_unknown_masking_is_refused():
+    with pytest.raises(MvbenchError, match="unknown masking 'clips' \\(did you mean 'clip'\\?\\); valid choices: clip, frame"):
+        held_out_hiding("clips", 0, 2, 1, 2, torch.Generator())

@@ -70,9 +70,9 @@ def test_bad_pretrain_inputs(tiny_demos, tmp_path):
         pretrain(PretrainConfig("mae", str(tmp_path / "nope"), str(tmp_path / "p")), progress=False)
     with pytest.raises(MvbenchError, match="device"):
         pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / "p"), device="tpu"), progress=False)
-    with pytest.raises(MvbenchError, match="unknown preset 'tpu'; choose one of cpu, gpu"):
+    with pytest.raises(MvbenchError, match="unknown preset 'tpu' \\(did you mean 'gpu'\\?\\); valid choices: cpu, gpu"):
         pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / "p"), preset="tpu"), progress=False)
-    with pytest.raises(MvbenchError, match="unknown setting 'dpeth' for encoder 'mae'; valid: dim, depth"):
+    with pytest.raises(MvbenchError, match="unknown mae setting 'dpeth' \\(did you mean 'depth'\\?\\); valid choices: decoder_depth, depth, dim"):
         pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / "p"), encoder_config={"dpeth": 2}),
                  progress=False)  # fmt: skip
     assert not (tmp_path / "p").exists()  # nothing half written
