@@ -25,7 +25,8 @@ Ablations: ``vipila-self-view`` (self-view terms only) and ``vipila-pair-only`` 
 Departures from UniSkill's FDM, for CPU budgets (measured in docs/encoders.md): by default the
 forward model diffuses the *change* (o_t+k - o_t) / 2 (``residual``) and its U-Net predicts that
 clean change (``prediction="sample"``, the x0 parameterisation of the same DDPM objective), and z
-is standardised over the batch (``z_norm``, a non-affine BatchNorm). With UniSkill's setting
+is standardised over the batch (``z_norm``, a non-affine BatchNorm, whose statistics are recomputed
+with the final weights when training ends: :meth:`ViPILAEncoder.finish_training`). With UniSkill's setting
 (``prediction="epsilon", residual=False, z_norm=False``) or with epsilon prediction of the change,
 300 CPU steps give a forward model that ignores z and predicts worse than copying o_t. The
 training metric ``z_gain`` (1 - loss with the sample's own z / loss with another sample's z, the
@@ -161,7 +162,12 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
         return batch
 
     # ------------------------------------------------------------------ the loss
-    def training_loss(self, batch):
+    @property
+    def n_terms(self) -> int:
+        return 4 if self.cross_view else 2
+
+    def _terms(self, batch):
+        """The loss terms of a batch: (current frames, future frames, target view, latent view, sample rows)."""
         et, ek, xt, xk = (to_unit(batch[k]) for k in ("ego_t", "ego_tk", "exo_t", "exo_tk"))
         b = et.shape[0]
         # (target view, latent view): 0 = ego, 1 = exo; self-view terms first, then cross-view
@@ -174,19 +180,45 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
             pick = torch.randint(0, len(pairs), (b,))
             tgt, src = torch.tensor(pairs)[pick].T
             rows = torch.arange(b)
-        cur, fut = torch.stack([et, xt]), torch.stack([ek, xk])  # (2, B, 3, H, W)
+        return torch.stack([et, xt]), torch.stack([ek, xk]), tgt, src, rows  # frames (2, B, 3, H, W)
+
+    def training_loss(self, batch):
+        cur, fut, tgt, src, rows = self._terms(batch)
+        b = cur.shape[1]
         z = self.idm(cur[src, rows], fut[src, rows])
         # z_gain: the first quarter of the samples again with another sample's latent (another transition)
         m = max(1, len(z) // 4)
         d, d_other = self.fdm.loss(cur[tgt, rows], fut[tgt, rows], z, self.z_dropout, z_other=z.roll(1, dims=0)[:m])
         w = batch["weight"].to(d)[rows]
         # L_paired = 1/2 sum over the terms; sampling one of n terms per sample estimates it as n/2 * that term
-        loss = (w * d).sum() / (2 * b) * (len(pairs) if self.terms == "sampled" else 1)
+        loss = (w * d).sum() / (2 * b) * (self.n_terms if self.terms == "sampled" else 1)
         d, is_cross = d.detach(), (tgt != src).to(d)
         metrics = {"self": float((d * (1 - is_cross)).sum() / (1 - is_cross).sum().clamp(min=1)),
                    "cross": float((d * is_cross).sum() / is_cross.sum().clamp(min=1)), "weight": float(w.mean()),
                    "z_gain": float(1 - d[:m].sum() / d_other.sum().clamp(min=1e-12))}  # fmt: skip
         return loss, metrics
+
+    @torch.no_grad()
+    def finish_training(self, demos, rng: np.random.Generator, batch_size: int, batches: int = 32) -> dict[str, Any]:
+        """Recompute z's BatchNorm statistics with the final weights, over ``batches`` training batches.
+
+        The running statistics are an average over the last few dozen steps, while the weights still
+        moved. z's spread within a batch is small next to that drift, so frozen latents carried an
+        offset of several standard deviations: every z pointed the same way (cosine ~0.9 between
+        unrelated transitions). Measured in docs/encoders.md. Hand-written rather than
+        ``torch.optim.swa_utils.update_bn``, which calls a module on one input; the IDM takes two frames.
+        """
+        bn = self.idm.z_norm
+        if bn is None:
+            return {}
+        bn.reset_running_stats()
+        momentum, bn.momentum = bn.momentum, None  # None: a plain average over the batches
+        for _ in range(batches):
+            batch = {k: v.to(self.device) for k, v in self.sample_batch(demos, rng, batch_size).items()}
+            cur, fut, _, src, rows = self._terms(batch)
+            self.idm(cur[src, rows], fut[src, rows])
+        bn.momentum = momentum
+        return {"z_norm_recalibrated_batches": batches}
 
 
 class ViPILASelfViewEncoder(ViPILAEncoder):

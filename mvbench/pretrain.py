@@ -55,6 +55,11 @@ class Pretrainable:
         """(scalar loss to minimise, metrics to log)."""
         raise NotImplementedError
 
+    def finish_training(self, demos: DemoData, rng: np.random.Generator, batch_size: int) -> dict[str, Any]:
+        """After the last step, before the weights are saved: e.g. recompute normalisation statistics
+        with the final weights. Returns what to record in the checkpoint's config (default: nothing)."""
+        return {}
+
 
 @dataclass
 class PretrainConfig:
@@ -235,9 +240,10 @@ def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
             _save_state(state_dir, step, model, opt, rng, history, identity)
             _write_curve(out, history)
     bar.close()
+    finished = model.finish_training(demos, rng, hp["batch_size"])
     training = {"dataset": str(Path(cfg.dataset).resolve()), "views": demos.views, "episodes": len(demos.episodes),
                 "env": demos.config.get("env"), "seed": cfg.seed, **hp, "identity": identity,
-                "final_loss": history[-1]["loss"] if history else None}  # fmt: skip
+                "final_loss": history[-1]["loss"] if history else None, **finished}  # fmt: skip
     save_encoder(model, out, training=training)
     _write_curve(out, history)
     for name in ("state.safetensors", "state.json"):

@@ -143,3 +143,24 @@ def test_bad_prediction_is_refused():
 
     with pytest.raises(MvbenchError, match="'epsilon', 'sample' or 'v_prediction', got 'x0'"):
         ViPILAEncoder(prediction="x0", **TINY)
+
+
+def test_frozen_latents_are_standardised_with_the_final_weights(tiny_demos, tmp_path):
+    """z's BatchNorm statistics are recomputed after the last step: frozen z on training transitions
+    has mean ~0 and spread ~1. With the running averages of training, they were offset by many stds."""
+    from mvbench.encoders.vipila import to_unit
+    from mvbench.encoders.weights import load_encoder, read_config
+    from mvbench.pretrain import PretrainConfig, pretrain
+
+    out = pretrain(PretrainConfig(TARGETS[0], str(tiny_demos), str(tmp_path / "v"), steps=40, batch_size=4,
+                                  lr=2e-3, encoder_config=TINY), progress=False)  # fmt: skip
+    enc = load_encoder(out).freeze()
+    assert read_config(out)["training"]["z_norm_recalibrated_batches"] == 32
+    demos, rng = DemoData.load(tiny_demos), np.random.default_rng(7)
+    zs = []
+    with torch.no_grad():
+        for _ in range(16):
+            b = enc.sample_batch(demos, rng, 8)
+            zs += [enc.idm(to_unit(b[f"{v}_t"]), to_unit(b[f"{v}_tk"])) for v in ("ego", "exo")]
+    z = torch.cat(zs)
+    assert float(z.mean(0).abs().mean()) < 0.5 and 0.5 < float(z.std(0).mean()) < 2.0, (z.mean(0), z.std(0))
