@@ -253,6 +253,17 @@ def mean_image(demos: DemoData, view: str) -> np.ndarray:
     return (total / count / 255.0).astype(np.float32)
 
 
+def paired_ci95(diff: np.ndarray, seed: int = 0) -> list[float]:
+    """95% bootstrap interval (BCa, scipy) of the mean of per-clip differences model - mean image:
+    an interval below 0 says the model beats the mean image beyond the clip-to-clip noise."""
+    from scipy.stats import bootstrap
+
+    if len(diff) < 2 or np.ptp(diff) == 0:
+        return [float(diff.mean()), float(diff.mean())]
+    ci = bootstrap((diff,), np.mean, n_resamples=2000, random_state=seed).confidence_interval
+    return [float(ci.low), float(ci.high)]
+
+
 MASKINGS = ("clip", "frame")
 
 
@@ -284,7 +295,8 @@ def masked_view_errors(model: MVMAEEncoder, held_out: DemoData, train: DemoData,
     ``masking`` says where the view is hidden (see :func:`held_out_hiding`); the other views are
     masked as in training (``keep_per_frame`` random visible tokens per frame). ``mean`` is the MSE
     of predicting the per-pixel mean image of ``train``'s frames. Both are over all pixels of the
-    hidden view in the scored frames, in [0, 1] units.
+    hidden view in the scored frames, in [0, 1] units; ``diff_ci95`` is the 95% interval of their
+    difference over clips (:func:`paired_ci95`).
     """
     was_training = model.training
     model.eval()
@@ -301,6 +313,8 @@ def masked_view_errors(model: MVMAEEncoder, held_out: DemoData, train: DemoData,
         pred = model.unstandardize_patches(pred)[:, scored.to(device), j]
         truth = target[:, scored.to(device), j]
         mean = patchify(torch.as_tensor(mean_image(train, view), device=device).permute(2, 0, 1)[None], model.patch)
-        out[view] = {"model": float(((pred - truth) ** 2).mean()), "mean": float(((mean - truth) ** 2).mean())}
+        per_clip = ((pred - truth) ** 2).flatten(1).mean(1), ((mean - truth) ** 2).flatten(1).mean(1)
+        out[view] = {"model": float(per_clip[0].mean()), "mean": float(per_clip[1].mean()),
+                     "diff_ci95": paired_ci95((per_clip[0] - per_clip[1]).cpu().numpy(), seed)}  # fmt: skip
     model.train(was_training)
     return out

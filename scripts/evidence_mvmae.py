@@ -86,6 +86,7 @@ def main() -> None:
         "final_pixel_loss": float(rows[-1]["pixel"]), "final_reward_loss": float(rows[-1]["reward"]),
         "masked_view_mse": errors,
         "beats_mean_image": {m: {v: e["model"] < e["mean"] for v, e in errs.items()} for m, errs in errors.items()},
+        "beats_mean_image_ci95": {m: {v: e["diff_ci95"][1] < 0 for v, e in errs.items()} for m, errs in errors.items()},
     }  # fmt: skip
     (out / "evidence.json").write_text(json.dumps(report, indent=2))
     print(json.dumps(report, indent=2))
