@@ -47,16 +47,22 @@ def cross_view_cosine(model, trans: dict[str, np.ndarray]) -> dict[str, float]:
 
     ``cosine`` is the paper's measure; ``cosine_centred`` first subtracts each view's mean latent over the
     transitions, so a latent that barely depends on its input (all z alike: cosine near 1) scores near 0.
+    ``view_mean_cosine`` is the cosine between the two views' mean latents and ``offset_to_spread`` the
+    norm of their difference over the latents' RMS distance to their view's mean: where the second
+    is large, ``cosine`` measures mostly where each view's latents sit, not the transition.
     """
     model.eval()
     z = latents(model, trans)
     cos = torch.nn.functional.cosine_similarity(z["ego"], z["exo"], dim=1)
     shuffled = torch.nn.functional.cosine_similarity(z["ego"], z["exo"].roll(1, dims=0), dim=1)
-    ce, cx = z["ego"] - z["ego"].mean(0), z["exo"] - z["exo"].mean(0)  # without the latents' common offset
+    me, mx = z["ego"].mean(0), z["exo"].mean(0)
+    ce, cx = z["ego"] - me, z["exo"] - mx  # without each view's mean latent
     centred = torch.nn.functional.cosine_similarity(ce, cx, dim=1)
     centred_mis = torch.nn.functional.cosine_similarity(ce, cx.roll(1, dims=0), dim=1)
     return {"cosine": float(cos.mean()), "cosine_std": float(cos.std()), "cosine_mismatched": float(shuffled.mean()),
             "cosine_centred": float(centred.mean()), "cosine_centred_mismatched": float(centred_mis.mean()),
+            "view_mean_cosine": float(torch.nn.functional.cosine_similarity(me, mx, dim=0)),
+            "offset_to_spread": float((me - mx).norm() / torch.cat([ce, cx]).norm(dim=1).pow(2).mean().sqrt()),
             "n": len(cos)}  # fmt: skip
 
 

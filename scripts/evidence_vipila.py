@@ -107,11 +107,11 @@ def main(argv=None) -> dict:
 def print_table(results: dict) -> None:
     enc = results["encoders"]
     print(f"\n{'encoder':18s} {'steps':>5s} {'train s':>8s} {'loss first→last':>17s} {'cos(ego,exo)':>12s} {'mismatched':>10s} "
-          f"{'centred':>8s} {'c. mism.':>8s}  z_gain held out ({', '.join(c for c, _, _ in TABLE2)})")
+          f"{'centred':>8s} {'c. mism.':>8s} {'view-mean cos':>13s}  z_gain held out ({', '.join(c for c, _, _ in TABLE2)})")
     for name, r in enc.items():
         print(f"{name:18s} {r['steps']:5d} {r['train_s']:8.0f} {r['loss_first']:8.3f}→{r['loss_last']:<8.3f} "
               f"{r['cosine']:12.3f} {r['cosine_mismatched']:10.3f} {r['cosine_centred']:8.3f} "
-              f"{r['cosine_centred_mismatched']:8.3f}  " + " ".join(f"{r['z_gain_heldout'][c]:.3f}" for c, _, _ in TABLE2))  # fmt: skip
+              f"{r['cosine_centred_mismatched']:8.3f} {r['view_mean_cosine']:13.3f}  " + " ".join(f"{r['z_gain_heldout'][c]:.3f}" for c, _, _ in TABLE2))  # fmt: skip
     cols = [c for c, _, _ in TABLE2] + [c for c in next(iter(enc.values()))["table2"] if c.startswith("copy")]
     print("\nTable 2 layout, PSNR (dB) / MSE on held-out frames, k =", results["k"])
     print(f"{'':18s}" + "".join(f"{c:>20s}" for c in cols))

@@ -164,3 +164,26 @@ def test_frozen_latents_are_standardised_with_the_final_weights(tiny_demos, tmp_
             zs += [enc.idm(to_unit(b[f"{v}_t"]), to_unit(b[f"{v}_tk"])) for v in ("ego", "exo")]
     z = torch.cat(zs)
     assert float(z.mean(0).abs().mean()) < 0.5 and 0.5 < float(z.std(0).mean()) < 2.0, (z.mean(0), z.std(0))
+
+
+def test_cross_view_cosine_separates_the_transition_from_each_views_offset():
+    """Latents = a per-view offset + a per-transition signal shared by both views."""
+    from mvbench.encoders.vipila_eval import cross_view_cosine
+
+    signal = torch.randn(64, 8, generator=torch.Generator().manual_seed(0))
+    offsets = {"wrist": torch.full((8,), 10.0), "front": torch.cat([torch.full((4,), 10.0), torch.full((4,), -10.0)])}
+
+    class Fake:
+        ego, exo = "wrist", "front"
+
+        def eval(self):
+            return self
+
+        def latent_action(self, o_t, o_tk, view):
+            return offsets[view] + signal[torch.as_tensor(o_t[:, 0, 0, 0]).long()]
+
+    idx = np.arange(64, dtype=np.uint8)[:, None, None, None] * np.ones((1, 2, 2, 3), np.uint8)
+    r = cross_view_cosine(Fake(), {"ego_t": idx, "ego_tk": idx, "exo_t": idx, "exo_tk": idx})
+    assert r["cosine_centred"] > 0.95 and abs(r["cosine_centred_mismatched"]) < 0.3
+    assert abs(r["cosine"]) < 0.1 and abs(r["view_mean_cosine"]) < 0.1  # orthogonal offsets hide the match
+    assert r["offset_to_spread"] == pytest.approx(40.0 / 8**0.5, rel=0.15)  # |(0,0,0,0,20,20,20,20)| / |N(0, I_8)|
