@@ -204,8 +204,8 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
 
         The running statistics are an average over the last few dozen steps, while the weights still
         moved. z's spread within a batch is small next to that drift, so frozen latents carried an
-        offset of several standard deviations: every z pointed the same way (cosine ~0.9 between
-        unrelated transitions). Measured in docs/encoders.md. Hand-written rather than
+        offset of several standard deviations (the self-view ablation's held-out latents: cosine 0.92
+        between unrelated transitions). Measured in docs/encoders.md. Hand-written rather than
         ``torch.optim.swa_utils.update_bn``, which calls a module on one input; the IDM takes two frames.
         """
         bn = self.idm.z_norm
