@@ -288,15 +288,14 @@ def held_out_hiding(masking: str, view: int, n_views: int, clips: int, frames: i
 
 
 @torch.no_grad()
-def masked_view_errors(model: MVMAEEncoder, held_out: DemoData, train: DemoData, clips: int = 64,
-                       seed: int = 0, masking: str = "clip") -> dict[str, dict[str, float]]:  # fmt: skip
-    """Per view: MSE of reconstructing that view where it is hidden, in held-out clips, vs the mean image.
+def hidden_view_reconstructions(model: MVMAEEncoder, held_out: DemoData, clips: int = 64, seed: int = 0,
+                                masking: str = "clip") -> dict[str, tuple[torch.Tensor, torch.Tensor]]:  # fmt: skip
+    """Per view: (reconstruction, truth) of that view where it is hidden, in ``clips`` held-out clips.
 
     ``masking`` says where the view is hidden (see :func:`held_out_hiding`); the other views are
-    masked as in training (``keep_per_frame`` random visible tokens per frame). ``mean`` is the MSE
-    of predicting the per-pixel mean image of ``train``'s frames. Both are over all pixels of the
-    hidden view in the scored frames, in [0, 1] units; ``diff_ci95`` is the 95% interval of their
-    difference over clips (:func:`paired_ci95`).
+    masked as in training (``keep_per_frame`` random visible tokens per frame). Both are patches
+    ``(clips, scored frames, N, p*p*3)`` in [0, 1] pixel units (:func:`mvbench.encoders.vit.unpatchify`
+    makes images of them).
     """
     was_training = model.training
     model.eval()
@@ -310,11 +309,26 @@ def masked_view_errors(model: MVMAEEncoder, held_out: DemoData, train: DemoData,
     for j, view in enumerate(model.views):
         hidden, scored = held_out_hiding(masking, j, len(model.views), clips, model.frames, gen)
         pred, _ = model.reconstruct(x, model.view_mask(clips, device, hidden=hidden.to(device), generator=gen))
-        pred = model.unstandardize_patches(pred)[:, scored.to(device), j]
-        truth = target[:, scored.to(device), j]
-        mean = patchify(torch.as_tensor(mean_image(train, view), device=device).permute(2, 0, 1)[None], model.patch)
+        scored = scored.to(device)
+        out[view] = model.unstandardize_patches(pred)[:, scored, j], target[:, scored, j]
+    model.train(was_training)
+    return out
+
+
+def masked_view_errors(model: MVMAEEncoder, held_out: DemoData, train: DemoData, clips: int = 64,
+                       seed: int = 0, masking: str = "clip") -> dict[str, dict[str, float]]:  # fmt: skip
+    """Per view: MSE of reconstructing that view where it is hidden, in held-out clips, vs the mean image.
+
+    The reconstructions are :func:`hidden_view_reconstructions`'. ``mean`` is the MSE of predicting
+    the per-pixel mean image of ``train``'s frames. Both are over all pixels of the hidden view in
+    the scored frames, in [0, 1] units; ``diff_ci95`` is the 95% interval of their difference over
+    clips (:func:`paired_ci95`).
+    """
+    out = {}
+    for view, (pred, truth) in hidden_view_reconstructions(model, held_out, clips, seed, masking).items():
+        mean = torch.as_tensor(mean_image(train, view), device=truth.device).permute(2, 0, 1)[None]
+        mean = patchify(mean, model.patch)
         per_clip = ((pred - truth) ** 2).flatten(1).mean(1), ((mean - truth) ** 2).flatten(1).mean(1)
         out[view] = {"model": float(per_clip[0].mean()), "mean": float(per_clip[1].mean()),
                      "diff_ci95": paired_ci95((per_clip[0] - per_clip[1]).cpu().numpy(), seed)}  # fmt: skip
-    model.train(was_training)
     return out

@@ -55,6 +55,14 @@ def patchify(images: torch.Tensor, patch: int) -> torch.Tensor:
     return x.permute(0, 2, 4, 3, 5, 1).reshape(b, (h // patch) * (w // patch), patch * patch * c)
 
 
+def unpatchify(patches: torch.Tensor, patch: int) -> torch.Tensor:
+    """``(B, (H/p)(W/p), p*p*3)`` -> ``(B, H, W, 3)`` (square images; channel last, ready to look at)."""
+    b, n, _ = patches.shape
+    g = int(round(n**0.5))
+    x = patches.reshape(b, g, g, patch, patch, 3)
+    return x.permute(0, 1, 3, 2, 4, 5).reshape(b, g * patch, g * patch, 3)
+
+
 def random_keep(n_tokens: int, keep: int, batch: int, device) -> torch.Tensor:
     """Indices of ``keep`` random tokens per sample, ``(B, keep)`` (uses torch's global RNG)."""
     noise = torch.rand(batch, n_tokens, device=device)

@@ -8,7 +8,9 @@ the held-out episodes, hides one whole view (the other views masked as in traini
 the MSE of its reconstruction with that of predicting the per-pixel mean image of the training
 frames, for both held-out maskings (``mvbench.encoders.mvmae.held_out_hiding``): ``clip``, the view
 hidden in every frame, and ``frame``, hidden in the last frame only. Prints and writes
-``OUT/evidence.json``.
+``OUT/evidence.json`` and ``OUT/reconstructions.png`` (held-out clips: each view's frame, its
+reconstruction while hidden with ``clip`` masking, and the mean image). Run again on the same
+``--out``, a finished training run is kept and only the evaluation is redone.
 """
 
 from __future__ import annotations
@@ -21,9 +23,12 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from mvbench.demos import DemoData
-from mvbench.encoders.mvmae import MASKINGS, MVMAEEncoder, masked_view_errors
+from mvbench.encoders.mvmae import MASKINGS, MVMAEEncoder, hidden_view_reconstructions, masked_view_errors, mean_image
+from mvbench.encoders.vit import unpatchify
+from mvbench.grid import labelled_grid, write_image
 from mvbench.pretrain import PretrainConfig, pretrain
 
 TARGET = "mvbench.encoders.mvmae:MVMAEEncoder"
@@ -42,6 +47,26 @@ def split_dataset(dataset: Path, held_out: int, out: Path) -> Path:
     for f in episodes[: len(episodes) - held_out]:
         (train_dir / "episodes" / f.name).symlink_to(f.resolve())
     return train_dir
+
+
+def reconstruction_figure(model: MVMAEEncoder, held_out: DemoData, train: DemoData, path: Path, clips: int = 4,
+                          seed: int = 0) -> None:  # fmt: skip
+    """One row per held-out clip: for each view its last frame, the reconstruction with the view hidden
+    in the whole clip (``clip`` masking), and the training frames' mean image."""
+    recon = hidden_view_reconstructions(model, held_out, clips, seed, masking="clip")
+
+    def u8(x):
+        return (x.clamp(0, 1) * 255).round().to(torch.uint8).cpu().numpy()
+
+    rows = []
+    for c in range(clips):
+        tiles = {}
+        for view, (pred, truth) in recon.items():
+            tiles[f"{view}"] = u8(unpatchify(truth[c, -1:], model.patch))[0]
+            tiles[f"{view}: mv-mae"] = u8(unpatchify(pred[c, -1:], model.patch))[0]
+            tiles[f"{view}: mean"] = u8(torch.as_tensor(mean_image(train, view)))
+        rows.append(labelled_grid(tiles, scale=2))
+    write_image(path, np.concatenate(rows, axis=0))
 
 
 def main() -> None:
@@ -63,16 +88,19 @@ def main() -> None:
     n_train = len(train.episodes)
     held_out = DemoData(full.root, full.episodes[n_train:], full.config)  # episodes in file order, as loaded
 
+    previous = out / "evidence.json"
+    previous = json.loads(previous.read_text()) if (out / "checkpoint" / "config.json").exists() and previous.exists() else {}
     start = time.perf_counter()
     ckpt = pretrain(PretrainConfig(TARGET, str(train_dir), str(out / "checkpoint"), steps=args.steps,
                                    batch_size=args.batch_size, seed=args.seed), progress=True)  # fmt: skip
-    seconds = time.perf_counter() - start
+    seconds = previous.get("train_seconds") or time.perf_counter() - start
 
     cfg = json.loads((ckpt / "config.json").read_text())
     model = MVMAEEncoder(**cfg["config"])
     from safetensors.torch import load_file
 
     model.load_state_dict(load_file(str(ckpt / "model.safetensors")), strict=True)
+    reconstruction_figure(model, held_out, train, out / "reconstructions.png", seed=args.seed)
     errors = {m: masked_view_errors(model, held_out, train, clips=args.clips, seed=args.seed, masking=m) for m in MASKINGS}
     rows = list(csv.DictReader(open(ckpt / "loss.csv")))
     losses = np.array([float(r["loss"]) for r in rows])

@@ -130,6 +130,13 @@ def test_decoder_starts_at_the_training_mean_image(tiny_demos):
         assert e["model"] == pytest.approx(e["mean"], rel=1e-5), view
 
 
+def test_unpatchify_inverts_patchify():
+    from mvbench.encoders.vit import patchify, unpatchify
+
+    x = torch.rand(2, 3, 64, 64)
+    assert torch.equal(unpatchify(patchify(x, 8), 8), x.permute(0, 2, 3, 1))
+
+
 def test_image_tokens_are_not_swamped_by_the_embeddings():
     """The stem's tokens are layer-normalised to the embeddings' scale (unnormalised they are ~1/20 of it)."""
     enc = MVMAEEncoder()
@@ -145,15 +152,34 @@ def test_loss_goes_down(tiny_demos):
     assert last < 0.8 * first, (first, last)
 
 
+@pytest.fixture(scope="module")
+def fixed_camera_demos(tmp_path_factory):
+    """20 paired PickPlace episodes (front, left, wrist) from cameras without jitter: docs/encoders.md's data."""
+    from mvbench.collect import CollectConfig, collect
+
+    root = tmp_path_factory.mktemp("demos") / "pickplace-fixed"
+    collect(CollectConfig(env="MultiView-PickPlace-v0", episodes=20, out=str(root), views=["front", "left", "wrist"],
+                          jitter="none"), progress=False)  # fmt: skip
+    return root
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap, see docs/encoders.md (Evidence): the static front view is "
-                   "reconstructed no better than the mean image (0.01417 vs 0.01411 here, measured 2026-12-15)")
-def test_masked_view_reconstruction_beats_the_mean_image(tiny_demos):
-    train, held_out = _split(tiny_demos)
-    model, _ = _train(train, steps=600, batch_size=8)
-    errors = masked_view_errors(model, held_out, train, clips=64)
-    for view, e in errors.items():
-        assert e["model"] < e["mean"], (view, errors)
+@pytest.mark.timeout(2400)
+def test_masked_view_reconstruction_beats_the_mean_image(fixed_camera_demos):
+    """At the defaults every hidden view is reconstructed better than the mean image, beyond the noise.
+
+    Fixed cameras: with per-episode jitter most of a static view's variance is its own camera's
+    pose, which no other camera shows, and the mean image is then as good as any guess of it
+    (docs/encoders.md, Evidence). 13 min on one core; the numbers are the evidence run's at 1500 steps."""
+    d = DemoData.load(fixed_camera_demos)
+    train, held_out = DemoData(d.root, d.episodes[:-4], d.config), DemoData(d.root, d.episodes[-4:], d.config)
+    hp = MVMAEEncoder.defaults
+    model, _ = _train(train, steps=hp["steps"], batch_size=hp["batch_size"])
+    for masking in MASKINGS:
+        errors = masked_view_errors(model, held_out, train, clips=128, masking=masking)
+        print(masking, errors)  # shown by pytest -rP
+        for view, e in errors.items():
+            assert e["diff_ci95"][1] < 0, (masking, view, errors)
 
 
 def test_paired_interval_separates_a_real_gain_from_noise():
