@@ -88,12 +88,12 @@ def main() -> None:
     n_train = len(train.episodes)
     held_out = DemoData(full.root, full.episodes[n_train:], full.config)  # episodes in file order, as loaded
 
-    previous = out / "evidence.json"
-    previous = json.loads(previous.read_text()) if (out / "checkpoint" / "config.json").exists() and previous.exists() else {}
+    trained_before = (out / "checkpoint" / "config.json").exists()  # then pretrain() only loads it
+    previous = json.loads((out / "evidence.json").read_text()) if trained_before and (out / "evidence.json").exists() else {}
     start = time.perf_counter()
     ckpt = pretrain(PretrainConfig(TARGET, str(train_dir), str(out / "checkpoint"), steps=args.steps,
                                    batch_size=args.batch_size, seed=args.seed), progress=True)  # fmt: skip
-    seconds = previous.get("train_seconds") or time.perf_counter() - start
+    seconds = previous.get("train_seconds") if trained_before else time.perf_counter() - start  # None: not known
 
     cfg = json.loads((ckpt / "config.json").read_text())
     model = MVMAEEncoder(**cfg["config"])
@@ -109,7 +109,8 @@ def main() -> None:
         "dataset": str(Path(args.dataset).resolve()), "env": full.config.get("env"), "views": list(model.views),
         "train_episodes": n_train, "held_out_episodes": len(held_out.episodes),
         "steps": int(cfg["training"]["steps"]), "batch_size": int(cfg["training"]["batch_size"]),
-        "train_seconds": round(seconds, 1), "seconds_per_step": round(seconds / len(losses), 3),
+        "train_seconds": seconds and round(seconds, 1),
+        "seconds_per_step": seconds and round(seconds / len(losses), 3),
         f"loss_first{k}": float(losses[:k].mean()), f"loss_last{k}": float(losses[-k:].mean()),
         "final_pixel_loss": float(rows[-1]["pixel"]), "final_reward_loss": float(rows[-1]["reward"]),
         "masked_view_mse": errors,
