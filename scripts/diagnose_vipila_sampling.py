@@ -3,7 +3,8 @@
     python scripts/diagnose_vipila_sampling.py --dataset data/vp CKPT [CKPT ...]
 
 For each checkpoint (a ``vipila*`` training output, e.g. ``runs/evidence_vipila/vipila``), on the same
-held-out transitions as ``scripts/evidence_vipila.py`` (the last ``--heldout`` paired episodes): PSNR of
+held-out transitions as ``scripts/evidence_vipila.py`` draws (the last ``--heldout`` paired episodes;
+``--n-eval`` 64 here, 128 there): PSNR of
 DDIM sampling with 10 and 50 steps, and of the U-Net's single clean-change prediction at the last
 diffusion timestep, from pure noise and from zero noise (``prediction="sample"`` models predict the
 clean change directly), against copying o_t. Prints one JSON line per checkpoint.

@@ -58,13 +58,14 @@ def reconstruction_figure(model: MVMAEEncoder, held_out: DemoData, train: DemoDa
     def u8(x):
         return (x.clamp(0, 1) * 255).round().to(torch.uint8).cpu().numpy()
 
+    means = {view: u8(torch.as_tensor(mean_image(train, view))) for view in recon}  # one pass over train per view
     rows = []
     for c in range(clips):
         tiles = {}
         for view, (pred, truth) in recon.items():
             tiles[f"{view}"] = u8(unpatchify(truth[c, -1:], model.patch))[0]
             tiles[f"{view}: mv-mae"] = u8(unpatchify(pred[c, -1:], model.patch))[0]
-            tiles[f"{view}: mean"] = u8(torch.as_tensor(mean_image(train, view)))
+            tiles[f"{view}: mean"] = means[view]
         rows.append(labelled_grid(tiles, scale=2))
     write_image(path, np.concatenate(rows, axis=0))
 
