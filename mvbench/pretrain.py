@@ -4,9 +4,15 @@
 
 A pretrainable encoder subclasses :class:`Pretrainable` and its ``FrozenEncoder``: it says how to
 sample a training batch from :class:`~mvbench.demos.DemoData` and what its loss is; this module does
-everything else: seeding, AdamW, a progress bar with the loss, periodic checkpoints (weights,
-optimizer state and RNG states, all safetensors/JSON), resuming after an interruption, a loss
-curve as CSV and PNG next to the final checkpoint, and ``--device auto|cpu|cuda``.
+everything else: seeding, AdamW, an optional EMA of the weights, a progress bar with the loss,
+periodic checkpoints (weights, optimizer, EMA and RNG states, all safetensors/JSON), resuming after
+an interruption, a loss curve as CSV and PNG next to the final checkpoint, and ``--device auto|cpu|cuda``.
+
+EMA: a training setting ``ema_decay`` (a method's ``defaults``; absent or ``None``: off) keeps
+``diffusers.training_utils.EMAModel``'s average of the parameters (warm-up power 3/4, as the
+diffusion-policy reference; decay capped at ``ema_decay``), and the averaged parameters are the
+ones saved, before :meth:`Pretrainable.finish_training` (so e.g. BatchNorm statistics are
+recomputed for them).
 
 Resuming: ``OUT/train_state/`` holds the latest checkpoint. Re-running the same command continues
 from it and ends with the same weights as an uninterrupted run; a finished ``OUT`` is left alone.
@@ -94,11 +100,13 @@ def resolve_device(device: str) -> torch.device:
 
 
 # ---------------------------------------------------------------------------- checkpoint state
-def _save_state(d: Path, step: int, model, opt, rng: np.random.Generator, history: list, identity: dict) -> None:
+def _save_state(d: Path, step: int, model, opt, ema, rng: np.random.Generator, history: list, identity: dict) -> None:
     from safetensors.torch import save_file
 
     d.mkdir(parents=True, exist_ok=True)
     tensors = {f"model.{k}": v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    if ema is not None:
+        tensors.update({f"ema.{i}": p.detach().cpu().contiguous() for i, p in enumerate(ema.shadow_params)})
     opt_state = opt.state_dict()
     for idx, st in opt_state["state"].items():
         for k, v in st.items():
@@ -112,6 +120,7 @@ def _save_state(d: Path, step: int, model, opt, rng: np.random.Generator, histor
         "param_groups": opt_state["param_groups"],
         "numpy_rng": rng.bit_generator.state,
         "history": history,
+        "ema_step": None if ema is None else ema.optimization_step,
     }
     tmp_json = d / "state.json.tmp"
     tmp_json.write_text(json.dumps(meta))
@@ -119,7 +128,7 @@ def _save_state(d: Path, step: int, model, opt, rng: np.random.Generator, histor
     os.replace(tmp_json, d / "state.json")
 
 
-def _load_state(d: Path, model, opt, rng: np.random.Generator) -> tuple[int, list]:
+def _load_state(d: Path, model, opt, ema, rng: np.random.Generator) -> tuple[int, list]:
     from safetensors.torch import load_file
 
     meta = json.loads((d / "state.json").read_text())
@@ -131,6 +140,10 @@ def _load_state(d: Path, model, opt, rng: np.random.Generator) -> tuple[int, lis
             _, idx, name = k.split(".", 2)
             state.setdefault(int(idx), {})[name] = v
     opt.load_state_dict({"state": state, "param_groups": meta["param_groups"]})
+    if ema is not None:
+        dev = ema.shadow_params[0].device
+        ema.shadow_params = [tensors[f"ema.{i}"].to(dev) for i in range(len(ema.shadow_params))]
+        ema.optimization_step = int(meta["ema_step"])
     torch.set_rng_state(tensors["rng.torch"])
     rng.bit_generator.state = meta["numpy_rng"]
     return int(meta["step"]), meta["history"]
@@ -216,13 +229,18 @@ def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
     model = cls.from_demos(demos, **encoder_config).to(device)
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=hp["lr"], weight_decay=hp.get("weight_decay", 0.0))
+    ema = None
+    if hp.get("ema_decay") is not None:
+        from diffusers.training_utils import EMAModel
+
+        ema = EMAModel(model.parameters(), decay=float(hp["ema_decay"]), use_ema_warmup=True, power=0.75)
     step, history = 0, []
     state_dir = out / STATE_DIR
     if (state_dir / "state.json").exists():
         meta = json.loads((state_dir / "state.json").read_text())
         if meta["identity"] != identity:
             raise MvbenchError(f"{str(out)!r} holds an interrupted run with other settings; choose another --out")
-        step, history = _load_state(state_dir, model, opt, rng)
+        step, history = _load_state(state_dir, model, opt, ema, rng)
     bar = tqdm(total=hp["steps"], initial=step, desc=f"pretrain {cfg.encoder}", unit="step", disable=not progress)
     while step < hp["steps"]:
         batch = {k: v.to(device) for k, v in model.sample_batch(demos, rng, hp["batch_size"]).items()}
@@ -232,14 +250,18 @@ def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
+        if ema is not None:
+            ema.step(model.parameters())
         step += 1
         history.append({"step": step, "loss": float(loss.item()), **{k: float(v) for k, v in metrics.items()}})
         bar.update(1)
         bar.set_postfix(loss=f"{history[-1]['loss']:.4f}")
         if step % cfg.checkpoint_every == 0 and step < hp["steps"]:
-            _save_state(state_dir, step, model, opt, rng, history, identity)
+            _save_state(state_dir, step, model, opt, ema, rng, history, identity)
             _write_curve(out, history)
     bar.close()
+    if ema is not None:
+        ema.copy_to(model.parameters())
     finished = model.finish_training(demos, rng, hp["batch_size"])
     training = {"dataset": str(Path(cfg.dataset).resolve()), "views": demos.views, "episodes": len(demos.episodes),
                 "env": demos.config.get("env"), "seed": cfg.seed, **hp, "identity": identity,

@@ -36,9 +36,11 @@ def test_same_seed_same_weights(tiny_demos, tmp_path):
     assert not all(torch.equal(wa[k], wc[k]) for k in wa)
 
 
-def test_interrupted_run_resumes_to_the_same_weights(tiny_demos, tmp_path, monkeypatch):
+@pytest.mark.parametrize("ema", [None, 0.9999])
+def test_interrupted_run_resumes_to_the_same_weights(tiny_demos, tmp_path, monkeypatch, ema):
     from mvbench.encoders.mae import MAEEncoder
 
+    monkeypatch.setattr(MAEEncoder, "defaults", {**MAEEncoder.defaults, "ema_decay": ema})
     full = pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / "full"), steps=12, batch_size=8,
                                    checkpoint_every=5), progress=False)  # fmt: skip
     real = MAEEncoder.training_loss
@@ -61,6 +63,24 @@ def test_interrupted_run_resumes_to_the_same_weights(tiny_demos, tmp_path, monke
     assert all(torch.equal(wf[k], wr[k]) for k in wf)
     rows = list(csv.DictReader(open(resumed / "loss.csv")))
     assert [int(r["step"]) for r in rows] == list(range(1, 13))  # nothing lost, nothing twice
+
+
+def test_ema_weights_are_the_ones_saved(tiny_demos, tmp_path, monkeypatch):
+    """The EMA leaves training alone and replaces the saved parameters: with its decay capped at 0 the
+    average is the last iterate (the plain run's weights); at 0.9999 the weights differ, the loss curve does not."""
+    from mvbench.encoders.mae import MAEEncoder
+
+    runs = {}
+    for ema in (None, 0.0, 0.9999):
+        monkeypatch.setattr(MAEEncoder, "defaults", {**MAEEncoder.defaults, "ema_decay": ema})
+        out = pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / str(ema)), steps=6, batch_size=8),
+                       progress=False)  # fmt: skip
+        runs[ema] = (_weights(out), [r["loss"] for r in csv.DictReader(open(out / "loss.csv"))])
+    plain, capped, averaged = runs[None], runs[0.0], runs[0.9999]
+    assert plain[1] == capped[1] == averaged[1]
+    # s - (s - p) is p up to rounding
+    assert all(torch.allclose(plain[0][k], capped[0][k], rtol=0, atol=1e-6) for k in plain[0])
+    assert max((plain[0][k] - averaged[0][k]).abs().max() for k in plain[0]) > 1e-4  # 6 steps of lr 3e-4 move ~1e-3
 
 
 def test_bad_pretrain_inputs(tiny_demos, tmp_path):
