@@ -60,7 +60,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--n-eval", type=int, default=128, help="held-out transitions")
     ap.add_argument("--eval-seed", type=int, default=0, help="which held-out transitions (the same for every --seed)")
     ap.add_argument("--k", type=int, default=8, help="frame gap of the held-out transitions")
-    ap.add_argument("--ddim-steps", type=int, default=10)
+    ap.add_argument("--ddim-steps", type=int, default=10, help="DDIM steps of the Table-2 predictions; 0: no Table 2")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     args = ap.parse_args(argv)
     if args.threads:
@@ -69,6 +69,8 @@ def main(argv=None) -> dict:
     paired = DemoData.load(args.dataset)
     unpaired = DemoData.load(args.unpaired) if args.unpaired else None
     n = len(paired.episodes)
+    if args.ddim_steps < 0:
+        raise SystemExit(f"--ddim-steps must be 0 (no Table 2) or positive, got {args.ddim_steps}")
     if not 0 < args.heldout < n:
         raise SystemExit(f"--heldout must be between 1 and {n - 1}")
     train_dir = write_train_data(paired, list(range(n - args.heldout)), unpaired, out / "train_data")
@@ -96,7 +98,9 @@ def main(argv=None) -> dict:
                "z_gain_train_last": sum(float(r["z_gain"]) for r in rows[-m:]) / m if "z_gain" in rows[0] else None,
                "z_gain_heldout": z_gain(model, trans, args.eval_seed),
                "pseudo_pairs": [vars(s) for s in model.sources(DemoData.load(train_dir)) if not s.paired],
-               **cross_view_cosine(model, trans), "table2": next_frame_table(model, trans, args.ddim_steps, args.eval_seed)}  # fmt: skip
+               **cross_view_cosine(model, trans)}  # fmt: skip
+        if args.ddim_steps:  # the DDIM predictions are most of the evaluation's time
+            res["table2"] = next_frame_table(model, trans, args.ddim_steps, args.eval_seed)
         res["eval_s"] = time.time() - t1
         results["encoders"][name] = res
         (out / "evidence.json").write_text(json.dumps(results, indent=2))
@@ -112,6 +116,8 @@ def print_table(results: dict) -> None:
         print(f"{name:18s} {r['steps']:5d} {r['train_s']:8.0f} {r['loss_first']:8.3f}→{r['loss_last']:<8.3f} "
               f"{r['cosine']:12.3f} {r['cosine_mismatched']:10.3f} {r['cosine_centred']:8.3f} "
               f"{r['cosine_centred_mismatched']:8.3f} {r['view_mean_cosine']:13.3f}  " + " ".join(f"{r['z_gain_heldout'][c]:.3f}" for c, _, _ in TABLE2))  # fmt: skip
+    if not all("table2" in r for r in enc.values()):
+        return
     cols = [c for c, _, _ in TABLE2] + [c for c in next(iter(enc.values()))["table2"] if c.startswith("copy")]
     print("\nTable 2 layout, PSNR (dB) / MSE on held-out frames, k =", results["k"])
     print(f"{'':18s}" + "".join(f"{c:>20s}" for c in cols))

@@ -187,3 +187,34 @@ def test_cross_view_cosine_separates_the_transition_from_each_views_offset():
     assert r["cosine_centred"] > 0.95 and abs(r["cosine_centred_mismatched"]) < 0.3
     assert abs(r["cosine"]) < 0.1 and abs(r["view_mean_cosine"]) < 0.1  # orthogonal offsets hide the match
     assert r["offset_to_spread"] == pytest.approx(40.0 / 8**0.5, rel=0.15)  # |(0,0,0,0,20,20,20,20)| / |N(0, I_8)|
+
+
+def test_seed_summary_pairs_the_two_encoders_per_seed(tmp_path):
+    """scripts/summarise_vipila.py: per-seed differences, the count ahead, a t-interval; refuses mixed budgets."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "scripts" / "summarise_vipila.py"
+    spec = importlib.util.spec_from_file_location("summarise_vipila", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def write(name, seed, encoders, steps=300):
+        f = tmp_path / name
+        f.write_text(json.dumps({"seed": seed, "encoders": {e: {"steps": steps, "cosine": c, "cosine_centred": c + 0.5}
+                                                            for e, c in encoders.items()}}))  # fmt: skip
+        return str(f)
+
+    files = [write("a.json", 0, {"vipila": 0.3, "vipila-self-view": 0.1}),
+             write("b.json", 1, {"vipila": 0.2}), write("c.json", 1, {"vipila-self-view": 0.25}),
+             write("d.json", 2, {"vipila": 0.6, "vipila-self-view": 0.2})]  # fmt: skip
+    s = mod.summarise(mod.load_runs(files))
+    raw = s["measures"]["raw"]
+    assert s["seeds"] == [0, 1, 2] and raw["diff"] == [0.2, -0.05, 0.4] and raw["ahead"] == 2
+    assert raw["diff_ci95"][0] < raw["mean_diff"] < raw["diff_ci95"][1] and abs(raw["mean_diff"] - 0.55 / 3) < 1e-9
+    assert s["measures"]["centred"]["diff"] == raw["diff"]
+    with pytest.raises(SystemExit, match="different budgets"):
+        mod.load_runs(files + [write("e.json", 3, {"vipila": 0.1, "vipila-self-view": 0.0}, steps=900)])
+    with pytest.raises(SystemExit, match="seed 1: no vipila-self-view"):
+        mod.load_runs(files[1:2])

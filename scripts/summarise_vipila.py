@@ -1,0 +1,91 @@
+"""Figure 4 over training seeds: is ``vipila``'s cross-view latent cosine above ``vipila-self-view``'s?
+
+    python scripts/summarise_vipila.py runs/vipila-s*/evidence.json [--json summary.json]
+
+Each ``evidence.json`` is one seed of ``scripts/evidence_vipila.py``; a seed's two encoders (same
+budget, same seed, same held-out transitions) may come from one file or two. Per measure (the raw cosine, the paper's; the centred one,
+each view's mean latent subtracted) it prints each seed's difference ``vipila - vipila-self-view``,
+how many seeds are ahead, the mean difference with a 95% t-interval over seeds, and the two-sided
+p-values of a paired t-test and of a Wilcoxon signed-rank test (scipy). The seed, not the
+transition, is the unit: the held-out transitions are shared, so the variation that matters is
+between training runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+PAIR = ("vipila", "vipila-self-view")
+MEASURES = {"raw": "cosine", "centred": "cosine_centred"}
+
+
+def load_runs(paths: list[str]) -> list[dict]:
+    """One run per seed, its two encoders from one file or from two (e.g. ``--encoders vipila`` runs)."""
+    by_seed: dict[int, dict] = {}
+    for path in paths:
+        r = json.loads(Path(path).read_text())
+        run = by_seed.setdefault(r["seed"], {"seed": r["seed"], "paths": [], "encoders": {}})
+        run["paths"].append(path)
+        for name, res in r["encoders"].items():
+            if name in run["encoders"]:
+                raise SystemExit(f"seed {r['seed']}: {name} is in more than one file ({', '.join(run['paths'])})")
+            run["encoders"][name] = res
+    for seed, run in by_seed.items():
+        missing = [e for e in PAIR if e not in run["encoders"]]
+        if missing:
+            raise SystemExit(f"seed {seed}: no {', '.join(missing)} result in {', '.join(run['paths'])}")
+        steps = {run["encoders"][e]["steps"] for e in PAIR}
+        if len(steps) != 1:
+            raise SystemExit(f"seed {seed}: the two encoders trained for different budgets ({sorted(steps)} steps)")
+        run["steps"] = steps.pop()
+    budgets = {r["steps"] for r in by_seed.values()}
+    if len(budgets) != 1:
+        raise SystemExit(f"the runs have different budgets ({sorted(budgets)} steps); summarise one budget at a time")
+    return [by_seed[s] for s in sorted(by_seed)]
+
+
+def summarise(runs: list[dict]) -> dict:
+    out = {"steps": runs[0]["steps"], "seeds": [r["seed"] for r in runs], "measures": {}}
+    for name, key in MEASURES.items():
+        a = np.array([r["encoders"][PAIR[0]][key] for r in runs])
+        b = np.array([r["encoders"][PAIR[1]][key] for r in runs])
+        d = a - b
+        n = len(d)
+        m = {"vipila": a.round(4).tolist(), "self_view": b.round(4).tolist(), "diff": d.round(4).tolist(),
+             "ahead": int((d > 0).sum()), "n": n, "mean_vipila": float(a.mean()), "mean_self_view": float(b.mean()),
+             "mean_diff": float(d.mean())}  # fmt: skip
+        if n >= 2:
+            half = stats.t.ppf(0.975, n - 1) * d.std(ddof=1) / np.sqrt(n)
+            m["diff_ci95"] = [float(d.mean() - half), float(d.mean() + half)]
+            m["p_ttest"] = float(stats.ttest_rel(a, b).pvalue)
+            m["p_wilcoxon"] = float(stats.wilcoxon(a, b).pvalue)
+        out["measures"][name] = m
+    return out
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("evidence", nargs="+", help="evidence.json files of scripts/evidence_vipila.py, one per seed")
+    ap.add_argument("--json", help="also write the summary here")
+    args = ap.parse_args(argv)
+    s = summarise(load_runs(args.evidence))
+    print(f"{len(s['seeds'])} seeds ({', '.join(map(str, s['seeds']))}), {s['steps']} steps; vipila - vipila-self-view")
+    for name, m in s["measures"].items():
+        diffs = " ".join(f"{x:+.3f}" for x in m["diff"])
+        line = f"{name:8s} {diffs}  ahead {m['ahead']}/{m['n']}  mean {m['mean_vipila']:.3f} vs {m['mean_self_view']:.3f}"
+        if "diff_ci95" in m:
+            lo, hi = m["diff_ci95"]
+            line += f"  diff {m['mean_diff']:+.3f} [{lo:+.3f}, {hi:+.3f}]  p {m['p_ttest']:.3f} (t), {m['p_wilcoxon']:.3f} (Wilcoxon)"
+        print(line)
+    if args.json:
+        Path(args.json).write_text(json.dumps(s, indent=2) + "\n")
+    return s
+
+
+if __name__ == "__main__":
+    main()
