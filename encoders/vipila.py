@@ -54,9 +54,9 @@ def to_unit(images: torch.Tensor) -> torch.Tensor:
 
 class ViPILAEncoder(Pretrainable, LatentActionEncoder):
     id = "vipila"
-    defaults = {"steps": 300, "batch_size": 8, "lr": 3e-4, "weight_decay": 1e-2}
+    defaults = {"steps": 300, "batch_size": 8, "lr": 3e-4, "weight_decay": 1e-2, "ema_decay": 0.9999}
     # UniSkill sizes (d 256, 8 ST blocks, z 64), every loss term, DDPM 1000 steps, AdamW 1e-4 / 1e-2
-    gpu_settings = {"steps": 20000, "batch_size": 64, "lr": 1e-4, "weight_decay": 1e-2,
+    gpu_settings = {"steps": 20000, "batch_size": 64, "lr": 1e-4, "weight_decay": 1e-2, "ema_decay": 0.9999,
                     "config": {"dim": 256, "depth": 8, "latent_dim": 64, "channels": [64, 128, 256],
                                "train_timesteps": 1000, "sample_steps": 20, "terms": "all"}}  # fmt: skip
     cross_view_default = True
