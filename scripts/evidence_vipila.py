@@ -19,6 +19,7 @@ import torch
 from safetensors.torch import load_file
 
 from mvbench import dataset as ds
+from mvbench.cli import parse_settings
 from mvbench.demos import DemoData
 from mvbench.encoders.vipila_eval import TABLE2, cross_view_cosine, heldout_transitions, next_frame_table, z_gain
 from mvbench.pretrain import PretrainConfig, pretrain
@@ -62,9 +63,12 @@ def main(argv=None) -> dict:
     ap.add_argument("--k", type=int, default=8, help="frame gap of the held-out transitions")
     ap.add_argument("--ddim-steps", type=int, default=10, help="DDIM steps of the Table-2 predictions; 0: no Table 2")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="constructor argument for every encoder, as mvbench pretrain --set (repeatable)")
     args = ap.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
+    settings = parse_settings(args.set)
     out = Path(args.out)
     paired = DemoData.load(args.dataset)
     unpaired = DemoData.load(args.unpaired) if args.unpaired else None
@@ -76,14 +80,14 @@ def main(argv=None) -> dict:
     train_dir = write_train_data(paired, list(range(n - args.heldout)), unpaired, out / "train_data")
     held = list(range(n - args.heldout, n))
     results = {"dataset": str(Path(args.dataset).resolve()), "unpaired": args.unpaired, "heldout_episodes": held,
-               "seed": args.seed, "k": args.k, "ddim_steps": args.ddim_steps, "threads": torch.get_num_threads(),
+               "seed": args.seed, "settings": settings, "k": args.k, "ddim_steps": args.ddim_steps, "threads": torch.get_num_threads(),
                "encoders": {}}  # fmt: skip
     for name in args.encoders.split(","):
         target = TARGETS[name]
         ckpt = out / name
         t0 = time.time()
         pretrain(PretrainConfig(target, str(train_dir), str(ckpt), steps=args.steps, seed=args.seed,
-                                batch_size=args.batch_size), progress=True)  # fmt: skip
+                                batch_size=args.batch_size, encoder_config=settings), progress=True)  # fmt: skip
         timing = ckpt / "timing.json"
         if not timing.exists():
             timing.write_text(json.dumps({"train_s": time.time() - t0}))

@@ -27,8 +27,12 @@ MEASURES = {"raw": "cosine", "centred": "cosine_centred"}
 def load_runs(paths: list[str]) -> list[dict]:
     """One run per seed, its two encoders from one file or from two (e.g. ``--encoders vipila`` runs)."""
     by_seed: dict[int, dict] = {}
+    seen_settings: list[dict] = []
     for path in paths:
         r = json.loads(Path(path).read_text())
+        if not {"seed", "encoders"} <= set(r):
+            raise SystemExit(f"{path}: not an evidence.json of scripts/evidence_vipila.py (no 'seed' and 'encoders')")
+        seen_settings.append(r.get("settings", {}))  # files written before --set existed have none
         run = by_seed.setdefault(r["seed"], {"seed": r["seed"], "paths": [], "encoders": {}})
         run["paths"].append(path)
         for name, res in r["encoders"].items():
@@ -46,6 +50,9 @@ def load_runs(paths: list[str]) -> list[dict]:
     budgets = {r["steps"] for r in by_seed.values()}
     if len(budgets) != 1:
         raise SystemExit(f"the runs have different budgets ({sorted(budgets)} steps); summarise one budget at a time")
+    settings = {json.dumps(s, sort_keys=True) for s in seen_settings}
+    if len(settings) > 1:
+        raise SystemExit(f"the runs were trained with different --set settings ({', '.join(sorted(settings))})")
     return [by_seed[s] for s in sorted(by_seed)]
 
 

@@ -218,3 +218,7 @@ def test_seed_summary_pairs_the_two_encoders_per_seed(tmp_path):
         mod.load_runs(files + [write("e.json", 3, {"vipila": 0.1, "vipila-self-view": 0.0}, steps=900)])
     with pytest.raises(SystemExit, match="seed 1: no vipila-self-view"):
         mod.load_runs(files[1:2])
+    other = tmp_path / "f.json"
+    other.write_text(json.dumps({**json.loads(Path(files[0]).read_text()), "seed": 4, "settings": {"z_norm": False}}))
+    with pytest.raises(SystemExit, match="different --set settings"):
+        mod.load_runs(files + [str(other)])
