@@ -66,6 +66,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="constructor argument for every encoder, as mvbench pretrain --set (repeatable)")
     args = ap.parse_args(argv)
+    if args.ddim_steps < 0:
+        raise SystemExit(f"--ddim-steps must be 0 (no Table 2) or positive, got {args.ddim_steps}")
     if args.threads:
         torch.set_num_threads(args.threads)
     settings = parse_settings(args.set)
@@ -73,8 +75,6 @@ def main(argv=None) -> dict:
     paired = DemoData.load(args.dataset)
     unpaired = DemoData.load(args.unpaired) if args.unpaired else None
     n = len(paired.episodes)
-    if args.ddim_steps < 0:
-        raise SystemExit(f"--ddim-steps must be 0 (no Table 2) or positive, got {args.ddim_steps}")
     if not 0 < args.heldout < n:
         raise SystemExit(f"--heldout must be between 1 and {n - 1}")
     train_dir = write_train_data(paired, list(range(n - args.heldout)), unpaired, out / "train_data")
