@@ -25,9 +25,12 @@ Ablations: ``vipila-self-view`` (self-view terms only) and ``vipila-pair-only`` 
 Departures from UniSkill's FDM, for CPU budgets (measured in docs/encoders.md): by default the
 forward model diffuses the *change* (o_t+k - o_t) / 2 (``residual``) and its U-Net predicts that
 clean change (``prediction="sample"``, the x0 parameterisation of the same DDPM objective), and z
-is standardised over the batch (``z_norm``, a non-affine BatchNorm, whose statistics are recomputed
-with the final weights when training ends: :meth:`ViPILAEncoder.finish_training`). With UniSkill's setting
-(``prediction="epsilon", residual=False, z_norm=False``) or with epsilon prediction of the change,
+is standardised over the batch (``z_norm="batch"``, a non-affine BatchNorm, whose statistics are
+recomputed with the final weights when training ends: :meth:`ViPILAEncoder.finish_training`), or per
+camera (``"view"``: one BatchNorm for the ego view's latents, one for the exo view's, which every
+other camera also uses once frozen; the training batch is then half ego, half exo latents). With
+UniSkill's setting (``prediction="epsilon", residual=False, z_norm="none"``) or with epsilon prediction
+of the change,
 300 CPU steps give a forward model that ignores z and predicts worse than copying o_t. The
 training metric ``z_gain`` (1 - loss with the sample's own z / loss with another sample's z, the
 same noise) says whether z is used at all.
@@ -66,7 +69,7 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
                  channels: tuple[int, ...] = (32, 64, 128), train_timesteps: int = 100, sample_steps: int = 10,
                  k_min: int = 4, k_max: int = 12, z_dropout: float = 0.1, ego: str = "wrist", exo: str = "front",
                  cross_view: bool | None = None, use_unpaired: bool | None = None, terms: str = "sampled",
-                 prediction: str = "sample", residual: bool = True, z_norm: bool = True,
+                 prediction: str = "sample", residual: bool = True, z_norm: bool | str = "batch",
                  image_size: int = 64):  # fmt: skip
         super().__init__()
         if not 1 <= k_min <= k_max:
@@ -75,6 +78,9 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
             raise MvbenchError(f"ViPILA terms must be 'all' or 'sampled', got {terms!r}")
         if prediction not in ("epsilon", "sample", "v_prediction"):
             raise MvbenchError(f"ViPILA prediction must be 'epsilon', 'sample' or 'v_prediction', got {prediction!r}")
+        z_norm = {True: "batch", False: "none"}.get(z_norm, z_norm)  # the booleans of older checkpoints
+        if z_norm not in ("batch", "view", "none"):
+            raise MvbenchError(f"ViPILA z_norm must be 'batch', 'view' or 'none', got {z_norm!r}")
         if ego == exo:
             raise MvbenchError(f"ViPILA needs two different views, got ego = exo = {ego!r}")
         self.dim, self.depth, self.heads, self.latent_dim = int(dim), int(depth), int(heads), int(latent_dim)
@@ -84,7 +90,7 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
         self.cross_view = self.cross_view_default if cross_view is None else bool(cross_view)
         self.use_unpaired = self.unpaired_default if use_unpaired is None else bool(use_unpaired)
         self.terms, self.image_size, self.feature_dim = terms, int(image_size), self.dim
-        self.prediction, self.residual, self.z_norm = prediction, bool(residual), bool(z_norm)
+        self.prediction, self.residual, self.z_norm = prediction, bool(residual), z_norm
         self.idm = InverseDynamics(self.dim, self.depth, self.heads, self.latent_dim, self.image_size, self.z_norm)
         self.fdm = ForwardDynamics(self.latent_dim, self.channels, self.image_size, train_timesteps,
                                    prediction=prediction, residual=self.residual)  # fmt: skip
@@ -104,7 +110,8 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
 
     @torch.no_grad()
     def latent_action(self, o_t: np.ndarray, o_t_plus_k: np.ndarray, view: str) -> torch.Tensor:
-        return self.idm(self.preprocess(o_t) * 2.0 - 1.0, self.preprocess(o_t_plus_k) * 2.0 - 1.0)
+        group = torch.full((len(o_t),), 0 if view == self.ego else 1)  # z_norm="view": ego, or every other camera
+        return self.idm(self.preprocess(o_t) * 2.0 - 1.0, self.preprocess(o_t_plus_k) * 2.0 - 1.0, group)
 
     @torch.no_grad()
     def predict(self, o_t: np.ndarray, z: torch.Tensor, steps: int | None = None, guidance: float = 1.0,
@@ -176,6 +183,12 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
             tgt = torch.tensor([p[0] for p in pairs]).repeat_interleave(b)
             src = torch.tensor([p[1] for p in pairs]).repeat_interleave(b)
             rows = torch.arange(b).repeat(len(pairs))
+        elif self.z_norm == "view":  # one term per sample, half of them with the ego latent: per-view statistics
+            if b < 4:
+                raise MvbenchError(f"ViPILA z_norm='view' with terms='sampled' needs batch_size >= 4, got {b}")
+            src = torch.arange(b) % 2  # the samples are independent, so this is still uniform over the terms
+            tgt = torch.randint(0, 2, (b,)) if self.cross_view else src
+            rows = torch.arange(b)
         else:  # one term per sample, uniformly: an unbiased estimate of the same sum
             pick = torch.randint(0, len(pairs), (b,))
             tgt, src = torch.tensor(pairs)[pick].T
@@ -185,7 +198,7 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
     def training_loss(self, batch):
         cur, fut, tgt, src, rows = self._terms(batch)
         b = cur.shape[1]
-        z = self.idm(cur[src, rows], fut[src, rows])
+        z = self.idm(cur[src, rows], fut[src, rows], src)
         # z_gain: the first quarter of the samples again with another sample's latent (another transition)
         m = max(1, len(z) // 4)
         d, d_other = self.fdm.loss(cur[tgt, rows], fut[tgt, rows], z, self.z_dropout, z_other=z.roll(1, dims=0)[:m])
@@ -200,7 +213,7 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
 
     @torch.no_grad()
     def finish_training(self, demos, rng: np.random.Generator, batch_size: int, batches: int = 32) -> dict[str, Any]:
-        """Recompute z's BatchNorm statistics with the final weights, over ``batches`` training batches.
+        """Recompute z's BatchNorm statistics (per view too) with the final weights, over ``batches`` training batches.
 
         The running statistics are an average over the last few dozen steps, while the weights still
         moved. z's spread within a batch is small next to that drift, so frozen latents carried an
@@ -208,16 +221,19 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
         between unrelated transitions). Measured in docs/encoders.md. Hand-written rather than
         ``torch.optim.swa_utils.update_bn``, which calls a module on one input; the IDM takes two frames.
         """
-        bn = self.idm.z_norm
-        if bn is None:
+        norms = [m for m in self.idm.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+        if not norms:
             return {}
-        bn.reset_running_stats()
-        momentum, bn.momentum = bn.momentum, None  # None: a plain average over the batches
+        momenta = [bn.momentum for bn in norms]
+        for bn in norms:
+            bn.reset_running_stats()
+            bn.momentum = None  # None: a plain average over the batches
         for _ in range(batches):
             batch = {k: v.to(self.device) for k, v in self.sample_batch(demos, rng, batch_size).items()}
             cur, fut, _, src, rows = self._terms(batch)
-            self.idm(cur[src, rows], fut[src, rows])
-        bn.momentum = momentum
+            self.idm(cur[src, rows], fut[src, rows], src)
+        for bn, m in zip(norms, momenta):
+            bn.momentum = m
         return {"z_norm_recalibrated_batches": batches}
 
 

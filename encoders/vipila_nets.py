@@ -12,7 +12,8 @@
   ``residual`` (the default) the change (o_t+k - o_t) / 2; the U-Net predicts what the scheduler's
   ``prediction`` type says (noise, the clean x, or velocity). DDPM training, DDIM sampling; z is
   dropped to a learned null latent for classifier-free guidance. The IDM's z is optionally
-  standardised by a non-affine BatchNorm (running statistics once frozen).
+  standardised by a non-affine BatchNorm (running statistics once frozen): over the whole batch
+  (``z_norm="batch"``) or per camera (``"view"``, :class:`ViewNorm`).
 
 Images enter both networks in [-1, 1], ``(B, 3, H, W)``.
 """
@@ -49,9 +50,30 @@ class STBlock(nn.Module):
         return h + self.mlp(self.n3(h))
 
 
+class ViewNorm(nn.Module):
+    """One non-affine BatchNorm per view group (0 = the ego camera, 1 = the exo camera).
+
+    A BatchNorm shared by both views only makes the mean over *both* views zero, so each view's mean
+    latent can sit on the opposite side of 0 and every ego/exo pair then has a lower cosine for it
+    (measured in docs/encoders.md). Standardising each view's latents separately takes that offset out.
+    """
+
+    def __init__(self, dim: int, groups: int = 2):
+        super().__init__()
+        self.norms = nn.ModuleList(nn.BatchNorm1d(dim, affine=False, eps=1e-8) for _ in range(groups))
+
+    def forward(self, z: torch.Tensor, group: torch.Tensor) -> torch.Tensor:
+        out = torch.empty_like(z)
+        for g, bn in enumerate(self.norms):
+            rows = group == g
+            if rows.any():
+                out[rows] = bn(z[rows])
+        return out
+
+
 class InverseDynamics(nn.Module):
     def __init__(self, dim: int = 128, depth: int = 2, heads: int = 4, latent_dim: int = 32, image_size: int = 64,
-                 z_norm: bool = True):  # fmt: skip
+                 z_norm: str = "batch"):  # fmt: skip
         super().__init__()
         self.stem = ConvStem(dim)
         n = (image_size // self.stem.stride) ** 2
@@ -60,8 +82,9 @@ class InverseDynamics(nn.Module):
         self.blocks = nn.ModuleList(STBlock(dim, heads) for _ in range(depth))
         self.norm = nn.LayerNorm(dim)
         self.head = nn.Sequential(nn.Linear(dim, dim), nn.LayerNorm(dim), nn.Linear(dim, latent_dim))
-        # z standardised over the batch (running statistics when frozen), see the module docstring
-        self.z_norm = nn.BatchNorm1d(latent_dim, affine=False, eps=1e-8) if z_norm else None
+        # z standardised over the batch or per view (running statistics when frozen), see the module docstring
+        self.z_norm = {"batch": nn.BatchNorm1d(latent_dim, affine=False, eps=1e-8), "view": ViewNorm(latent_dim),
+                       "none": None}[z_norm]  # fmt: skip
 
     def tokens(self, frames: list[torch.Tensor]) -> torch.Tensor:
         """Frames (each ``(B, 3, H, W)`` in [-1, 1]) -> normalised tokens ``(B, T, N, d)``."""
@@ -75,8 +98,13 @@ class InverseDynamics(nn.Module):
         """One frame's features ``(B, d)``: its tokens (T = 1, identical to o_t's inside a pair), mean-pooled."""
         return self.tokens([x])[:, 0].mean(dim=1)
 
-    def forward(self, o_t: torch.Tensor, o_tk: torch.Tensor) -> torch.Tensor:
+    def forward(self, o_t: torch.Tensor, o_tk: torch.Tensor, group: torch.Tensor | None = None) -> torch.Tensor:
+        """z ``(B, latent)``; ``group`` ``(B,)`` (0 = ego, 1 = exo) picks each row's statistics under ``ViewNorm``."""
         z = self.head(self.tokens([o_t, o_tk])[:, -1].mean(dim=1))
+        if isinstance(self.z_norm, ViewNorm):
+            if group is None:
+                raise ValueError("z_norm='view' needs each row's view group (0 = ego, 1 = exo)")
+            return self.z_norm(z, group.to(z.device))
         return z if self.z_norm is None else self.z_norm(z)
 
 

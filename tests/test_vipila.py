@@ -145,25 +145,60 @@ def test_bad_prediction_is_refused():
         ViPILAEncoder(prediction="x0", **TINY)
 
 
-def test_frozen_latents_are_standardised_with_the_final_weights(tiny_demos, tmp_path):
-    """z's BatchNorm statistics are recomputed after the last step: frozen z on training transitions
-    has mean ~0 and spread ~1. With the running averages of training, they were offset by many stds."""
-    from mvbench.encoders.vipila import to_unit
+def _frozen_latents(tiny_demos, tmp_path, z_norm: str) -> dict[str, torch.Tensor]:
+    """A tiny vipila trained 40 steps with ``z_norm``; its frozen latents of 128 training transitions per view."""
     from mvbench.encoders.weights import load_encoder, read_config
     from mvbench.pretrain import PretrainConfig, pretrain
 
     out = pretrain(PretrainConfig(TARGETS[0], str(tiny_demos), str(tmp_path / "v"), steps=40, batch_size=4,
-                                  lr=2e-3, encoder_config=TINY), progress=False)  # fmt: skip
+                                  lr=2e-3, encoder_config={**TINY, "z_norm": z_norm}), progress=False)  # fmt: skip
     enc = load_encoder(out).freeze()
     assert read_config(out)["training"]["z_norm_recalibrated_batches"] == 32
     demos, rng = DemoData.load(tiny_demos), np.random.default_rng(7)
-    zs = []
-    with torch.no_grad():
-        for _ in range(16):
-            b = enc.sample_batch(demos, rng, 8)
-            zs += [enc.idm(to_unit(b[f"{v}_t"]), to_unit(b[f"{v}_tk"])) for v in ("ego", "exo")]
-    z = torch.cat(zs)
+    batches = [enc.sample_batch(demos, rng, 8) for _ in range(16)]
+    view = {"ego": enc.ego, "exo": enc.exo}
+    return {v: torch.cat([enc.latent_action(b[f"{v}_t"].numpy(), b[f"{v}_tk"].numpy(), view[v]) for b in batches])
+            for v in ("ego", "exo")}  # fmt: skip
+
+
+def test_frozen_latents_are_standardised_with_the_final_weights(tiny_demos, tmp_path):
+    """z's BatchNorm statistics are recomputed after the last step: frozen z on training transitions
+    has mean ~0 and spread ~1. With the running averages of training, they were offset by many stds."""
+    z = torch.cat(list(_frozen_latents(tiny_demos, tmp_path, "batch").values()))
     assert float(z.mean(0).abs().mean()) < 0.5 and 0.5 < float(z.std(0).mean()) < 2.0, (z.mean(0), z.std(0))
+
+
+def test_per_view_norm_standardises_each_views_latents(tiny_demos, tmp_path):
+    """z_norm="view": the ego latents and the exo latents each have mean ~0 and spread ~1 on their own."""
+    for v, z in _frozen_latents(tiny_demos, tmp_path, "view").items():
+        assert float(z.mean(0).abs().mean()) < 0.3 and 0.7 < float(z.std(0).mean()) < 1.4, (v, z.mean(0), z.std(0))
+
+
+def test_per_view_norm_rows_use_their_own_views_statistics():
+    from mvbench.encoders.vipila_nets import ViewNorm
+
+    norm = ViewNorm(3)
+    z = torch.cat([torch.randn(64, 3) + 5.0, torch.randn(64, 3) * 3.0 - 5.0])
+    group = torch.arange(128) // 64
+    out = norm(z, group)  # training mode: each group standardised by its own batch statistics
+    for g in (0, 1):
+        assert torch.allclose(out[group == g].mean(0), torch.zeros(3), atol=1e-5)
+        assert torch.allclose(out[group == g].var(0, unbiased=False), torch.ones(3), atol=1e-4)
+    norm.eval()
+    assert torch.allclose(norm(z[:2], torch.tensor([0, 0])), norm.norms[0](z[:2]))
+    assert torch.allclose(norm(z[:2], torch.tensor([1, 1])), norm.norms[1](z[:2]))
+
+
+def test_z_norm_values():
+    from mvbench.encoders.vipila import ViPILAEncoder
+
+    assert ViPILAEncoder(z_norm=True, **TINY).z_norm == "batch" and ViPILAEncoder(z_norm=False, **TINY).z_norm == "none"
+    with pytest.raises(MvbenchError, match="'batch', 'view' or 'none', got 'layer'"):
+        ViPILAEncoder(z_norm="layer", **TINY)
+    enc = ViPILAEncoder(z_norm="view", **TINY)
+    with pytest.raises(MvbenchError, match="needs batch_size >= 4, got 2"):
+        enc.training_loss({k: torch.zeros(2, 64, 64, 3, dtype=torch.uint8) for k in ("ego_t", "ego_tk", "exo_t", "exo_tk")}
+                          | {"weight": torch.ones(2)})  # fmt: skip
 
 
 def test_cross_view_cosine_separates_the_transition_from_each_views_offset():
