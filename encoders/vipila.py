@@ -25,15 +25,15 @@ Ablations: ``vipila-self-view`` (self-view terms only) and ``vipila-pair-only`` 
 Departures from UniSkill's FDM, for CPU budgets (measured in docs/encoders.md): by default the
 forward model diffuses the *change* (o_t+k - o_t) / 2 (``residual``) and its U-Net predicts that
 clean change (``prediction="sample"``, the x0 parameterisation of the same DDPM objective), and z
-is standardised over the batch (``z_norm="batch"``, a non-affine BatchNorm, whose statistics are
-recomputed with the final weights when training ends: :meth:`ViPILAEncoder.finish_training`), or per
-camera (``"view"``: one BatchNorm for the ego view's latents, one for the exo view's, which every
-other camera also uses once frozen; the training batch is then half ego, half exo latents). With
-UniSkill's setting (``prediction="epsilon", residual=False, z_norm="none"``) or with epsilon prediction
-of the change,
-300 CPU steps give a forward model that ignores z and predicts worse than copying o_t. The
-training metric ``z_gain`` (1 - loss with the sample's own z / loss with another sample's z, the
-same noise) says whether z is used at all.
+is standardised per camera (``z_norm="view"``: a non-affine BatchNorm for the ego view's latents and
+one for the exo view's, which every other camera also uses once frozen; the training batch is half
+ego, half exo latents; the statistics are recomputed with the final weights when training ends:
+:meth:`ViPILAEncoder.finish_training`). ``z_norm="batch"`` is one BatchNorm over both views' latents
+(the default before; it puts the two views' mean latents on opposite sides of 0), ``"none"``
+UniSkill's head. With UniSkill's setting (``prediction="epsilon", residual=False, z_norm="none"``)
+or with epsilon prediction of the change, 300 CPU steps give a forward model that ignores z and
+predicts worse than copying o_t. The training metric ``z_gain`` (1 - loss with the sample's own z /
+loss with another sample's z, the same noise) says whether z is used at all.
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
                  channels: tuple[int, ...] = (32, 64, 128), train_timesteps: int = 100, sample_steps: int = 10,
                  k_min: int = 4, k_max: int = 12, z_dropout: float = 0.1, ego: str = "wrist", exo: str = "front",
                  cross_view: bool | None = None, use_unpaired: bool | None = None, terms: str = "sampled",
-                 prediction: str = "sample", residual: bool = True, z_norm: bool | str = "batch",
+                 prediction: str = "sample", residual: bool = True, z_norm: bool | str = "view",
                  image_size: int = 64):  # fmt: skip
         super().__init__()
         if not 1 <= k_min <= k_max:

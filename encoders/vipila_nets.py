@@ -13,7 +13,7 @@
   ``prediction`` type says (noise, the clean x, or velocity). DDPM training, DDIM sampling; z is
   dropped to a learned null latent for classifier-free guidance. The IDM's z is optionally
   standardised by a non-affine BatchNorm (running statistics once frozen): over the whole batch
-  (``z_norm="batch"``) or per camera (``"view"``, :class:`ViewNorm`).
+  (``z_norm="batch"``) or per camera (``"view"``, the default, :class:`ViewNorm`).
 
 Images enter both networks in [-1, 1], ``(B, 3, H, W)``.
 """
@@ -73,7 +73,7 @@ class ViewNorm(nn.Module):
 
 class InverseDynamics(nn.Module):
     def __init__(self, dim: int = 128, depth: int = 2, heads: int = 4, latent_dim: int = 32, image_size: int = 64,
-                 z_norm: str = "batch"):  # fmt: skip
+                 z_norm: str = "view"):  # fmt: skip
         super().__init__()
         self.stem = ConvStem(dim)
         n = (image_size // self.stem.stride) ** 2
