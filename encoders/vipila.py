@@ -186,7 +186,7 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
         elif self.z_norm == "view":  # one term per sample, half of them with the ego latent: per-view statistics
             if b < 4:
                 raise MvbenchError(f"ViPILA z_norm='view' with terms='sampled' needs batch_size >= 4, got {b}")
-            src = torch.arange(b) % 2  # the samples are independent, so this is still uniform over the terms
+            src = torch.arange(b) % 2  # the samples are i.i.d.: still an unbiased estimate of the same sum
             tgt = torch.randint(0, 2, (b,)) if self.cross_view else src
             rows = torch.arange(b)
         else:  # one term per sample, uniformly: an unbiased estimate of the same sum

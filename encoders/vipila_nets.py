@@ -55,7 +55,8 @@ class ViewNorm(nn.Module):
 
     A BatchNorm shared by both views only makes the mean over *both* views zero, so each view's mean
     latent can sit on the opposite side of 0 and every ego/exo pair then has a lower cosine for it
-    (measured in docs/encoders.md). Standardising each view's latents separately takes that offset out.
+    (measured in docs/vipila-shared-batchnorm.md). Standardising each view's latents separately takes that
+    offset out.
     """
 
     def __init__(self, dim: int, groups: int = 2):
