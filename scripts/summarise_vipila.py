@@ -5,8 +5,9 @@
 Each ``evidence.json`` is one seed of ``scripts/evidence_vipila.py``; a seed's two encoders (same
 budget, same seed, same held-out transitions) may come from one file or two. Per measure (the raw
 cosine, the paper's; the centred one, each view's mean latent subtracted) it prints each seed's
-difference ``vipila - vipila-self-view``, how many seeds are ahead, the mean difference with a 95% t-interval over seeds, and the two-sided
-p-values of a paired t-test and of a Wilcoxon signed-rank test (scipy). The seed, not the
+difference ``vipila - vipila-self-view``, how many seeds are ahead, the mean difference with a 95%
+t-interval over seeds, and the two-sided p-values of a paired t-test and of a Wilcoxon signed-rank
+test (scipy). The seed, not the
 transition, is the unit: the held-out transitions are shared, so the variation that matters is
 between training runs.
 """
