@@ -69,6 +69,11 @@ class DemoData:
             raise MvbenchError(f"dataset {str(self.root)!r} has no frames of view {view!r} with {min_future} steps after")
         return np.concatenate(rows)
 
+    @property
+    def seeds(self) -> set[int]:
+        """The env seeds the episodes were reset with."""
+        return {ep.seed for ep in self.episodes}
+
     def require_views(self, views: list[str], paired: bool = False) -> None:
         have = self.paired_views if paired else self.views
         missing = [v for v in views if v not in have]
@@ -76,4 +81,16 @@ class DemoData:
             kind = "time-synchronised " if paired else ""
             raise MvbenchError(
                 f"dataset {str(self.root)!r} has no {kind}view {missing[0]!r}; it has: {', '.join(have) or 'none'}"
+            )
+
+
+def require_disjoint(train: list[DemoData], heldout: DemoData) -> None:
+    """Refuse held-out episodes whose env seed is also in a training dataset (the same initial state,
+    so the "held-out" episode would be trained on, possibly seen from another view)."""
+    for data in train:
+        shared = sorted(data.seeds & heldout.seeds)
+        if shared:
+            raise MvbenchError(
+                f"held-out dataset {str(heldout.root)!r} shares env seeds {shared[:5]}{' ...' if len(shared) > 5 else ''} "
+                f"with training dataset {str(data.root)!r}; collect it with a disjoint --seed"
             )

@@ -1,9 +1,9 @@
 """Is a ViPILA forward model bad, or is its DDIM sampling? Ego->Ego next-frame PSNR of trained checkpoints.
 
-    python scripts/diagnose_vipila_sampling.py --dataset data/vp CKPT [CKPT ...]
+    python scripts/diagnose_vipila_sampling.py --heldout-dataset data/vp-heldout CKPT [CKPT ...]
 
 For each checkpoint (a ``vipila*`` training output, e.g. ``runs/evidence_vipila/vipila``), on the same
-held-out transitions as ``scripts/evidence_vipila.py`` draws (the last ``--heldout`` paired episodes;
+held-out transitions as ``scripts/evidence_vipila.py`` draws (the paired episodes of ``--heldout-dataset``;
 ``--n-eval`` 64 here, 128 there): PSNR of
 DDIM sampling with 10 and 50 steps, and of the U-Net's single clean-change prediction at the last
 diffusion timestep, from pure noise and from zero noise (``prediction="sample"`` models predict the
@@ -44,19 +44,17 @@ def diagnose(model, trans: dict, seed: int = 0) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="+")
-    ap.add_argument("--dataset", required=True, help="the paired dataset the evidence run held episodes out of")
-    ap.add_argument("--heldout", type=int, default=4)
+    ap.add_argument("--heldout-dataset", required=True, help="the evidence run's --heldout-dataset")
     ap.add_argument("--n-eval", type=int, default=64)
     ap.add_argument("--k", type=int, default=8)
     args = ap.parse_args()
-    paired = DemoData.load(args.dataset)
-    held = list(range(len(paired.episodes) - args.heldout, len(paired.episodes)))
+    heldout = DemoData.load(args.heldout_dataset)
     for ckpt in args.checkpoints:
         cfg = json.loads((Path(ckpt) / "config.json").read_text())
         model = load_trained(TARGETS[cfg["id"]], Path(ckpt))
         if model.fdm.prediction != "sample":
             raise SystemExit(f"{ckpt}: the one-step columns need prediction='sample', not {model.fdm.prediction!r}")
-        trans = heldout_transitions(paired, model.ego, model.exo, args.n_eval, args.k, 0, episodes=held)
+        trans = heldout_transitions(heldout, model.ego, model.exo, args.n_eval, args.k, 0)
         print(json.dumps({"checkpoint": ckpt, **{k: round(v, 2) for k, v in diagnose(model, trans).items()}}))
 
 

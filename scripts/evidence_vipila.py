@@ -1,10 +1,12 @@
 """ViPILA's evidence: train ``vipila`` and ``vipila-self-view`` with the same budget and seed, then compare
 on held-out paired episodes (the paper's Figure 4 cross-view latent cosine and Table 2 next-frame PSNR/MSE).
 
-    python scripts/evidence_vipila.py --dataset /tmp/vipila_paired --unpaired /tmp/vipila_unpaired --out /tmp/vipila_ev
+    python scripts/evidence_vipila.py --dataset data/vp --unpaired data/vu --heldout-dataset data/vp-heldout --out runs/vipila-s0
 
-The last ``--heldout`` paired episodes are held out; the others plus every unpaired episode are written to
-``OUT/train_data`` and trained on with ``mvbench pretrain``'s trainer. Writes ``OUT/evidence.json``.
+Every episode of ``--dataset`` and ``--unpaired`` is written to ``OUT/train_data`` and trained on with
+``mvbench pretrain``'s trainer; the paired episodes of ``--heldout-dataset`` are the held-out set. A held-out
+episode whose env seed is in either training dataset is refused (it would be trained on, from the same initial
+state). Writes ``OUT/evidence.json``.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from safetensors.torch import load_file
 
 from mvbench import dataset as ds
 from mvbench.cli import parse_settings
-from mvbench.demos import DemoData
+from mvbench.demos import DemoData, require_disjoint
 from mvbench.encoders.vipila_eval import TABLE2, cross_view_cosine, heldout_transitions, next_frame_table, z_gain
 from mvbench.pretrain import PretrainConfig, pretrain
 
@@ -29,8 +31,8 @@ TARGETS = {"vipila": "mvbench.encoders.vipila:ViPILAEncoder",
            "vipila-pair-only": "mvbench.encoders.vipila:ViPILAPairOnlyEncoder"}  # fmt: skip
 
 
-def write_train_data(paired: DemoData, train: list[int], unpaired: DemoData | None, root: Path) -> Path:
-    eps = [paired.episodes[i] for i in train] + (unpaired.episodes if unpaired else [])
+def write_train_data(paired: DemoData, unpaired: DemoData | None, root: Path) -> Path:
+    eps = paired.episodes + (unpaired.episodes if unpaired else [])
     ds.prepare_dir(root, paired.config)
     if len(ds.finished_episodes(root)) != len(eps):
         for i, ep in enumerate(eps):
@@ -57,7 +59,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--steps", type=int, help="training steps (default: the encoder's defaults)")
     ap.add_argument("--batch-size", type=int)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--heldout", type=int, default=4, help="paired episodes held out for evaluation")
+    ap.add_argument("--heldout-dataset", required=True,
+                    help="paired episodes held out for evaluation, collected with env seeds no training episode has")
     ap.add_argument("--n-eval", type=int, default=128, help="held-out transitions")
     ap.add_argument("--eval-seed", type=int, default=0, help="which held-out transitions (the same for every --seed)")
     ap.add_argument("--k", type=int, default=8, help="frame gap of the held-out transitions")
@@ -74,12 +77,13 @@ def main(argv=None) -> dict:
     out = Path(args.out)
     paired = DemoData.load(args.dataset)
     unpaired = DemoData.load(args.unpaired) if args.unpaired else None
-    n = len(paired.episodes)
-    if not 0 < args.heldout < n:
-        raise SystemExit(f"--heldout must be between 1 and {n - 1}")
-    train_dir = write_train_data(paired, list(range(n - args.heldout)), unpaired, out / "train_data")
-    held = list(range(n - args.heldout, n))
-    results = {"dataset": str(Path(args.dataset).resolve()), "unpaired": args.unpaired, "heldout_episodes": held,
+    heldout = DemoData.load(args.heldout_dataset)
+    require_disjoint([paired] + ([unpaired] if unpaired else []), heldout)
+    train_dir = write_train_data(paired, unpaired, out / "train_data")
+    results = {"dataset": str(Path(args.dataset).resolve()), "unpaired": args.unpaired,
+               "heldout_dataset": str(Path(args.heldout_dataset).resolve()),
+               "train_seeds": sorted(paired.seeds | (unpaired.seeds if unpaired else set())),
+               "heldout_seeds": sorted(heldout.seeds),
                "seed": args.seed, "settings": settings, "k": args.k, "ddim_steps": args.ddim_steps, "threads": torch.get_num_threads(),
                "encoders": {}}  # fmt: skip
     for name in args.encoders.split(","):
@@ -92,7 +96,7 @@ def main(argv=None) -> dict:
         if not timing.exists():
             timing.write_text(json.dumps({"train_s": time.time() - t0}))
         model = load_trained(target, ckpt)
-        trans = heldout_transitions(paired, model.ego, model.exo, args.n_eval, args.k, args.eval_seed, episodes=held)
+        trans = heldout_transitions(heldout, model.ego, model.exo, args.n_eval, args.k, args.eval_seed)
         rows = list(csv.DictReader(open(ckpt / "loss.csv")))
         m = max(1, len(rows) // 10)
         t1 = time.time()

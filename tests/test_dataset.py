@@ -1,5 +1,7 @@
 """Collection (paired/unpaired, resume), the robomimic layout, and exact re-rendering."""
 
+import types
+
 import h5py
 import numpy as np
 import pytest
@@ -90,3 +92,16 @@ def test_rerender_from_new_viewpoints(tmp_path):
     np.testing.assert_allclose(ep.cameras["left"]["offset"][:, 0], 30.0)
     np.testing.assert_allclose(ep.cameras["left"]["angular_distance"], 30.0, atol=1e-6)
     assert not np.array_equal(ep.images["left"][0], ep.images["top"][0])
+
+
+def test_require_disjoint_refuses_shared_env_seeds(tmp_path):
+    """A held-out set whose env seeds a training set also has is refused (the ViPILA evidence leaked this way)."""
+    from mvbench.demos import DemoData, require_disjoint
+    from mvbench.errors import MvbenchError
+
+    def data(seeds):
+        return DemoData(tmp_path / f"d{seeds[0]}", [types.SimpleNamespace(seed=s) for s in seeds], {})
+
+    require_disjoint([data([0, 1, 2]), data([3, 4])], data([1000, 1001]))
+    with pytest.raises(MvbenchError, match=r"shares env seeds \[2\]"):
+        require_disjoint([data([0, 1]), data([2, 3])], data([2, 1000]))
