@@ -50,15 +50,19 @@ def test_rows_have_every_field_and_an_honest_interval(tmp_path):
     assert len(list((tmp_path / CELLS).glob("*.json"))) == 2
 
 
-def test_same_seed_same_rows_and_rerun_skips_finished_cells(tmp_path):
+def test_same_seed_same_rows_and_rerun_skips_finished_cells(tmp_path, monkeypatch):
     a = evaluate(tiny(tmp_path / "a", encoder="pixels"), progress=False)
     b = evaluate(tiny(tmp_path / "b", encoder="pixels"), progress=False)
     assert [stable(r) for r in a] == [stable(r) for r in b]
     files = sorted((tmp_path / "a" / CELLS).glob("*.json"))
     before = {f: f.stat().st_mtime_ns for f in files}
-    t0 = time.perf_counter()
+
+    def recomputed(*args, **kwargs):
+        raise AssertionError("a finished cell was recomputed")
+
+    for name in ("demo_set", "run_episodes", "trained_policy"):  # nothing recomputed: no demos, training, rollouts
+        monkeypatch.setattr(f"mvbench.evaluate.{name}", recomputed)
     again = evaluate(tiny(tmp_path / "a", encoder="pixels"), progress=False)
-    assert time.perf_counter() - t0 < 5  # nothing recomputed: no training, no rollouts
     assert {f: f.stat().st_mtime_ns for f in files} == before and again == a
 
 

@@ -195,8 +195,9 @@ def test_ridge_recovers_a_linear_map_and_r2_is_variance_weighted():
     y_const = np.concatenate([y, np.full((200, 1), 3.0)], axis=1)  # a constant dimension weighs nothing
     pred_const = np.concatenate([pred, np.full((200, 1), 2.0)], axis=1)
     assert r2_score(y_const, pred_const) == pytest.approx(r2_score(y, pred))
-    sklearn = pytest.importorskip("sklearn.metrics")
-    assert r2_score(y, pred) == pytest.approx(sklearn.r2_score(y, pred, multioutput="variance_weighted"))
+    from sklearn.metrics import r2_score as sklearn_r2  # scikit-learn is in the test extra: this never skips
+
+    assert r2_score(y, pred) == pytest.approx(sklearn_r2(y, pred, multioutput="variance_weighted"))
 
 
 def test_vipila_gets_the_next_frame_table(tmp_path):
