@@ -1,7 +1,7 @@
 """Policy-free cross-view diagnostics of a frozen encoder: does a feature survive a change of camera?
 
     mvbench probe --encoder random-cnn --env MultiView-ButtonPress-v0 --views front,left,wrist
-    mvbench probe --encoder vipila --checkpoint runs/vipila --out probe.json
+    mvbench probe --encoder vipila --checkpoint runs/vipila --json probe.json
 
     from mvbench.probe import ProbeConfig, run_probe, format_probe
     result = run_probe(ProbeConfig(encoder="pixels", views=["front", "left"]))
