@@ -4,6 +4,7 @@ A dataset directory::
 
     DIR/config.json               what was collected (env id + kwargs, views, jitter, mode, seed)
     DIR/episodes/demo_00000.hdf5  one complete episode each, written to a temp file and renamed
+                                  (temp names are unique per process: see :func:`temp_path`)
     DIR/demos.hdf5                the robomimic file: /data/demo_<i> are HDF5 external links into
                                   episodes/, rebuilt atomically after every episode
 
@@ -15,6 +16,8 @@ Inside each demo group (robomimic's names where robomimic has them)::
                                   frame can be restored and re-rendered
     obs/<view>_image (N, H, W, 3) uint8    obs/proprio (N, 4) float32
     obs/privileged_state (N, 39) float64   Meta-World's full state (object and goal positions)
+    next_obs/<key>                robomimic's next observations: obs/<key> shifted by one row, the last
+                                  row repeated; HDF5 virtual datasets into obs/ (no frame stored twice)
     success (N,) bool             success after each action
     cameras/<view>/intrinsics (N, 3, 3), extrinsics (N, 4, 4) (world-to-camera, OpenCV),
                   offset (N, 5) (azimuth, elevation, distance, roll, fovy), angular_distance (N,)
@@ -30,7 +33,11 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import secrets
+import socket
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,6 +51,9 @@ from mvbench.errors import MvbenchError
 INDEX = "demos.hdf5"
 CONFIG = "config.json"
 EPISODES = "episodes"
+_HOST = re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:64] or "host"
+_TEMP = re.compile(r"\.(?P<host>[A-Za-z0-9-]+)\.(?P<pid>\d+)\.[0-9a-f]{8}\.tmp$")
+"""How :func:`temp_path` names end: ``.<host>.<pid>.<random>.tmp``."""
 
 
 @dataclass
@@ -124,16 +134,67 @@ class EpisodeRecorder:
         )
 
 
+# ---------------------------------------------------------------------------- temp files
+def temp_path(path: Path, pid: int | None = None) -> Path:
+    """A temp name next to ``path`` that no other writer uses: host, pid (default: this process's) and a
+    random token. Two processes writing one cache (two probes, a probe and an evaluate) never share a temp
+    file, and :func:`prepare_dir` can tell whether its writer is still alive."""
+    path = Path(path)
+    return path.with_name(f"{path.name}.{_HOST}.{os.getpid() if pid is None else pid}.{secrets.token_hex(4)}.tmp")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)  # signal 0: only asks whether the process exists
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # exists, owned by another user
+    return True
+
+
+def _stale(tmp: Path) -> bool:
+    """Whether nobody can still be writing ``tmp``: its writer was on this host and has died, or it has the fixed
+    name earlier versions used (``demo_00002.hdf5.tmp``), which no writer uses now. A temp file of another
+    host is kept: its pid means nothing here."""
+    m = _TEMP.search(tmp.name)
+    if m is None:
+        return True
+    pid = int(m["pid"])
+    return m["host"] == _HOST and pid > 0 and not _alive(pid)
+
+
+def remove_stale_temp_files(root: Path) -> None:
+    """Delete the temp files of interrupted writes in ``root`` and its episodes, never a live writer's."""
+    root = Path(root)
+    for d in (root, root / EPISODES):
+        for tmp in d.glob("*.tmp"):
+            if _stale(tmp):
+                tmp.unlink(missing_ok=True)
+
+
+@contextmanager
+def _replacing(path: Path) -> Iterator[Path]:
+    """Yield a fresh temp path; rename it to ``path`` when the block succeeds, delete it when it fails."""
+    tmp = temp_path(path)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+# ---------------------------------------------------------------------------- episodes
 def episode_path(root: Path, index: int) -> Path:
     return Path(root) / EPISODES / f"demo_{index:05d}.hdf5"
 
 
 def write_episode(path: Path, index: int, ep: Episode) -> None:
-    """Write one episode atomically (temp file, then rename)."""
+    """Write one episode atomically (temp file, then rename), with robomimic's ``next_obs``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".hdf5.tmp")
-    with h5py.File(tmp, "w") as f:
+    with _replacing(path) as tmp, h5py.File(tmp, "w") as f:
         g = f.create_group(f"data/demo_{index}")
         g.attrs.update(num_samples=len(ep), seed=ep.seed, views=json.dumps(ep.views), instruction=ep.instruction,
                        view_specs=json.dumps(ep.view_specs or {}))  # fmt: skip
@@ -150,7 +211,26 @@ def write_episode(path: Path, index: int, ep: Episode) -> None:
         for v, arrays in ep.cameras.items():
             for key, arr in arrays.items():
                 g.create_dataset(f"cameras/{v}/{key}", data=arr)
-    os.replace(tmp, path)
+        _write_next_obs(g)
+
+
+def _write_next_obs(g: h5py.Group) -> None:
+    """robomimic's ``next_obs/<key>`` for every ``obs/<key>`` of demo group ``g``: row t is obs row t+1.
+
+    The last row repeats the last observation: the observation after the last action is not recorded (nor its
+    simulator state, so re-rendering could not make it), and ``dones`` is 1 there. robomimic's own
+    ``dataset_states_to_obs.py`` steps the last action again instead; see docs/datasets.md.
+    The datasets are virtual, rows of ``obs/`` in this same file (file name '.', which HDF5 resolves to the
+    file holding the link): no frame is stored twice, and moving or copying the file keeps them valid.
+    """
+    for key, src in g["obs"].items():
+        n = src.shape[0]
+        source = h5py.VirtualSource(".", src.name, shape=src.shape, dtype=src.dtype)
+        layout = h5py.VirtualLayout(shape=src.shape, dtype=src.dtype)
+        if n > 1:
+            layout[: n - 1] = source[1:]
+        layout[n - 1 :] = source[n - 1 :]
+        g.create_virtual_dataset(f"next_obs/{key}", layout)
 
 
 def read_episode(path: Path) -> Episode:
@@ -185,46 +265,63 @@ def finished_episodes(root: Path) -> list[int]:
 def write_index(root: Path, env_args: dict[str, Any]) -> None:
     """(Re)build ``demos.hdf5``: external links to every finished episode, robomimic's attrs."""
     root = Path(root)
-    tmp = root / (INDEX + ".tmp")
     episodes = finished_episodes(root)
     total = 0
     for i in episodes:  # read-only: following the links from a writable file would open them writable
         with h5py.File(episode_path(root, i), "r") as f:
             total += int(f[f"data/demo_{i}"].attrs["num_samples"])
-    with h5py.File(tmp, "w") as f:
+    with _replacing(root / INDEX) as tmp, h5py.File(tmp, "w") as f:
         data = f.create_group("data")
         for i in episodes:
             data[f"demo_{i}"] = h5py.ExternalLink(os.path.relpath(episode_path(root, i), root), f"/data/demo_{i}")
         data.attrs["total"] = total
         data.attrs["env_args"] = json.dumps(env_args)
-    os.replace(tmp, root / INDEX)
 
 
 def prepare_dir(root: Path, config: dict[str, Any]) -> None:
     """Create ``root`` for ``config``, or check that an existing one was made with the same config.
 
-    Raises before writing anything when the directory holds a different collection.
+    Raises before writing anything when the directory holds a different collection. Safe while other processes
+    write into the same directory: only temp files of dead writers are removed (:func:`remove_stale_temp_files`),
+    and of two processes creating it at once exactly one writes the config, which the other then checks.
     """
     root = Path(root)
     cfg_path = root / CONFIG
-    if cfg_path.exists():
-        old = json.loads(cfg_path.read_text())
-        if old != config:
-            diff = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
-            k = diff[0]
+    if not cfg_path.exists():
+        if root.exists() and any(not _config_temp(p) for p in root.iterdir()):
             raise MvbenchError(
-                f"output directory {str(root)!r} holds a collection with a different config "
-                f"({k}: {old.get(k)!r} there, {config.get(k)!r} now); choose another --out or the same settings"
+                f"output directory {str(root)!r} exists and is not an mvbench dataset; choose another --out"
             )
-        for tmp in (root / EPISODES).glob("*.tmp"):
-            tmp.unlink()
-        return
-    if root.exists() and any(root.iterdir()):
-        raise MvbenchError(f"output directory {str(root)!r} exists and is not an mvbench dataset; choose another --out")
-    root.mkdir(parents=True, exist_ok=True)
-    tmp = cfg_path.with_suffix(".json.tmp")
+        root.mkdir(parents=True, exist_ok=True)
+        _create_config(cfg_path, config)
+    old = json.loads(cfg_path.read_text())
+    if old != config:
+        diff = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
+        k = diff[0]
+        raise MvbenchError(
+            f"output directory {str(root)!r} holds a collection with a different config "
+            f"({k}: {old.get(k)!r} there, {config.get(k)!r} now); choose another --out or the same settings"
+        )
+    remove_stale_temp_files(root)
+
+
+def _config_temp(p: Path) -> bool:
+    """A config temp file: a concurrent :func:`prepare_dir` creating this directory, not a foreign file."""
+    return p.name.startswith(CONFIG + ".") and p.suffix == ".tmp"
+
+
+def _create_config(path: Path, config: dict[str, Any]) -> None:
+    """Write ``config.json`` completely, unless a concurrent writer already created it (theirs is kept)."""
+    tmp = temp_path(path)
     tmp.write_text(json.dumps(config, indent=2, sort_keys=True))
-    os.replace(tmp, cfg_path)
+    try:
+        os.link(tmp, path)  # atomic like os.replace, but fails where the file exists: exactly one creator wins
+    except FileExistsError:
+        pass  # a concurrent writer was first; prepare_dir checks its config like any existing one
+    except OSError:  # a filesystem without hard links: rename instead (complete, though not exclusive)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def read_env_args(root: Path) -> dict[str, Any]:

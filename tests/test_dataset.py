@@ -105,3 +105,105 @@ def test_require_disjoint_refuses_shared_env_seeds(tmp_path):
     require_disjoint([data([0, 1, 2]), data([3, 4])], data([1000, 1001]))
     with pytest.raises(MvbenchError, match=r"shares env seeds \[2\]"):
         require_disjoint([data([0, 1]), data([2, 3])], data([2, 1000]))
+
+
+# ---------------------------------------------------------------------------- next_obs, concurrent writers
+def _synthetic_episode(n=5, seed=0):
+    """An episode of random arrays (no simulator): enough for the file format."""
+    rng = np.random.default_rng(seed)
+    cams = {"intrinsics": np.zeros((n, 3, 3)), "extrinsics": np.zeros((n, 4, 4)), "offset": np.zeros((n, 5)),
+            "angular_distance": np.zeros(n)}  # fmt: skip
+    return ds.Episode(
+        actions=rng.normal(size=(n, 4)).astype(np.float32), rewards=np.zeros(n, np.float32),
+        dones=np.eye(n, dtype=np.uint8)[-1], states=rng.normal(size=(n, 7)),
+        images={"front": rng.integers(0, 255, (n, 8, 8, 3), dtype=np.uint8)},
+        proprio=rng.normal(size=(n, 4)).astype(np.float32), privileged=rng.normal(size=(n, 39)),
+        success=np.zeros(n, bool), cameras={"front": cams}, seed=seed, instruction="reach",
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("n", [1, 5])
+def test_write_episode_adds_next_obs(tmp_path, n):
+    """Any writer of episodes (collect, rerender, scripts) gets robomimic's next_obs: obs shifted by one, the
+    last row repeated, as virtual datasets; read_episode reads the episode back unchanged."""
+    ep = _synthetic_episode(n)
+    ds.write_episode(ds.episode_path(tmp_path, 0), 0, ep)
+    ds.write_index(tmp_path, {"env_name": "x"})
+    with h5py.File(tmp_path / ds.INDEX, "r") as f:
+        g = f["data/demo_0"]
+        assert sorted(g["next_obs"]) == ["front_image", "privileged_state", "proprio"]
+        shifted = np.concatenate([ep.images["front"][1:], ep.images["front"][-1:]])
+        assert g["next_obs/front_image"].is_virtual and np.array_equal(g["next_obs/front_image"][()], shifted)
+        assert np.array_equal(g["next_obs/proprio"][()], np.concatenate([ep.proprio[1:], ep.proprio[-1:]]))
+    back = ds.read_episode(ds.episode_path(tmp_path, 0))
+    assert np.array_equal(back.images["front"], ep.images["front"]) and np.array_equal(back.proprio, ep.proprio)
+
+
+def test_prepare_dir_keeps_a_concurrent_writers_temp_file(tmp_path, monkeypatch):
+    """A second process preparing the same directory (two probes sharing a cache) must not delete the temp file
+    another writer is about to rename; before, prepare_dir removed every *.tmp and that writer failed."""
+    import threading
+
+    root = tmp_path / "d"
+    ds.prepare_dir(root, {"a": 1})
+    ready, go = threading.Event(), threading.Event()
+    real_replace = ds.os.replace
+
+    def paused_replace(src, dst):  # the writer has finished its temp file and is about to rename it
+        ready.set()
+        go.wait(10)
+        real_replace(src, dst)
+
+    monkeypatch.setattr(ds.os, "replace", paused_replace)
+    errors = []
+
+    def writer():
+        try:
+            ds.write_episode(ds.episode_path(root, 0), 0, _synthetic_episode())
+        except Exception as e:  # noqa: BLE001 - reported by the assertion below
+            errors.append(e)
+
+    t = threading.Thread(target=writer)
+    t.start()
+    assert ready.wait(10)
+    ds.prepare_dir(root, {"a": 1})  # the other process resuming into the same directory
+    go.set()
+    t.join(10)
+    assert not errors and ds.finished_episodes(root) == [0]
+
+
+def test_prepare_dir_removes_only_temp_files_of_dead_writers(tmp_path):
+    import subprocess
+    import sys
+
+    root = tmp_path / "d"
+    ds.prepare_dir(root, {"a": 1})
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        target = ds.episode_path(root, 3)
+        target.parent.mkdir(parents=True)
+        files = {name: ds.temp_path(target, pid=p.pid) for name, p in (("dead", dead), ("live", live))}
+        files["index of dead"] = ds.temp_path(root / ds.INDEX, pid=dead.pid)
+        files["old fixed name"] = target.with_suffix(".hdf5.tmp")  # what earlier versions wrote
+        for p in files.values():
+            p.write_bytes(b"partial")
+        ds.prepare_dir(root, {"a": 1})
+        assert {k for k, p in files.items() if p.exists()} == {"live"}
+        assert ds.finished_episodes(root) == []
+    finally:
+        live.kill()
+        live.wait()
+
+
+def test_concurrent_creation_of_one_dataset_dir(tmp_path):
+    """Two processes creating the same new directory: the second sees the first's config temp file, not a
+    foreign directory; a different config is still refused."""
+    root = tmp_path / "d"
+    root.mkdir()
+    ds.temp_path(root / ds.CONFIG).write_text("{}")  # the first process, between writing and renaming its config
+    ds.prepare_dir(root, {"a": 1})
+    assert ds.load_config(root) == {"a": 1}
+    with pytest.raises(MvbenchError, match="different config"):
+        ds.prepare_dir(root, {"a": 2})
