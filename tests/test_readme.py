@@ -1,0 +1,24 @@
+"""The README's quick start is two commands that do all the set-up, and CI runs exactly them."""
+
+import importlib.util
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("readme_commands", ROOT / ".ci" / "readme_commands.py")
+readme_commands = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(readme_commands)
+
+
+def test_quickstart_is_two_commands_and_the_first_installs_the_test_dependencies():
+    install_and_run, tests = readme_commands.quickstart_commands((ROOT / "README.md").read_text())
+    assert install_and_run.startswith("pip install torch==2.13.0 ") and '-e ".[test]"' in install_and_run
+    assert "pip install --no-deps robomimic==0.3.0" in install_and_run  # tests/test_robomimic.py reads through it
+    assert install_and_run.endswith("mvbench evaluate --encoder vipila")
+    assert tests == "python -m pytest -q"
+
+
+def test_ci_runs_the_readme_commands_and_installs_nothing_else_with_pip():
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert "readme_commands.py README.md" in ci
+    code = [line for line in ci.splitlines() if not line.lstrip().startswith("#")]
+    assert not any("pip install" in line for line in code), "CI must not install Python packages the README does not"
