@@ -14,12 +14,16 @@ Quality presets (:data:`QUALITIES`):
   (docs/rendering.md).
 * ``full``: what the backend does by default (Meta-World: 4096 shadow maps, 4x multisampling,
   full meshes).
+
+GL contexts and render threads belong to the process and thread that made them. Before a fork
+every renderer of the process closes them (:mod:`mvbench.gl` says why) and makes them again when
+it next renders; a renderer inherited through a fork never touches its parent's contexts.
 """
 
 from __future__ import annotations
 
-import atexit
 import dataclasses
+import functools
 import os
 import queue
 import threading
@@ -32,7 +36,7 @@ import numpy as np
 from mvbench._mujoco import mujoco
 from mvbench.cameras import CameraPose
 from mvbench.errors import MvbenchError, unknown
-from mvbench.gl import make_context
+from mvbench.gl import make_context, on_release
 from mvbench.render_model import decimated_copy
 
 
@@ -58,22 +62,21 @@ QUALITIES: dict[str, RenderQuality] = {
 
 
 _LIVE: weakref.WeakSet = weakref.WeakSet()
-_HOOKED = False
+_ABANDONED: list = []
+"""View groups inherited through a fork: their contexts are the parent's; kept, never freed here."""
+RELEASE_TIMEOUT = 30.0
+"""Seconds :meth:`MultiViewRenderer.release` waits for a render thread to free its context (before a
+fork, something holding a lock that thread needs must not turn into a hang)."""
 
 
-def _close_all() -> None:
-    for renderer in list(_LIVE):
-        renderer.close()
+def _release_renderers() -> bool:
+    """Free the contexts and threads of every renderer in this process (before a fork, at exit);
+    False if one of them belongs to another thread and could not be freed from this one."""
+    results = [renderer.release() for renderer in list(_LIVE)]
+    return all(results)
 
 
-def _track(renderer: MultiViewRenderer) -> None:
-    # Registered after the first GL context exists, i.e. after MuJoCo's own EGL atexit hook, so
-    # it runs first (atexit is LIFO) and contexts are freed while the display is still alive.
-    global _HOOKED
-    if not _HOOKED:
-        atexit.register(_close_all)
-        _HOOKED = True
-    _LIVE.add(renderer)
+on_release(_release_renderers)
 
 
 def get_quality(quality: str | RenderQuality) -> RenderQuality:
@@ -175,26 +178,32 @@ class _Worker(threading.Thread):
             job = self._requests.get()
             if job is None:
                 group.close()
-                self._results.put((True, None))
                 return
+            job_id, args = job
             try:
-                self._results.put((True, group.render(*job)))
-            except BaseException as exc:  # noqa: BLE001
-                self._results.put((False, exc))
+                self._results.put((job_id, True, group.render(*args)))
+            except BaseException as exc:  # noqa: BLE001 - handed to the caller of result()
+                self._results.put((job_id, False, exc))
 
-    def submit(self, model, data, poses) -> None:
-        self._requests.put((model, data, poses))
+    def submit(self, job_id: int, model, data, poses) -> None:
+        self._requests.put((job_id, (model, data, poses)))
 
-    def result(self) -> list[np.ndarray]:
-        ok, value = self._results.get()
+    def result(self, job_id: int) -> list[np.ndarray]:
+        """The images of job ``job_id``; results of earlier jobs still queued (a call interrupted
+        before it collected them) are dropped, so they can never pass for this frame."""
+        while True:
+            got, ok, value = self._results.get()
+            if got == job_id:
+                break
         if not ok:
             raise value
         return value
 
-    def stop(self) -> None:
+    def stop(self, timeout: float | None = None) -> bool:
+        """Close the group and end the thread; False if it has not ended within ``timeout`` seconds."""
         self._requests.put(None)
-        self._results.get()
-        self.join()
+        self.join(timeout)
+        return not self.is_alive()
 
 
 def default_threads(n_views: int) -> int:
@@ -208,7 +217,8 @@ class MultiViewRenderer:
     Views are split into ``threads`` contiguous groups; each group has its own GL context, scene
     and read-back and runs on its own thread (MuJoCo releases the GIL while rendering), so a step's
     views render in parallel on several cores. Group 0 runs on the calling thread. With
-    ``threads=1`` everything happens on the calling thread in one context.
+    ``threads=1`` everything happens on the calling thread in one context. The contexts are made at
+    construction and again, lazily, after :meth:`release` or in a forked child.
 
     Args:
         model: the simulation model (used for scene updates every frame).
@@ -233,35 +243,107 @@ class MultiViewRenderer:
         upload.vis.global_.offheight = max(h for _, h in self.sizes)
         if q.multisamples is not None:
             upload.vis.quality.offsamples = q.multisamples
-        self._local = _ViewGroup(model, upload, groups[0], q)
+        self._model, self._upload, self._groups = model, upload, groups
+        self._local: _ViewGroup | None = None
         self._workers: list[_Worker] = []
-        _track(self)
-        for g in groups[1:]:
-            self._workers.append(_Worker(lambda g=g: _ViewGroup(model, upload, g, q)))
+        self._owner: tuple[int, int] | None = None  # (process, thread) that made the contexts
+        self._job = 0
+        self._closed = False
+        _LIVE.add(self)
+        self._open()  # now, so that a GL problem surfaces at construction
 
     @property
     def threads(self) -> int:
-        return 1 + len(self._workers)
+        return len(self._groups)
 
     def render(self, model: mujoco.MjModel, data: mujoco.MjData, poses: Sequence[CameraPose]) -> list[np.ndarray]:
         """Upright ``uint8`` HxWx3 images, one per pose (fresh arrays, safe to keep)."""
         if len(poses) != len(self.sizes):
             raise ValueError(f"expected {len(self.sizes)} poses, got {len(poses)}")
+        self._ensure_open()
         poses = list(poses)
+        self._job += 1
         for worker, s in zip(self._workers, self._slices[1:]):
-            worker.submit(model, data, poses[s])
-        images = self._local.render(model, data, poses[self._slices[0]])
+            worker.submit(self._job, model, data, poses[s])
+        # every group's result is collected even after one has failed, so none is left queued to be
+        # returned by the next call as that frame's images
+        error: BaseException | None = None
+        try:
+            images = self._local.render(model, data, poses[self._slices[0]])
+        except BaseException as exc:  # noqa: BLE001 - re-raised below
+            error, images = exc, []
         for worker in self._workers:
-            images += worker.result()
+            try:
+                images += worker.result(self._job)
+            except BaseException as exc:  # noqa: BLE001 - re-raised below
+                error = error or exc
+        if error is not None:
+            raise error
         return images
 
+    def release(self) -> bool:
+        """Free the GL contexts and stop the render threads; the next :meth:`render` makes them again.
+
+        Returns False, doing nothing, when called from another thread than the one that made them
+        (a context belongs to its thread). In a forked child it only forgets the parent's.
+        """
+        if self._owner is None:
+            return True
+        pid, thread = self._owner
+        if pid != os.getpid():
+            self._abandon()
+            return True
+        if thread != threading.get_ident():
+            return False
+        return self._free(RELEASE_TIMEOUT)
+
     def close(self) -> None:
-        for worker in getattr(self, "_workers", []):
-            worker.stop()
+        """Free the contexts and threads for good (from any thread of the process that made them)."""
+        self._closed = True
+        if getattr(self, "_owner", None) is None:
+            return
+        if self._owner[0] != os.getpid():
+            self._abandon()
+        else:
+            self._free()
+
+    def _open(self) -> None:
+        """Make this process's contexts and threads: group 0 on this thread, one worker per other group."""
+        self._owner = (os.getpid(), threading.get_ident())
+        try:
+            self._local = _ViewGroup(self._model, self._upload, self._groups[0], self.quality)
+            for g in self._groups[1:]:
+                self._workers.append(_Worker(functools.partial(_ViewGroup, self._model, self._upload, g, self.quality)))
+        except BaseException:
+            self._free()
+            raise
+
+    def _ensure_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("render() on a closed MultiViewRenderer")
+        if self._owner is not None and self._owner[0] != os.getpid():
+            self._abandon()  # inherited through a fork: the contexts and threads are the parent's
+        if self._owner is None:
+            self._open()
+
+    def _free(self, timeout: float | None = None) -> bool:
+        """Free the contexts and stop the threads; False if a thread did not stop within ``timeout``
+        (it frees its context when it gets to it; the next render makes new ones either way)."""
+        stopped = [worker.stop(timeout) for worker in self._workers]
         self._workers = []
-        if getattr(self, "_local", None) is not None:
+        if self._local is not None:
             self._local.close()
             self._local = None
+        self._owner = None
+        return all(stopped)
+
+    def _abandon(self) -> None:
+        """Forget contexts and threads inherited through a fork without touching them: they belong to
+        the parent's GL state, and freeing them here could wait forever on its threads. The worker
+        threads do not exist in this process (their groups went with them)."""
+        if self._local is not None:
+            _ABANDONED.append(self._local)
+        self._local, self._workers, self._owner = None, [], None
 
     def __del__(self) -> None:
         try:

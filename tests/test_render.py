@@ -41,3 +41,40 @@ def test_bad_quality_and_threads(make_env):
         make_env(quality="ultra")
     with pytest.raises(MvbenchError, match="render_threads"):
         make_env(render_threads=0)
+
+
+@pytest.mark.parametrize("failing", ["calling thread", "first worker"])
+def test_a_failed_render_leaves_no_stale_images_for_the_next_call(make_env, monkeypatch, failing):
+    """One group raising must not leave the other groups' results queued: the next call returns the
+    current frame, not pieces of the failed one."""
+    import threading
+
+    import mvbench.render as render
+
+    env = make_env(views=["front", "left", "wrist"], jitter="medium", render_threads=1)
+    base = env.unwrapped
+    env.reset(seed=0)
+    first = base.camera_poses()
+    env.reset(seed=1)  # another layout and other camera offsets: every view's image changes
+    second = base.camera_poses()
+    want = base.render_views(second)
+    r = MultiViewRenderer(base.model, [(v.width, v.height) for v in base.views], "fast", threads=3)
+    target = threading.get_ident() if failing == "calling thread" else r._workers[0].ident
+    real, fail = render._ViewGroup.render, threading.Event()
+
+    def flaky(self, model, data, poses):
+        if threading.get_ident() == target and fail.is_set():
+            fail.clear()
+            raise RuntimeError("injected render failure")
+        return real(self, model, data, poses)
+
+    monkeypatch.setattr(render._ViewGroup, "render", flaky)
+    try:
+        fail.set()
+        with pytest.raises(RuntimeError, match="injected"):
+            r.render(base.model, base.data, [first[v.name] for v in base.views])
+        got = r.render(base.model, base.data, [second[v.name] for v in base.views])
+    finally:
+        r.close()
+    for v, img in zip(base.views, got):
+        assert np.array_equal(img, want[v.name]), v.name
