@@ -52,6 +52,12 @@ class FrozenEncoder(nn.Module):
 
     id: ClassVar[str] = ""
     """Registry id, e.g. ``"random-cnn"``."""
+    code_version: ClassVar[int] = 1
+    """Version of this class's code. Bump it in the same change whenever an edit can move a number: the
+    features it computes from given weights, or the weights ``mvbench pretrain`` trains. Cells, cached
+    features and default checkpoints are keyed by it (with the versions of the classes it builds on,
+    :func:`mvbench.results.code_version`), so nothing the old code computed is reused. This one covers the
+    shared preprocessing, encoding and fusion below; every registered encoder sets its own."""
     views: tuple[str, ...] | None = None
     """Views it expects (None: any view)."""
     image_size: int = 64

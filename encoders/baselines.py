@@ -18,6 +18,7 @@ class StateEncoder(FrozenEncoder):
     """The upper bound: Meta-World's privileged 39-d state (object and goal positions). Sees no pixels."""
 
     id = "state"
+    code_version = 1
 
     def __init__(self, state_dim: int = 39):
         super().__init__()
@@ -43,6 +44,7 @@ class PixelsEncoder(FrozenEncoder):
     """Raw pixels, area-downsampled to ``size`` x ``size`` and flattened (in [0, 1])."""
 
     id = "pixels"
+    code_version = 1
 
     def __init__(self, size: int = 16):
         super().__init__()
@@ -64,6 +66,7 @@ class RandomCNNEncoder(FrozenEncoder):
     """
 
     id = "random-cnn"
+    code_version = 1
 
     def __init__(self, seed: int = 0, channels: tuple[int, ...] = (32, 64, 128), pool: int = 2):
         super().__init__()
@@ -96,6 +99,7 @@ class BlindEncoder(FrozenEncoder):
     """
 
     id = "blind"
+    code_version = 1
     feature_dim = 1
 
     def encode_view(self, x: torch.Tensor, view: str) -> torch.Tensor:

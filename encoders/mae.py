@@ -23,6 +23,7 @@ from mvbench.pretrain import Pretrainable
 
 class MAEEncoder(Pretrainable, FrozenEncoder):
     id = "mae"
+    code_version = 1
     defaults = {"steps": 1500, "batch_size": 64, "lr": 5e-4, "weight_decay": 0.05}
     # MWM sizes (d 256, 4 + 3 layers); steps, batch and lr are mvbench's choice
     gpu_settings = {"steps": 20000, "batch_size": 256, "lr": 3e-4,

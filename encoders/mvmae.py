@@ -72,6 +72,7 @@ def symlog(x: torch.Tensor) -> torch.Tensor:
 
 class MVMAEEncoder(Pretrainable, FrozenEncoder):
     id = "mv-mae"
+    code_version = 1
     defaults = {"steps": 1500, "batch_size": 16, "lr": 1e-3, "weight_decay": 0.05}
     # MV-MWM code: d 256, 8 + 6 layers, T 4, ~5% of tokens kept, reward weight 1, Adam 3e-4, 10k steps
     gpu_settings = {"steps": 10000, "batch_size": 32, "lr": 3e-4, "weight_decay": 1e-6,

@@ -43,6 +43,7 @@ def random_shift(x: torch.Tensor, pad: int) -> torch.Tensor:
 
 class TCNEncoder(Pretrainable, FrozenEncoder):
     id = "tcn"
+    code_version = 1
     defaults = {"steps": 300, "batch_size": 32, "lr": 1e-3, "weight_decay": 0.0}
     gpu_settings = {"steps": 10000, "batch_size": 128, "lr": 3e-4}  # a longer run (mvbench's choice)
 

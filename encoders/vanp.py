@@ -77,6 +77,7 @@ def projector(dim_in: int, dim: int) -> nn.Sequential:
 
 class VANPEncoder(Pretrainable, FrozenEncoder):
     id = "vanp"
+    code_version = 1
     defaults = {"steps": 400, "batch_size": 64, "lr": 5e-4, "weight_decay": 0.03}
     # official code: VICReg, 6 history frames, goal = frame +12 (0.7 goal / 0.3 action), 4-layer transformers,
     # projector 1024, batch 128, AdamW 5e-4 / 0.03; full-width ResNet-18 (the code's default is ResNet-50)

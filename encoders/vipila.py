@@ -57,6 +57,7 @@ def to_unit(images: torch.Tensor) -> torch.Tensor:
 
 class ViPILAEncoder(Pretrainable, LatentActionEncoder):
     id = "vipila"
+    code_version = 1
     defaults = {"steps": 300, "batch_size": 8, "lr": 3e-4, "weight_decay": 1e-2, "ema_decay": 0.9999}
     # UniSkill sizes (d 256, 8 ST blocks, z 64), every loss term, DDPM 1000 steps, AdamW 1e-4 / 1e-2
     gpu_settings = {"steps": 20000, "batch_size": 64, "lr": 1e-4, "weight_decay": 1e-2, "ema_decay": 0.9999,
@@ -241,6 +242,7 @@ class ViPILASelfViewEncoder(ViPILAEncoder):
     """Ablation: only the self-view terms (the latent from view v reconstructs view v)."""
 
     id = "vipila-self-view"
+    code_version = 1
     cross_view_default = False
 
 
@@ -248,4 +250,5 @@ class ViPILAPairOnlyEncoder(ViPILAEncoder):
     """Ablation: the true time-synchronised pairs only, no pseudo-paired unpaired episodes."""
 
     id = "vipila-pair-only"
+    code_version = 1
     unpaired_default = False

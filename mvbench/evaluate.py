@@ -22,19 +22,23 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from mvbench import checks
 from mvbench import dataset as ds
+from mvbench import results as result_files  # result_files.HARNESS_VERSION, read when used
+from mvbench.cameras import MAX_IMAGE_SIZE
 from mvbench.closed_loop import ViewSet, eval_seeds, make_eval_env, parse_view_sets, run_episodes, view_shift
 from mvbench.encoders.base import LatentActionEncoder
 from mvbench.envs.experts import expert_for
 from mvbench.envs.tasks import METAWORLD_VIEWS, TASKS
 from mvbench.errors import MvbenchError, unknown
 from mvbench.features import demo_set, episode_features, episode_latents, prompt_latents
-from mvbench.frozen import load_frozen
+from mvbench.frozen import check_input, load_frozen
 from mvbench.jitter import parse_jitter
 from mvbench.locks import file_lock
 from mvbench.policies import policy_class
 from mvbench.policies.base import EpisodeFeatures, Policy
-from mvbench.results import cell_path, provenance, read_row, stable_hash, wilson, write_atomic, write_row
+from mvbench.render import get_quality
+from mvbench.results import cell_path, code_version, provenance, read_row, stable_hash, wilson, write_atomic, write_row
 
 
 @dataclass
@@ -88,14 +92,36 @@ def _check_views(sets: list[ViewSet], what: str) -> None:
                 raise unknown(f"{what} view", v, METAWORLD_VIEWS)
 
 
+def _check_unique(sets: list[ViewSet], what: str, text: str) -> None:
+    """A view set given twice would be trained on twice, or evaluated as two cells of one number."""
+    seen = set()
+    for vs in sets:
+        if vs in seen:  # front@+10 and front@10 are one set
+            raise MvbenchError(f"{what} view set {vs.label!r} is given twice in {text!r}; give each once")
+        seen.add(vs)
+
+
+def _check_seeds(seeds: list[int]) -> None:
+    if not seeds:
+        raise MvbenchError("--seeds needs at least one seed")
+    for s in seeds:
+        checks.seed("--seeds", s)
+    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
+    if repeated:
+        # the same seed is the same cell: counted twice it would narrow the seeds' interval for nothing
+        raise MvbenchError(f"--seeds repeats seed {repeated[0]} in {','.join(map(str, seeds))}; give each seed once")
+
+
 def plan(cfg: EvalConfig) -> Plan:
-    """Validate the config (before any work is done) and expand it."""
+    """Validate the config (before any work is done: no pretraining, collection or file) and expand it."""
     if cfg.env not in TASKS:
         raise unknown("env id", cfg.env, TASKS)
     cls = policy_class(cfg.protocol)
     train, evals = parse_view_sets(cfg.train_views), parse_view_sets(cfg.eval_views)
     _check_views(train, "train")
     _check_views(evals, "eval")
+    _check_unique(train, "train", cfg.train_views)
+    _check_unique(evals, "eval", cfg.eval_views)
     if any(vs.azimuth for vs in train):
         raise MvbenchError(
             f"train views are rendered from the demos' stored states without offsets; got {cfg.train_views!r}"
@@ -106,27 +132,41 @@ def plan(cfg: EvalConfig) -> Plan:
             f"every train and eval view set must have the same number of views (the policy's input); got "
             f"{cfg.train_views!r} and {cfg.eval_views!r}"
         )
-    parse_jitter(cfg.train_jitter), parse_jitter(cfg.eval_jitter)  # unknown presets: clear errors
+    parse_jitter(cfg.train_jitter)  # unknown presets: clear errors
+    for vs in evals:  # the eval env turns the jitter by the set's azimuth: out of range only once it is built
+        parse_jitter(cfg.eval_jitter).shifted(vs.azimuth)
     prompts = [v.strip() for v in cfg.prompt_views.split(",") if v.strip()] if cls.needs_prompts else []
     for v in prompts:
         if v not in METAWORLD_VIEWS:
             raise unknown("prompt view", v, METAWORLD_VIEWS)
-    for name, value in (("demos", cfg.demos), ("episodes", cfg.episodes), ("threads", cfg.threads)):
-        if value <= 0:
-            raise MvbenchError(f"--{name} must be positive, got {value}")
-    if not cfg.seeds:
-        raise MvbenchError("--seeds needs at least one seed")
+    for name, value in (("demos", cfg.demos), ("episodes", cfg.episodes), ("threads", cfg.threads),
+                        ("prompt-k", cfg.prompt_k)):  # fmt: skip
+        checks.positive_int(f"--{name}", value)
+    checks.positive_int("--width", cfg.width, MAX_IMAGE_SIZE)
+    get_quality(cfg.quality)
+    _check_seeds(cfg.seeds)
     budget = cls.default_steps if cfg.budget is None else cfg.budget
-    if budget <= 0 or cfg.curve < 0 or cfg.curve > budget:
+    if not checks.is_int(budget) or not checks.is_int(cfg.curve) or budget <= 0 or not 0 <= cfg.curve <= budget:
         raise MvbenchError(f"--budget must be positive and --curve in [0, budget]; got {budget} and {cfg.curve}")
+    checks.out_dir("--out", cfg.out)
+    # the encoder last: its checks read a checkpoint's config.json, and must see every view it will encode
+    views = list(dict.fromkeys([v for vs in train + evals for v in vs.views] + prompts))
+    enc_cls = check_input(cfg.encoder, cfg.checkpoint, views, cfg.width)
+    if prompts and not issubclass(enc_cls, LatentActionEncoder):
+        raise MvbenchError(f"protocol {cfg.protocol!r} needs a latent-action encoder; {cfg.encoder!r} is not one")
     return Plan(cfg, train, evals, prompts, cls, budget)
 
 
 # ------------------------------------------------------------------------------------ cells
-def _train_identity(p: Plan, weights_hash: str, seed: int) -> dict:
+def _train_identity(p: Plan, encoder, seed: int) -> dict:
+    """Everything that fixes the seed's trained policy: the data, the encoder's weights *and code*, the
+    policy's class, settings and code, and the harness version (so a code change that bumps a version
+    trains and evaluates afresh instead of reusing a stale policy or cell)."""
     c = p.cfg
-    return {"env": c.env, "encoder": c.encoder, "weights_hash": weights_hash, "protocol": c.protocol,
-            "policy": p.policy_cls.__name__, "train_views": [vs.label for vs in p.train_sets],
+    return {"env": c.env, "encoder": c.encoder, "weights_hash": encoder.weights_hash,
+            "encoder_version": code_version(type(encoder)), "protocol": c.protocol, "policy": p.policy_cls.__name__,
+            "policy_config": p.policy_cls.default_config(), "policy_version": code_version(p.policy_cls),
+            "harness_version": result_files.HARNESS_VERSION, "train_views": [vs.label for vs in p.train_sets],
             "train_jitter": c.train_jitter, "demos": c.demos, "budget": p.budget, "curve": c.curve, "seed": seed,
             "width": c.width, "quality": c.quality,
             "prompt": [p.prompt_views[0], c.prompt_k] if p.prompt_views else None}  # fmt: skip
@@ -145,10 +185,11 @@ class Cell:
         return self.vs.label + (f"[prompt:{self.prompt_view}]" if self.prompt_view else "")
 
 
-def cells(p: Plan, weights_hash: str) -> list[Cell]:
+def cells(p: Plan, encoder) -> list[Cell]:
+    """Every cell of the plan for this (loaded) encoder, each with its identity and hash."""
     out = []
     for seed in p.cfg.seeds:
-        train = _train_identity(p, weights_hash, seed)
+        train = _train_identity(p, encoder, seed)
         for vs in p.eval_sets:
             for pv in p.prompt_views or [None]:
                 ident = {**train, "eval_view": vs.label, "eval_jitter": p.cfg.eval_jitter, "episodes": p.cfg.episodes,
@@ -188,13 +229,13 @@ def trained_policy(p: Plan, encoder, seed: int, demos_fn, progress: bool) -> dic
     from safetensors.torch import load_file, save_file
 
     c = p.cfg
-    ident = _train_identity(p, encoder.weights_hash, seed)
+    ident = _train_identity(p, encoder, seed)
     weights, meta = _policy_files(Path(c.out), stable_hash(ident, 20))
     steps = cell_steps(p) if c.curve else []
     with file_lock(weights.with_suffix(".lock")):
         if not (weights.exists() and meta.exists()):
             episodes, info = demos_fn()
-            pol = _new_policy(p, episodes)
+            pol = _new_policy(p, episodes, ident["policy_config"])
             snaps: dict[str, torch.Tensor] = {}
 
             def snapshot(step: int) -> None:
@@ -220,10 +261,11 @@ def trained_policy(p: Plan, encoder, seed: int, demos_fn, progress: bool) -> dic
     return out
 
 
-def _new_policy(p: Plan, episodes: list[EpisodeFeatures]) -> Policy:
+def _new_policy(p: Plan, episodes: list[EpisodeFeatures], config: dict) -> Policy:
+    """A fresh policy sized for the demos, built with exactly the settings its identity records."""
     e = episodes[0]
     return p.policy_cls(obs_dim=e.features.shape[1], proprio_dim=e.proprio.shape[1], action_dim=e.actions.shape[1],
-                        prompt_dim=0 if e.prompts is None else e.prompts.shape[1])  # fmt: skip
+                        prompt_dim=0 if e.prompts is None else e.prompts.shape[1], **config)  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------ prompts
@@ -259,17 +301,19 @@ def _row(p: Plan, cell: Cell, encoder, outcomes_by_step: dict[int, list[dict]], 
                  for s, outs in sorted(outcomes_by_step.items())]  # fmt: skip
         rates = [r["success"] for r in curve]
         auc, mx, last4 = float(np.mean(rates)), float(np.max(rates)), float(np.mean(rates[-4:]))
+    ident = cell.identity
     return {
         "env": c.env, "env_version": c.env.rsplit("-", 1)[-1], "encoder": c.encoder,
-        "weights_hash": encoder.weights_hash, "protocol": c.protocol,
-        "train_views": ",".join(vs.label for vs in p.train_sets), "eval_view": cell.label,
-        "train_jitter": c.train_jitter, "eval_jitter": c.eval_jitter, "azimuth_offset": cell.vs.azimuth,
-        "shift_deg": shift, "seed": cell.seed, "demos": c.demos, "budget": p.budget, "n": len(final),
-        "successes": succ, "success": succ / len(final), "ci_low": lo, "ci_high": hi, "auc": auc, "max": mx,
-        "last4": last4, "mean_length": float(np.mean([o["length"] for o in final])),
-        "config_hash": stable_hash(cell.identity), "cell_hash": cell.hash, "wall_s": wall,
+        "weights_hash": encoder.weights_hash, "encoder_version": ident["encoder_version"], "protocol": c.protocol,
+        "policy_version": ident["policy_version"], "train_views": ",".join(vs.label for vs in p.train_sets),
+        "eval_view": cell.label, "train_jitter": c.train_jitter, "eval_jitter": c.eval_jitter, "width": c.width,
+        "quality": c.quality, "azimuth_offset": cell.vs.azimuth, "shift_deg": shift, "seed": cell.seed,
+        "demos": c.demos, "budget": p.budget, "n": len(final), "successes": succ, "success": succ / len(final),
+        "ci_low": lo, "ci_high": hi, "auc": auc, "max": mx, "last4": last4,
+        "mean_length": float(np.mean([o["length"] for o in final])), "harness_version": ident["harness_version"],
+        "config_hash": stable_hash(ident), "cell_hash": cell.hash, "wall_s": wall,
         **provenance(), "checkpoint": c.checkpoint, "prompt_view": cell.prompt_view, "curve": curve,
-        "outcomes": final, "config": cell.identity,
+        "outcomes": final, "config": ident,
     }  # fmt: skip
 
 
@@ -280,7 +324,11 @@ def cell_steps(p: Plan) -> list[int]:
 
 
 def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
-    """Run (or finish) every cell of ``cfg``; returns their rows (including cells finished earlier)."""
+    """Run (or finish) every cell of ``cfg``; returns their rows (including cells finished earlier).
+
+    Raises:
+        MissingCellsError: a cell that another process claimed has no result once that process is gone.
+    """
     p = plan(cfg)
     torch.set_num_threads(cfg.threads)
     all_views = [v for vs in p.train_sets + p.eval_sets for v in vs.views]
@@ -288,7 +336,8 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
     if p.prompt_views and not isinstance(encoder, LatentActionEncoder):
         raise MvbenchError(f"protocol 'latent-prompt' needs a latent-action encoder; {cfg.encoder!r} is not one")
     out = Path(cfg.out)
-    todo = [c for c in cells(p, encoder.weights_hash) if read_row(cell_path(out, c.hash)) is None]
+    planned = cells(p, encoder)
+    todo = [c for c in planned if read_row(cell_path(out, c.hash)) is None]
     demos_cache: list = []
 
     def demos_fn():
@@ -309,7 +358,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
                 _run_cell(p, cell, encoder, policies, steps, bar)
     finally:
         bar.close()
-    return _collect_rows(out, cells(p, encoder.weights_hash))
+    return _collect_rows(out, planned)
 
 
 def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: list[int], bar) -> None:
@@ -345,14 +394,39 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
         write_row(out, _row(p, cell, encoder, results, shift, time.perf_counter() - t0))
 
 
+class MissingCellsError(MvbenchError):
+    """Planned cells that have no result after the run (the process that claimed them died).
+
+    ``rows`` holds the rows of the cells that did finish, ``missing`` the cells without one.
+    """
+
+    def __init__(self, out: Path, rows: list[dict], missing: list[Cell], planned: int):
+        self.rows, self.missing = rows, missing
+        names = ", ".join(f"{c.label} seed {c.seed} ({c.hash[:8]})" for c in missing)
+        super().__init__(
+            f"{len(missing)} of {planned} planned cells have no result in {str(out)!r}: {names}; the process that "
+            "claimed them stopped before writing their results (killed?); run the same command again to compute them"
+        )
+
+
 def _collect_rows(out: Path, planned: list[Cell]) -> list[dict]:
-    rows = []
+    """The rows of every planned cell, waiting for cells that other processes are still computing.
+
+    Raises:
+        MissingCellsError: a cell still has no row once its lock is free (its process died), so a run
+            never reports success with cells silently left out.
+    """
+    rows, missing = [], []
     for cell in planned:
         path = cell_path(out, cell.hash)
         row = read_row(path)
         if row is None:  # claimed by another process: wait for it to finish the cell
             with file_lock(out / "locks" / f"{cell.hash}.lock"):
                 row = read_row(path)
-        if row is not None:
+        if row is None:
+            missing.append(cell)
+        else:
             rows.append(row)
+    if missing:
+        raise MissingCellsError(out, rows, missing, len(planned))
     return rows

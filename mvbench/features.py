@@ -7,8 +7,9 @@ Demos are collected once per (env, count, size, quality) from the expert, record
 view, and every training view set is *re-rendered* from the stored simulator states
 (:func:`mvbench.collect.rerender`), so every encoder and every view sees the very same
 trajectories. Features are cached under ``cache_dir("features")``, keyed by (encoder weights hash,
-dataset — whose config fixes its views and jitter —, view set), so a second evaluation of the same
-encoder does not recompute them.
+encoder code version, dataset — whose config fixes its views and jitter —, view set), so a second
+evaluation of the same encoder does not recompute them. Every key also holds
+:data:`mvbench.results.HARNESS_VERSION`, so demos and features made by older code are not reused.
 """
 
 from __future__ import annotations
@@ -22,12 +23,13 @@ import torch
 from tqdm import tqdm
 
 from mvbench import dataset as ds
+from mvbench import results  # results.HARNESS_VERSION, read when used
 from mvbench.cache import cache_dir
 from mvbench.collect import CollectConfig, collect, rerender
 from mvbench.encoders.base import PRIVILEGED, FrozenEncoder, LatentActionEncoder
 from mvbench.errors import MvbenchError
 from mvbench.locks import file_lock
-from mvbench.results import stable_hash, write_atomic
+from mvbench.results import code_version, stable_hash, write_atomic
 
 DEMO_SEED = 0
 """Demos use episode seeds 0..N-1; evaluation episodes use seeds from :data:`mvbench.closed_loop.EVAL_SEED`."""
@@ -37,7 +39,8 @@ BATCH = 256
 def demo_set(env: str, demos: int, views: Sequence[str], jitter: str = "none", width: int = 64,
              quality: str = "fast", progress: bool = True) -> Path:  # fmt: skip
     """A dataset of ``demos`` expert episodes of ``env`` rendered from ``views`` with ``jitter`` (cached)."""
-    base_key = {"env": env, "episodes": demos, "seed": DEMO_SEED, "width": width, "quality": quality}
+    base_key = {"env": env, "episodes": demos, "seed": DEMO_SEED, "width": width, "quality": quality,
+                "harness_version": results.HARNESS_VERSION}  # fmt: skip
     base = cache_dir("demos") / f"{env}-{demos}-{stable_hash(base_key, 10)}"
     with file_lock(base.with_suffix(".lock")):
         if len(ds.finished_episodes(base) if base.exists() else []) < demos:
@@ -53,6 +56,14 @@ def demo_set(env: str, demos: int, views: Sequence[str], jitter: str = "none", w
 
 def dataset_key(root: Path) -> str:
     return stable_hash({"config": ds.load_config(root), "episodes": ds.finished_episodes(root)})
+
+
+def _feature_path(encoder: FrozenEncoder, root: Path, what: str) -> Path:
+    """Cache file of ``what`` (views, or a latent spec) that ``encoder`` computed from dataset ``root``:
+    keyed by its weights, its code version and the harness version as well as the dataset, so features
+    computed by older code (a fixed preprocessing, say) are recomputed rather than reused."""
+    code = stable_hash({"encoder_version": code_version(type(encoder)), "harness_version": results.HARNESS_VERSION})
+    return cache_dir("features", encoder.weights_hash[:16]) / f"{dataset_key(root)}-{code[:10]}-{what}.npz"
 
 
 def check_finite(x: torch.Tensor | np.ndarray, encoder: FrozenEncoder, what: str) -> np.ndarray:
@@ -98,7 +109,7 @@ def episode_features(
     encoder: FrozenEncoder, root: Path, views: Sequence[str], progress: bool = True
 ) -> list[np.ndarray]:
     """Fused features of every episode of ``root`` seen from ``views`` (cached)."""
-    path = cache_dir("features", encoder.weights_hash[:16]) / f"{dataset_key(root)}-{'+'.join(views)}.npz"
+    path = _feature_path(encoder, root, "+".join(views))
 
     def compute(bar):
         out = []
@@ -120,7 +131,7 @@ def episode_latents(
     encoder: LatentActionEncoder, root: Path, view: str, k: int, progress: bool = True
 ) -> list[np.ndarray]:
     """z_t = E(o_t, o_min(t+k, T-1)) of every step of every episode of ``root`` from ``view`` (cached)."""
-    path = cache_dir("features", encoder.weights_hash[:16]) / f"{dataset_key(root)}-{view}-latent-k{k}.npz"
+    path = _feature_path(encoder, root, f"{view}-latent-k{k}")
 
     def compute(bar):
         out = []

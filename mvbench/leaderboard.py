@@ -15,6 +15,7 @@ budget, as the harness wrote it; nothing here picks a best checkpoint or a best 
 from __future__ import annotations
 
 import io
+import json
 import math
 import os
 import re
@@ -24,25 +25,33 @@ from typing import Any
 
 import pandas as pd
 
+from mvbench import checks
 from mvbench.errors import MvbenchError
-from mvbench.results import ROW_FIELDS, read_rows, stable_hash, wilson, write_atomic
+from mvbench.results import CELLS, ROW_FIELDS, read_rows, stable_hash, wilson, write_atomic
 
-#: The configuration a summary row pools seeds over (everything but the seed).
-GROUP_KEYS = ("env", "encoder", "weights_hash", "protocol", "train_views", "train_jitter", "eval_view",
-              "eval_jitter", "azimuth_offset", "demos", "budget")  # fmt: skip
+#: The configuration a summary row pools seeds over: everything but the seed (and the episode count)
+#: that the cell hash covers, so cells of another image size, render quality or code version never pool.
+GROUP_KEYS = ("env", "encoder", "weights_hash", "encoder_version", "protocol", "policy_version", "train_views",
+              "train_jitter", "eval_view", "eval_jitter", "width", "quality", "azimuth_offset", "demos", "budget",
+              "harness_version")  # fmt: skip
 
 #: The columns of ``<name>-summary.csv``, in order.
-SUMMARY_FIELDS = ("env", "encoder", "weights_hash", "protocol", "train_views", "train_jitter", "eval_view",
-                  "eval_jitter", "azimuth_offset", "shift_deg", "demos", "budget", "seeds", "n_seeds", "cells",
-                  "n", "successes", "success", "ci_low", "ci_high", "success_seed_std")  # fmt: skip
+SUMMARY_FIELDS = ("env", "encoder", "weights_hash", "encoder_version", "protocol", "policy_version", "train_views",
+                  "train_jitter", "eval_view", "eval_jitter", "width", "quality", "azimuth_offset", "shift_deg",
+                  "demos", "budget", "harness_version", "seeds", "n_seeds", "cells", "n", "successes", "success",
+                  "ci_low", "ci_high", "success_seed_std")  # fmt: skip
 
 _FLOAT_FIELDS = ("azimuth_offset", "shift_deg", "success", "ci_low", "ci_high", "auc", "max", "last4",
                  "mean_length", "wall_s")  # fmt: skip
-_INT_FIELDS = ("seed", "demos", "budget", "n", "successes", "schema")
-_STR_FIELDS = ("env", "env_version", "encoder", "weights_hash", "protocol", "train_views", "eval_view",
-               "train_jitter", "eval_jitter", "mvbench_version", "git_sha", "config_hash", "cell_hash", "date")  # fmt: skip
+_INT_FIELDS = ("seed", "demos", "budget", "width", "n", "successes", "harness_version", "schema")
+_STR_FIELDS = ("env", "env_version", "encoder", "weights_hash", "encoder_version", "protocol", "policy_version",
+               "train_views", "eval_view", "train_jitter", "eval_jitter", "quality", "mvbench_version", "git_sha",
+               "config_hash", "cell_hash", "date")  # fmt: skip
+# Keys of one encoder: where one encoder has several in a table, they go into its row label.
+_PER_ENCODER = ("weights_hash", "encoder_version")
 # Keys that split one (env, protocol, train views) table into several when they vary.
-_TABLE_EXTRAS = ("train_jitter", "eval_jitter", "demos", "budget")
+_TABLE_EXTRAS = ("train_jitter", "eval_jitter", "demos", "budget", "width", "quality", "policy_version",
+                 "harness_version")  # fmt: skip
 _MISSING = "—"
 
 
@@ -70,6 +79,21 @@ def _clean(row: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _check_cell_files(paths: Sequence[Path]) -> None:
+    """Refuse a cell file that is not a JSON object. Cells are written atomically, so such a file was
+    damaged or put there by hand; skipping it would silently drop a cell from the tables."""
+    for root in paths:
+        for path in sorted((root / CELLS).glob("*.json")):
+            try:
+                row = json.loads(path.read_text())
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise MvbenchError(f"result cell {str(path)!r} is not readable JSON ({exc}); delete it and re-run "
+                                   "mvbench evaluate to recompute it") from None  # fmt: skip
+            if not isinstance(row, dict):
+                raise MvbenchError(f"result cell {str(path)!r} holds a JSON {type(row).__name__}, not a result row; "
+                                   "delete it and re-run mvbench evaluate")  # fmt: skip
+
+
 def load_rows(dirs: str | os.PathLike | Iterable[str | os.PathLike]) -> pd.DataFrame:
     """Every finished cell under the results directories, one row per cell (by hash), sorted.
 
@@ -86,6 +110,7 @@ def load_rows(dirs: str | os.PathLike | Iterable[str | os.PathLike]) -> pd.DataF
     missing = [str(p) for p in paths if not p.is_dir()]
     if missing:
         raise MvbenchError(f"results directory does not exist: {', '.join(missing)}")
+    _check_cell_files(paths)
     rows = [_clean(r) for r in read_rows(paths)]
     if not rows:
         raise MvbenchError(
@@ -150,9 +175,10 @@ def _n(v: Any) -> float:
 def _row_key(r: Mapping[str, Any]) -> tuple:
     """A total, deterministic order of cell rows (the cell hash breaks every tie)."""
     return (_s(r.get("env")), _s(r.get("protocol")), _s(r.get("train_views")), _s(r.get("encoder")),
-            _s(r.get("weights_hash")), _s(r.get("train_jitter")), _s(r.get("eval_jitter")), _n(r.get("demos")),
-            _n(r.get("budget")), _view_key(_train_sets(r.get("train_views")), r.get("eval_view"),
-                                           r.get("azimuth_offset")),
+            _s(r.get("weights_hash")), _s(r.get("encoder_version")), _s(r.get("train_jitter")),
+            _s(r.get("eval_jitter")), _n(r.get("demos")), _n(r.get("budget")), _n(r.get("width")),
+            _s(r.get("quality")), _s(r.get("policy_version")), _n(r.get("harness_version")),
+            _view_key(_train_sets(r.get("train_views")), r.get("eval_view"), r.get("azimuth_offset")),
             _n(r.get("seed")), _s(r.get("cell_hash")))  # fmt: skip
 
 
@@ -250,10 +276,11 @@ def _columns(recs: Sequence[Mapping[str, Any]]) -> list[str]:
 
 
 def _varying(recs: Sequence[Mapping[str, Any]], fields: Iterable[str]) -> list[str]:
-    """The fields that differ between rows; ``weights_hash`` only where one encoder has several."""
+    """The fields that differ between rows; a per-encoder field (weights hash, encoder code version) only
+    where one encoder has several."""
     out = []
     for f in fields:
-        if f == "weights_hash":
+        if f in _PER_ENCODER:
             seen: dict[str, set[str]] = {}
             for r in recs:
                 seen.setdefault(_s(r.get("encoder")), set()).add(_s(r.get(f)))
@@ -264,15 +291,23 @@ def _varying(recs: Sequence[Mapping[str, Any]], fields: Iterable[str]) -> list[s
     return out
 
 
+def _short(field: str, value: Any) -> str:
+    """A value as a label shows it (a weights hash by its first 8 digits)."""
+    return _s(value)[:8] if field == "weights_hash" else _s(value)
+
+
 def _label(r: Mapping[str, Any], extras: Sequence[str]) -> str:
-    """An encoder's row label, with its weights hash when one table holds several."""
+    """An encoder's row label, with its weights hash and code version when one table holds several."""
     name = _s(r["encoder"])
-    return f"{name} ({_s(r['weights_hash'])[:8]})" if "weights_hash" in extras else name
+    own = [_short(f, r.get(f)) for f in _PER_ENCODER if f in extras]
+    return f"{name} ({', '.join(own)})" if own else name
 
 
 def _extras_text(r: Mapping[str, Any]) -> str:
     return (f"train jitter `{_s(r['train_jitter'])}`, eval jitter `{_s(r['eval_jitter'])}`, "
-            f"{_s(r['demos'])} demos, budget {_s(r['budget'])} steps")  # fmt: skip
+            f"{_s(r['demos'])} demos, budget {_s(r['budget'])} steps, {_s(r.get('width'))} px "
+            f"`{_s(r.get('quality'))}` quality; code: policy `{_s(r.get('policy_version'))}`, "
+            f"harness {_s(r.get('harness_version'))}")  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------- format_table
@@ -301,13 +336,13 @@ def format_table(data: pd.DataFrame | Iterable[Mapping[str, Any]], width: int = 
 
 
 def _env_block(env: str, recs: list[dict[str, Any]], width: int) -> str:
-    extras = _varying(recs, ("weights_hash", *_TABLE_EXTRAS))
+    extras = _varying(recs, (*_PER_ENCODER, *_TABLE_EXTRAS))
     cols = _columns(recs)
     rows: dict[str, dict[str, dict[str, Any]]] = {}
     for r in sorted(recs, key=_row_key):
         label = f"{_s(r['encoder'])} [{_s(r['protocol'])}, {_s(r['train_views'])}]"
         if extras:
-            label += " " + " ".join(f"{f}={_s(r[f])[:8] if f == 'weights_hash' else _s(r[f])}" for f in extras)
+            label += " " + " ".join(f"{f}={_short(f, r.get(f))}" for f in extras)
         rows.setdefault(label, {})[r["eval_view"]] = r
     shifts = {c: _deg(r["shift_deg"] for rr in rows.values() for v, r in rr.items() if v == c) for c in cols}
 
@@ -349,17 +384,18 @@ def _md_escape(text: str) -> str:
 
 
 def _tables(recs: Sequence[dict[str, Any]]) -> dict[tuple, list[dict[str, Any]]]:
-    """Summary rows by (env, protocol, train views, train jitter, eval jitter, demos, budget)."""
+    """Summary rows by (env, protocol, train views, and every :data:`_TABLE_EXTRAS` field)."""
     out: dict[tuple, list[dict[str, Any]]] = {}
     for r in sorted(recs, key=_row_key):
-        key = (_s(r["env"]), _s(r["protocol"]), _s(r["train_views"]), *(_s(r[k]) for k in _TABLE_EXTRAS))
+        key = (_s(r["env"]), _s(r["protocol"]), _s(r["train_views"]), *(_s(r.get(k)) for k in _TABLE_EXTRAS))
         out.setdefault(key, []).append(r)
     return out
 
 
 def to_markdown(summary: pd.DataFrame, n_cells: int) -> str:
-    """``<name>.md``: one table per (env, protocol, train views) (and per jitter, demos and budget
-    where those differ): rows are encoders, columns eval views, cells ``0.85 [0.64, 0.95]``."""
+    """``<name>.md``: one table per (env, protocol, train views) (and per jitter, demos, budget, image
+    size, quality and policy or harness code version where those differ): rows are encoders, columns
+    eval views, cells ``0.85 [0.64, 0.95]``."""
     recs = _records(summary)
     out = ["# Cross-view success", "",
            f"Derived by `mvbench leaderboard` from {n_cells} result cells; do not edit by hand. Each cell is the "
@@ -367,7 +403,7 @@ def to_markdown(summary: pd.DataFrame, n_cells: int) -> str:
            "Wilson 95% interval in brackets; the column header gives the eval view and its angular shift from the "
            "train camera. See leaderboard/README.md for the columns of the CSV files."]  # fmt: skip
     for (env, protocol, train_views, *_), rs in _tables(recs).items():
-        extras = _varying(rs, ("weights_hash",))
+        extras = _varying(rs, _PER_ENCODER)
         cols = _columns(rs)
         ns = sorted({int(r["n"]) for r in rs})
         seeds = sorted({_s(r["seeds"]) for r in rs})
@@ -418,7 +454,7 @@ def _heatmap(encoder: str, recs: list[dict[str, Any]], path: Path) -> Path:
     """Train view set x eval view of pooled success, one panel per (env, protocol, ...)."""
     panels: dict[tuple, list[dict[str, Any]]] = {}
     for r in sorted(recs, key=_row_key):
-        key = (_s(r["env"]), _s(r["protocol"]), _s(r["weights_hash"]), *(_s(r[k]) for k in _TABLE_EXTRAS))
+        key = (_s(r["env"]), _s(r["protocol"]), *(_s(r.get(k)) for k in (*_PER_ENCODER, *_TABLE_EXTRAS)))
         panels.setdefault(key, []).append(r)
     sizes = []
     for rs in panels.values():
@@ -427,7 +463,8 @@ def _heatmap(encoder: str, recs: list[dict[str, Any]], path: Path) -> Path:
     h = sum(1.6 + 0.75 * t for _, t in sizes)
     fig = _figure(w, h)
     axes = fig.subplots(len(panels), 1, squeeze=False, height_ratios=[1.6 + 0.75 * t for _, t in sizes])[:, 0]
-    varying_w = len({k[2] for k in panels}) > 1
+    varying = _varying([dict(zip(("env", "protocol", *_PER_ENCODER, *_TABLE_EXTRAS), k)) for k in panels],
+                       (*_PER_ENCODER, "width", "quality", "policy_version", "harness_version"))  # fmt: skip
     image = None
     for ax, (key, rs) in zip(axes, panels.items()):
         cols = _columns(rs)
@@ -446,9 +483,10 @@ def _heatmap(encoder: str, recs: list[dict[str, Any]], path: Path) -> Path:
         ax.set_yticks(range(len(trains)), trains, fontsize=8)
         ax.set_xlabel("eval view", fontsize=8)
         ax.set_ylabel("train views", fontsize=8)
-        env, protocol, wh, tj, ej, demos, budget = key
-        title = f"{env} · {protocol} · jitter {tj}→{ej} · {demos} demos · {budget} steps"
-        ax.set_title(title + (f" · weights {wh[:8]}" if varying_w else ""), fontsize=8)
+        r = rs[0]
+        title = (f"{_s(r['env'])} · {_s(r['protocol'])} · jitter {_s(r['train_jitter'])}→{_s(r['eval_jitter'])} · "
+                 f"{_s(r['demos'])} demos · {_s(r['budget'])} steps")  # fmt: skip
+        ax.set_title(title + "".join(f" · {f} {_short(f, r.get(f))}" for f in varying), fontsize=8)
     fig.suptitle(f"{encoder}: success (episodes pooled over seeds)", fontsize=10)
     fig.colorbar(image, ax=list(axes), shrink=0.8, label="success")
     return _save_png(fig, path)
@@ -476,7 +514,7 @@ def _shift_plot(recs: list[dict[str, Any]], path: Path) -> Path | None:
     colour = {e: palette[i % len(palette)] for i, e in enumerate(encoders)}  # one colour per encoder everywhere
     styles, markers = ["-", "--", ":", "-."], ["o", "s", "^", "D"]  # several curves of one encoder
     for ax, ((env, protocol, train_views), rs) in zip(axes, panels.items()):
-        extras = _varying(rs, ("weights_hash", *_TABLE_EXTRAS))
+        extras = _varying(rs, (*_PER_ENCODER, *_TABLE_EXTRAS))
         bases = {_base(r["eval_view"]) for r in rs}
         curves: dict[str, list[dict[str, Any]]] = {}
         encoder_of: dict[str, str] = {}
@@ -485,7 +523,7 @@ def _shift_plot(recs: list[dict[str, Any]], path: Path) -> Path | None:
             if len(bases) > 1:
                 label += f" ({_base(r['eval_view'])})"
             if extras:
-                label += " " + " ".join(f"{f}={_s(r[f])[:8]}" for f in extras)
+                label += " " + " ".join(f"{f}={_short(f, r.get(f))}" for f in extras)
             curves.setdefault(label, []).append(r)
             encoder_of[label] = _s(r["encoder"])
         used: dict[str, int] = {}
@@ -535,9 +573,9 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
     """
     if not name or not re.fullmatch(r"[A-Za-z0-9._-]+", name) or name.startswith("."):
         raise MvbenchError(f"leaderboard name {name!r} must be a plain file name (letters, digits, '.', '_', '-')")
+    out = checks.out_dir("--out", out_dir)  # before reading: a file there must not cost a full read
     cells = load_rows(dirs)
     summary = summarise(cells)
-    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
 

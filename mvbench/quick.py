@@ -3,7 +3,8 @@
 A pretrainable encoder without a checkpoint is pretrained once, with its CPU defaults
 (``mvbench pretrain``'s), on :data:`PRETRAIN_DEMOS` paired expert episodes of the evaluated env
 seen from :data:`PRETRAIN_VIEWS` with ``small`` jitter, and cached under
-``cache_dir("checkpoints")``. The exact equivalent commands are::
+``cache_dir("checkpoints")``, keyed by the encoder's defaults and code version and the harness
+version (so a code change that bumps either pretrains afresh). The exact equivalent commands are::
 
     mvbench collect --env ENV --views front,wrist --jitter small --episodes 20 --out DATA
     mvbench pretrain --encoder ID --dataset DATA --seed 0 --out CKPT
@@ -16,10 +17,11 @@ from __future__ import annotations
 import inspect
 from pathlib import Path
 
+from mvbench import results  # results.HARNESS_VERSION, read when used
 from mvbench.cache import cache_dir
 from mvbench.encoders.registry import encoder_class
 from mvbench.locks import file_lock
-from mvbench.results import stable_hash
+from mvbench.results import code_version, stable_hash
 
 PRETRAIN_DEMOS = 20
 PRETRAIN_VIEWS = ("front", "wrist")
@@ -40,7 +42,9 @@ def default_checkpoint(encoder: str, env: str, width: int = 64, quality: str = "
     cls = encoder_class(encoder)
     data = demo_set(env, PRETRAIN_DEMOS, list(PRETRAIN_VIEWS), PRETRAIN_JITTER, width, quality, progress)
     init = {k: repr(v.default) for k, v in inspect.signature(cls.__init__).parameters.items() if k != "self"}
-    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": str(data), "seed": 0}
+    # The code versions too: a checkpoint pretrained by older encoder or training code is not reused.
+    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": str(data), "seed": 0,
+           "encoder_version": code_version(cls), "harness_version": results.HARNESS_VERSION}  # fmt: skip
     out = cache_dir("checkpoints") / f"{cls.id}-{env}-{stable_hash(key, 10)}"
     with file_lock(out.with_suffix(".lock")):
         if progress and not (out / "config.json").exists():

@@ -1,11 +1,13 @@
 """Result files: one JSON file per evaluation cell, written atomically, with provenance.
 
 A *cell* is (env id + version, encoder id + weights hash, protocol, train views, eval view, seed)
-plus the rest of the evaluation config (jitters, demos, episodes, budget). Its file is
-``DIR/cells/<cell_hash>.json``; the hash covers every field that changes the number, so a re-run
-finds finished cells by name and skips them, and two processes that compute the same cell write
-the same file. Each file holds one flat row (:data:`ROW_FIELDS`; leaderboard/README.md documents
-them); the leaderboard is derived from these files only.
+plus the rest of the evaluation config (jitters, demos, episodes, budget, image size, quality, the
+policy's settings) and the versions of the code that computes it (:data:`HARNESS_VERSION` and the
+encoder's and policy's :func:`code_version`). Its file is ``DIR/cells/<cell_hash>.json``; the hash
+covers every field that changes the number, so a re-run finds finished cells by name and skips
+them, a code change that bumps a version gets new cells, and two processes that compute the same
+cell write the same file. Each file holds one flat row (:data:`ROW_FIELDS`; leaderboard/README.md
+documents them); the leaderboard is derived from these files only.
 """
 
 from __future__ import annotations
@@ -22,16 +24,35 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-SCHEMA = 1
+SCHEMA = 2
+"""Version of the row format (2: ``width``, ``quality`` and the code versions became columns)."""
 CELLS = "cells"
+
+HARNESS_VERSION = 1
+"""Version of the code between an env id and a number, outside the encoder and policy classes:
+collecting and re-rendering demos, rendering, cameras and jitter, the experts, feature extraction,
+pretraining, policy training and closed-loop evaluation (the guarded list is in tests/test_identity.py).
+Bump it when a change there can move a number: demos, features, default checkpoints and cells are all
+keyed by it, so nothing computed by the old code is reused. leaderboard/README.md has the rule."""
 
 #: The columns of a result row, in leaderboard order.
 ROW_FIELDS = (
-    "env", "env_version", "encoder", "weights_hash", "protocol", "train_views", "eval_view",
-    "train_jitter", "eval_jitter", "azimuth_offset", "shift_deg", "seed", "demos", "budget", "n", "successes",
-    "success", "ci_low", "ci_high", "auc", "max", "last4", "mean_length", "mvbench_version", "git_sha",
-    "config_hash", "cell_hash", "date", "wall_s", "schema",
+    "env", "env_version", "encoder", "weights_hash", "encoder_version", "protocol", "policy_version",
+    "train_views", "eval_view", "train_jitter", "eval_jitter", "width", "quality", "azimuth_offset", "shift_deg",
+    "seed", "demos", "budget", "n", "successes", "success", "ci_low", "ci_high", "auc", "max", "last4",
+    "mean_length", "harness_version", "mvbench_version", "git_sha", "config_hash", "cell_hash", "date", "wall_s",
+    "schema",
 )  # fmt: skip
+
+
+def code_version(cls: type) -> str:
+    """The code version of an encoder or policy class: the ``code_version`` of every class in its MRO
+    that sets one itself, most derived first, e.g. ``"MAEEncoder=1,FrozenEncoder=1"``.
+
+    Each class owns its number, so bumping a base class (shared preprocessing, say) changes the
+    version of every class built on it, and a subclass's own bump changes only its own.
+    """
+    return ",".join(f"{c.__name__}={vars(c)['code_version']}" for c in cls.__mro__ if "code_version" in vars(c))
 
 
 def wilson(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -73,13 +94,32 @@ def provenance() -> dict[str, Any]:
             "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}  # fmt: skip
 
 
+def _umask() -> int:
+    """The process's umask, read without changing it where Linux reports it (``os.umask`` sets it,
+    briefly, for every thread)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_atomic(path: str | os.PathLike, text: str | bytes) -> None:
-    """Write a file so that readers see either nothing or all of it (temp file + rename)."""
+    """Write a file so that readers see either nothing or all of it (temp file + rename).
+
+    The file gets the permissions of an ordinary new file (0666 less the umask), not the 0600 that
+    ``mkstemp`` gives its temp file: results, tables and plots are meant to be shared.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), 0o666 & ~_umask())
             f.write(text.encode() if isinstance(text, str) else text)
             f.flush()
             os.fsync(f.fileno())

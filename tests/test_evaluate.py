@@ -12,7 +12,7 @@ import pytest
 
 from mvbench.errors import MvbenchError
 from mvbench.evaluate import EvalConfig, evaluate, plan
-from mvbench.results import CELLS, ROW_FIELDS, read_rows
+from mvbench.results import CELLS, HARNESS_VERSION, ROW_FIELDS, read_rows
 
 ENV = "MultiView-Reach-v0"
 FAKES = Path(__file__).parent / "fakes"
@@ -38,6 +38,10 @@ def stable(row):
 
 
 def test_rows_have_every_field_and_an_honest_interval(tmp_path):
+    from mvbench.encoders.baselines import StateEncoder
+    from mvbench.policies.bc import BCPolicy
+    from mvbench.results import code_version
+
     rows = evaluate(tiny(tmp_path), progress=False)
     assert [r["eval_view"] for r in rows] == ["front", "front@+30"]
     for r in rows:
@@ -45,6 +49,9 @@ def test_rows_have_every_field_and_an_honest_interval(tmp_path):
         assert r["n"] == 2 and 0 <= r["successes"] <= 2 and r["success"] == r["successes"] / 2
         assert 0 <= r["ci_low"] <= r["success"] <= r["ci_high"] <= 1 and r["ci_high"] - r["ci_low"] > 0.3
         assert r["env_version"] == "v0" and len(r["weights_hash"]) == 64 and r["protocol"] == "bc"
+        assert (r["width"], r["quality"], r["harness_version"]) == (64, "fast", HARNESS_VERSION)
+        assert r["encoder_version"] == code_version(StateEncoder) and r["policy_version"] == code_version(BCPolicy)
+        assert r["encoder_version"].startswith("StateEncoder=") and ",FrozenEncoder=" in r["encoder_version"]
     assert rows[0]["shift_deg"] == pytest.approx(0, abs=1e-6)
     assert rows[1]["shift_deg"] == pytest.approx(30, abs=0.01) and rows[1]["azimuth_offset"] == 30
     assert len(list((tmp_path / CELLS).glob("*.json"))) == 2

@@ -27,7 +27,9 @@ def make_row(encoder, seed, eval_view, successes, n=N, train_views="front", **ov
     offset, shift = VIEWS[eval_view]
     config = {"env": ENV, "encoder": encoder, "weights_hash": f"w-{encoder}", "protocol": "bc",
               "train_views": train_views, "eval_view": eval_view, "train_jitter": "none", "eval_jitter": "none",
-              "azimuth_offset": offset, "seed": seed, "demos": 10, "budget": 200, "n": n} | over  # fmt: skip
+              "azimuth_offset": offset, "seed": seed, "demos": 10, "budget": 200, "n": n, "width": 64,
+              "quality": "fast", "harness_version": 1, "encoder_version": f"{encoder}=1",
+              "policy_version": "BCPolicy=1,Policy=1"} | over  # fmt: skip
     lo, hi = wilson(successes, n)
     return config | {
         "env_version": "v0", "shift_deg": shift, "successes": successes, "success": successes / n, "ci_low": lo,
@@ -154,6 +156,26 @@ def test_several_train_views_and_extras_get_their_own_rows(tmp_path):
     assert "enc-a [bc, front,left]" in text and "eval_jitter=small-heldout" in text
     md = write_leaderboard(root, tmp_path / "o")[2].read_text()
     assert md.count("\n## ") == 3  # (front, none), (front, small-heldout), (front,left, none)
+
+
+def test_cells_differing_only_in_quality_or_code_version_are_not_pooled(tmp_path):
+    root = tmp_path / "r"
+    write_row(root, make_row("enc-a", 0, "front", 4))
+    write_row(root, make_row("enc-a", 0, "front", 1, quality="full"))
+    write_row(root, make_row("enc-a", 0, "front", 2, harness_version=2))
+    write_row(root, make_row("enc-a", 0, "front", 3, encoder_version="enc-a=2"))
+    cells = load_rows(root)
+    assert sorted(cells["quality"]) == ["fast", "fast", "fast", "full"]
+    summary = summarise(cells)
+    assert sorted(summary["successes"]) == [1, 2, 3, 4] and set(summary["cells"]) == {1}
+    assert sorted(summary["quality"]) == ["fast", "fast", "fast", "full"]
+    text = format_table(cells)
+    assert "quality=full" in text and "harness_version=2" in text and "encoder_version=enc-a=2" in text
+    out = write_leaderboard(root, tmp_path / "o")
+    assert "quality" in out[0].read_text().splitlines()[0].split(",")
+    md = out[2].read_text()
+    assert md.count("\n## ") == 3  # fast, full, harness 2; the encoder's two code versions are two rows
+    assert "`full` quality" in md and "0.20 [" in md and "0.60 [" in md and "0.80 [" in md and "0.40 [" in md
 
 
 @pytest.mark.parametrize("kind", ["empty", "missing", "incomplete"])

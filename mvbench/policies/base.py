@@ -15,6 +15,8 @@ evaluate more views later. ``fit`` must be deterministic given ``seed`` (same ro
 
 from __future__ import annotations
 
+import inspect
+import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -63,6 +65,11 @@ class Policy(nn.Module):
 
     name: ClassVar[str] = ""
     """Protocol id, e.g. ``"bc"``."""
+    code_version: ClassVar[int] = 1
+    """Version of this class's code. Bump it in the same change whenever an edit can move a number (how it
+    trains or acts, or a default of :meth:`default_config`): cells and stored policies are keyed by it (with
+    the versions of the classes it builds on, :func:`mvbench.results.code_version`), so nothing the old code
+    computed is reused. This one covers the shared normaliser and demo stacking below."""
     default_steps: ClassVar[int] = 2000
     """Gradient steps of the fixed training budget (the headline result is the policy at the end of it)."""
     needs_prompts: ClassVar[bool] = False
@@ -75,6 +82,18 @@ class Policy(nn.Module):
     def config(self) -> dict[str, Any]:
         """Hyperparameters (beyond the dimensions) that rebuild this policy."""
         return {}
+
+    @classmethod
+    def default_config(cls) -> dict[str, Any]:
+        """:meth:`config` of a policy built with its dimensions only, as the harness builds it.
+
+        Read from the constructor's signature (building one would draw from torch's global RNG), with
+        tuples as lists, the way :meth:`config` reports them; a test checks that the two agree.
+        """
+        dims = {"self", "obs_dim", "proprio_dim", "action_dim", "prompt_dim"}
+        params = inspect.signature(cls.__init__).parameters.values()
+        defaults = {p.name: p.default for p in params if p.name not in dims and p.default is not p.empty}
+        return json.loads(json.dumps(defaults))
 
     def fit(self, episodes: Sequence[EpisodeFeatures], steps: int, seed: int, progress: bool = False,
             on_checkpoint: Callable[[int], None] | None = None, checkpoint_at: Sequence[int] = ()) -> list[dict]:  # fmt: skip

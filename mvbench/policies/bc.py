@@ -29,6 +29,7 @@ def mlp(d_in: int, hidden: Sequence[int], d_out: int) -> nn.Sequential:
 
 class BCPolicy(Policy):
     name = "bc"
+    code_version = 1
     default_steps = 3000
 
     def __init__(self, obs_dim: int, proprio_dim: int, action_dim: int, prompt_dim: int = 0,

@@ -146,6 +146,7 @@ class ConditionalUnet1D(nn.Module):
 
 class DiffusionPolicy(Policy):
     name = "diffusion"
+    code_version = 1
     default_steps = 1500
 
     def __init__(self, obs_dim: int, proprio_dim: int, action_dim: int, prompt_dim: int = 0,

@@ -16,4 +16,5 @@ from mvbench.policies.bc import BCPolicy
 
 class LatentPromptPolicy(BCPolicy):
     name = "latent-prompt"
+    code_version = 1
     needs_prompts = True
