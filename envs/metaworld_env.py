@@ -114,13 +114,15 @@ class MultiViewMetaWorldEnv(gym.Env):
         self.task_spec = BY_METAWORLD_NAME[task]
         self.views: list[View] = _resolve_views(views, width, height)
         self.jitters: dict[str, Jitter] = _resolve_jitter(jitter, self.views)
-        if not shake >= 0:
-            raise MvbenchError(f"shake must be >= 0 degrees, got {shake!r}")
+        if isinstance(shake, bool) or not isinstance(shake, (int, float)) or not 0 <= shake < float("inf"):
+            raise MvbenchError(f"shake must be a finite number >= 0 (degrees), got {shake!r}")
         self.shake = float(shake)
         self.quality = get_quality(quality).name
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int) or max_episode_steps <= 0
+        ):  # 0 would otherwise fall back to the default horizon silently
+            raise MvbenchError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
         self.max_episode_steps = int(max_episode_steps or self.task_spec.max_episode_steps)
-        if self.max_episode_steps <= 0:
-            raise MvbenchError(f"max_episode_steps must be positive, got {max_episode_steps!r}")
         self.terminate_on_success = bool(terminate_on_success)
         self.render_mode = render_mode
         if render_threads is not None and (not isinstance(render_threads, int) or render_threads < 1):
@@ -150,6 +152,7 @@ class MultiViewMetaWorldEnv(gym.Env):
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Reset; ``options={"offsets": {view: {"azimuth": 30, ...}}}`` fixes views' offsets this episode."""
+        fixed = self._fixed_offsets(options)  # checked before the episode changes anything
         super().reset(seed=seed)
         # two independent streams from the master RNG: the task layout does not depend on the cameras
         task_seed, cam_seed = (int(x) for x in self.np_random.integers(0, 2**63 - 1, size=2))
@@ -161,22 +164,56 @@ class MultiViewMetaWorldEnv(gym.Env):
         self._sync_target_sites()
         mujoco.mj_kinematics(self.model, self.data)
         self._offsets = {v.name: self.jitters[v.name].sample(self._cam_rng) for v in self.views}
-        for name, given in ((options or {}).get("offsets") or {}).items():
-            if name not in self._offsets:
-                raise unknown("view", name, self._offsets)
-            bad = sorted(set(given) - set(PARAMS))
-            if bad:
-                raise unknown("offset parameter", bad[0], PARAMS)
-            self._offsets[name] = ViewOffset(**given)
+        self._offsets.update(fixed)
         for shake in self._shakes.values():
             shake.reset()
         self._t = 0
         return self._observe({"success": 0.0})
 
+    RESET_OPTIONS = ("offsets",)
+
+    def _fixed_offsets(self, options: Any) -> dict[str, ViewOffset]:
+        """The ``offsets`` reset option, checked: known option names, views and parameters, finite numbers,
+        and poses a camera can take (so a bad option fails before the episode starts, not mid-render)."""
+        if options is None:
+            return {}
+        if not isinstance(options, Mapping):
+            raise MvbenchError(f"reset options must be a dict such as {{'offsets': {{...}}}}, got {options!r}")
+        for key in options:
+            if key not in self.RESET_OPTIONS:
+                raise unknown("reset option", key, self.RESET_OPTIONS)
+        given = options.get("offsets") or {}
+        if not isinstance(given, Mapping):
+            raise MvbenchError(f"reset option 'offsets' must be a dict {{view: {{param: value}}}}, got {given!r}")
+        views = {v.name: v for v in self.views}
+        out = {}
+        for name, params in given.items():
+            if name not in views:
+                raise unknown("view", name, views)
+            if not isinstance(params, Mapping):
+                raise MvbenchError(f"offsets for view {name!r} must be a dict {{param: value}}, got {params!r}")
+            bad = sorted(set(params) - set(PARAMS))
+            if bad:
+                raise unknown("offset parameter", bad[0], PARAMS)
+            for param, value in params.items():
+                if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not np.isfinite(value):
+                    raise MvbenchError(f"offset {param} of view {name!r} must be a finite number, got {value!r}")
+            off = ViewOffset(**{k: float(v) for k, v in params.items()})
+            _check_reachable(views[name], Jitter({p: ((x, x),) for p, x in off.as_dict().items() if x}))
+            out[name] = off
+        return out
+
     def step(self, action):
-        action = np.asarray(action, dtype=np.float32)
+        """One control step. Actions outside [-1, 1] are clipped (Meta-World's convention); an action of
+        another shape, or with NaN or inf in it, is refused (it would make the simulation unstable)."""
+        try:
+            action = np.asarray(action, dtype=np.float32)
+        except (TypeError, ValueError):
+            raise MvbenchError(f"action must be 4 numbers (shape (4,)), got {action!r}") from None
         if action.shape != (4,):
             raise MvbenchError(f"action must have shape (4,), got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise MvbenchError(f"action must be finite, got {action.tolist()}")
         if self._mw_obs is None:
             raise RuntimeError("call reset() before step()")
         with warnings.catch_warnings():

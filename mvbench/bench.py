@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
+from mvbench import checks
 from mvbench.cameras import MountView
 from mvbench.envs.tasks import DEFAULT_ENV, TASKS
 from mvbench.errors import MvbenchError, unknown
@@ -86,10 +87,18 @@ class _Baseline:
         self.env.close()
 
 
-def run_bench(cfg: BenchConfig, log=print) -> dict:
-    """Measure and return ``{"mvbench_steps_per_s", "baseline_steps_per_s", "ratio", ...}``."""
+def _validate(cfg: BenchConfig) -> None:
+    """Ids and counts before the minutes of stepping (0 steps or rounds would divide by a zero time)."""
     if cfg.env not in TASKS:
         raise unknown("env id", cfg.env, TASKS)
+    for name, value in (("--steps", cfg.steps), ("--baseline-steps", cfg.baseline_steps), ("--rounds", cfg.rounds)):
+        checks.positive_int(name, value)
+    checks.seed("--seed", cfg.seed)
+
+
+def run_bench(cfg: BenchConfig, log=print) -> dict:
+    """Measure and return ``{"mvbench_steps_per_s", "baseline_steps_per_s", "ratio", ...}``."""
+    _validate(cfg)
     views = cfg.views or ["front", "left", "right", "top"]
     env = gym.make(cfg.env, views=views, width=cfg.width, height=cfg.height, quality=cfg.quality,
                    max_episode_steps=10**9, terminate_on_success=False, render_threads=cfg.render_threads)  # fmt: skip

@@ -37,6 +37,15 @@ from mvbench.errors import MvbenchError
 #: Parameters a jitter can offset, shared by orbit and mounted views.
 PARAMS = ("azimuth", "elevation", "distance", "roll", "fovy")
 
+#: Largest image side: a renderer draws a group of views side by side into one offscreen buffer,
+#: and GL drivers refuse buffers past 8192-16384 pixels (MuJoCo then aborts with a FatalError).
+MAX_IMAGE_SIZE = 2048
+
+
+def _finite_number(view: str, attr: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not math.isfinite(value):
+        raise MvbenchError(f"view {view!r}: {attr} must be a finite number, got {value!r}")
+
 
 @dataclass(frozen=True)
 class ViewOffset:
@@ -72,10 +81,15 @@ class _ViewBase:
     """Vertical field of view in degrees, in (0, 180)."""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise MvbenchError(f"a view's name must be a non-empty string, got {self.name!r}")
         for attr in ("width", "height"):
             value = getattr(self, attr)
-            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
-                raise MvbenchError(f"view {self.name!r}: {attr} must be a positive integer, got {value!r}")
+            if not isinstance(value, int) or isinstance(value, bool) or not 0 < value <= MAX_IMAGE_SIZE:
+                raise MvbenchError(
+                    f"view {self.name!r}: {attr} must be a positive integer up to {MAX_IMAGE_SIZE}, got {value!r}"
+                )
+        _finite_number(self.name, "fovy", self.fovy)
         if not 0.0 < self.fovy < 180.0:
             raise MvbenchError(f"view {self.name!r}: fovy must be in (0, 180) degrees, got {self.fovy!r}")
 
@@ -107,6 +121,8 @@ class OrbitView(_ViewBase):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        for attr in ("azimuth", "elevation", "distance", "roll"):
+            _finite_number(self.name, attr, getattr(self, attr))
         if not self.distance > 0:
             raise MvbenchError(f"view {self.name!r}: distance must be > 0 metres, got {self.distance!r}")
 
@@ -140,10 +156,23 @@ def view_from_dict(d: dict[str, Any]) -> View:
     bad = sorted(set(d) - names)
     if bad:
         raise MvbenchError(f"unknown field {bad[0]!r} for a {kind} view; valid fields: {', '.join(sorted(names))}")
+    if "name" not in d:
+        raise MvbenchError(f"a view dict needs a 'name'; got fields {', '.join(sorted(d)) or 'none'}")
     for key in ("lookat", "offset", "forward", "up"):
         if key in d:
-            d[key] = tuple(float(x) for x in d[key])
+            d[key] = _vector(d["name"], key, d[key])
     return cls(**d)
+
+
+def _vector(view: str, key: str, value: object) -> tuple[float, float, float]:
+    """A 3-vector field of a view dict as floats (a typo there would surface as a NumPy error mid-render)."""
+    try:
+        vec = tuple(float(x) for x in value)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        vec = ()
+    if len(vec) != 3 or not all(math.isfinite(x) for x in vec):
+        raise MvbenchError(f"view {view!r}: {key} must be three finite numbers, got {value!r}")
+    return vec
 
 
 @dataclass(frozen=True)

@@ -24,11 +24,30 @@ import json
 import sys
 from pathlib import Path
 
+from mvbench import checks
 from mvbench.errors import MvbenchError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad argument is one line (``mvbench: error: ...``) like every other bad input.
+
+    argparse's default prints the whole usage block before the error, which buries the one line
+    that says what was wrong; ``--help`` still shows the usage.
+    """
+
+    def error(self, message: str):
+        sub = self.prog.partition(" ")[2]  # "render" for "mvbench render"; "" for the top level
+        self.exit(2, f"mvbench: error: {sub + ': ' if sub else ''}{message} (see `{self.prog} --help`)\n")
 
 
 def _views(text: str | None) -> list[str] | None:
     return None if text is None else [v.strip() for v in text.split(",") if v.strip()]
+
+
+def _json_path(path: str | None) -> None:
+    """``--json`` is written after minutes of measuring: refuse a directory or an unwritable place first."""
+    if path:
+        checks.out_file("--json", path)
 
 
 def _write_json(path: str | None, obj) -> None:
@@ -66,6 +85,13 @@ def cmd_ls(args) -> int:
 def cmd_render(args) -> int:
     from mvbench.rollout import RenderConfig, render_views_and_rollout
 
+    # what rollout.py does not check itself: a video of -1 steps, a negative seed, an unwritable path
+    if args.steps is not None:
+        checks.positive_int("--steps", args.steps)
+    checks.seed("--seed", args.seed)
+    checks.out_file("--out", args.out)
+    if args.video:
+        checks.out_file("--video", args.video)
     cfg = RenderConfig(env=args.env, views=_views(args.views), jitter=args.jitter, seed=args.seed,
                        quality=args.quality, out=args.out, video=args.video or None, steps=args.steps,
                        width=args.width, height=args.height)  # fmt: skip
@@ -80,6 +106,7 @@ def cmd_bench(args) -> int:
     cfg = BenchConfig(env=args.env, views=_views(args.views), width=args.width, height=args.height,
                       steps=args.steps, baseline_steps=args.baseline_steps, rounds=args.rounds,
                       quality=args.quality, seed=args.seed, render_threads=args.threads)  # fmt: skip
+    _json_path(args.json)
     res = run_bench(cfg)
     print(f"{res['env']}, {len(res['views'].split(','))} views ({res['views']}) at {res['resolution']}, "
           f"quality={res['quality']}, MUJOCO_GL={res['gl_backend']}, "
@@ -95,6 +122,7 @@ def cmd_bench(args) -> int:
 def cmd_bench_encoders(args) -> int:
     from mvbench.encoder_bench import run
 
+    _json_path(args.json)
     rows = run(_views(args.encoders), batch=args.batch, repeats=args.repeats, device=args.device)
     print(f"{'encoder':14s} {'frames/s':>10s}  (64x64, batch {args.batch}, {rows[0]['device']}, "
           f"{rows[0]['torch_threads']} torch threads)")  # fmt: skip
@@ -172,7 +200,7 @@ def cmd_evaluate(args) -> int:
     cfg = EvalConfig(encoder=args.encoder, checkpoint=args.checkpoint, env=args.env, train_views=args.train_views,
                      eval_views=args.eval_views, train_jitter=args.train_jitter, eval_jitter=args.eval_jitter,
                      protocol=args.protocol, demos=args.demos, episodes=args.episodes, seeds=_seeds(args.seeds),
-                     budget=args.budget, curve=args.curve, prompt_views=args.prompt_views, width=args.width,
+                     budget=args.budget, curve=args.curve, prompt_views=args.prompt_views, prompt_k=args.prompt_k, width=args.width,
                      quality=args.quality, out=args.out, threads=args.threads)  # fmt: skip
     plan(cfg)  # every id and number checked before any work
     cfg.checkpoint = _checkpoint(cfg.encoder, cfg.checkpoint, cfg.env, cfg.width, cfg.quality)
@@ -183,11 +211,24 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def _check_probe(cfg) -> None:
+    """Everything the probe will refuse, and what it does not check itself (seed, --json, the encoder's
+    views and image size), before any pretraining or collection."""
+    from mvbench.frozen import check_input
+    from mvbench.probe import _validate
+
+    views = _validate(cfg)
+    checks.seed("--seed", cfg.seed)
+    _json_path(cfg.out)
+    check_input(cfg.encoder, cfg.checkpoint, views, None)  # any size: the probe renders at the encoder's
+
+
 def cmd_probe(args) -> int:
     from mvbench.probe import ProbeConfig, format_probe, run_probe
 
     cfg = ProbeConfig(encoder=args.encoder, checkpoint=args.checkpoint, env=args.env, views=_views(args.views),
                       episodes=args.episodes, jitter=args.jitter, seed=args.seed, frames=args.frames, out=args.json)  # fmt: skip
+    _check_probe(cfg)  # before a default checkpoint is pretrained
     cfg.checkpoint = _checkpoint(cfg.encoder, cfg.checkpoint, cfg.env, 64, "fast")
     print(format_probe(run_probe(cfg)))
     if args.json:
@@ -208,7 +249,7 @@ def cmd_leaderboard(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from mvbench.envs.tasks import DEFAULT_ENV
 
-    p = argparse.ArgumentParser(prog="mvbench", description="Does your encoder still work when the camera moves?")
+    p = _Parser(prog="mvbench", description="Does your encoder still work when the camera moves?")
     sub = p.add_subparsers(dest="command", required=True)
 
     def env_args(sp, views_help="comma-separated view names (default: all of the env's)"):
@@ -313,6 +354,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--budget", type=int, default=None, help="policy gradient steps (default: the protocol's)")
     sp.add_argument("--curve", type=int, default=0, help="also evaluate N policy checkpoints (AUC, max, last-4)")
     sp.add_argument("--prompt-views", default=d.prompt_views, help="latent-prompt: prompt views (first: training)")
+    sp.add_argument("--prompt-k", type=int, default=d.prompt_k,
+                    help=f"latent-prompt: frames between the two prompt frames of a latent action (default {d.prompt_k})")
     sp.add_argument("--width", type=int, default=d.width, help="square image size")
     sp.add_argument("--quality", default=d.quality)
     sp.add_argument("--threads", type=int, default=d.threads, help="torch threads (default 1)")
@@ -345,10 +388,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     try:
+        try:
+            args = build_parser().parse_args(argv)  # builds from config defaults: imports mvbench's modules
+        except SystemExit as exc:  # --help (0) or a bad argument (2, already printed): a status, not an exit
+            return exc.code if isinstance(exc.code, int) else 2
         return args.fn(args)
-    except MvbenchError as exc:
+    except MvbenchError as exc:  # also a bad MUJOCO_GL, raised when the renderer is first imported
         print(f"mvbench: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

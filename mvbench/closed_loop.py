@@ -50,9 +50,14 @@ def parse_view_set(text: str) -> ViewSet:
             f"bad view set {text!r}: use VIEW, VIEW+VIEW or VIEW@+DEG (e.g. front, front+wrist, front@+30)"
         )
     views = tuple(v for v in m["views"].split("+") if v)
+    if not views:
+        raise MvbenchError(f"bad view set {text!r}: name at least one view (e.g. front, front+wrist, front@+30)")
     if len(set(views)) != len(views):
         raise MvbenchError(f"view set {text!r} names a view twice")
-    return ViewSet(views, float(m["az"] or 0.0))
+    azimuth = float(m["az"] or 0.0)
+    if abs(azimuth) > 360:  # the eval env would refuse it only after the policy is trained
+        raise MvbenchError(f"view set {text!r}: azimuth offset {azimuth:+g} deg is beyond a full turn; use -360..+360")
+    return ViewSet(views, azimuth)
 
 
 def parse_view_sets(text: str | Sequence[str]) -> list[ViewSet]:

@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 from tqdm import tqdm
 
+from mvbench import checks
 from mvbench import dataset as ds
 from mvbench.cameras import PARAMS, ViewOffset
 from mvbench.envs.experts import expert_for
@@ -66,8 +67,10 @@ def _validate(cfg: CollectConfig) -> list[str]:
         raise unknown("env id", cfg.env, TASKS)
     if cfg.mode not in MODES:
         raise unknown("mode", cfg.mode, MODES)
-    if cfg.episodes <= 0:
-        raise MvbenchError(f"--episodes must be positive, got {cfg.episodes}")
+    if not checks.is_int(cfg.episodes) or cfg.episodes <= 0:
+        raise MvbenchError(f"--episodes must be positive, got {cfg.episodes!r}")
+    checks.seed("--seed", cfg.seed)  # gymnasium refuses a negative seed only at the first reset
+    checks.out_dir("--out", cfg.out)
     env = gym.make(cfg.env, **_env_kwargs(cfg, cfg.views))  # validates views, jitter, sizes, quality
     views = [v.name for v in env.unwrapped.views]
     env.close()
@@ -163,8 +166,15 @@ def rerender(dataset: str | Path, out: str | Path, views: list[str] | None = Non
     or new ``views`` with offsets drawn once per episode from ``jitter`` (seeded by ``seed`` and the
     episode index)."""
     src = Path(dataset)
-    cfg = ds.load_config(src)
+    # a collected dataset's config has these (a re-rendered one, or a checkpoint directory, does not)
+    cfg = ds.check_dataset(src, need=("env", "width", "height", "quality", "views"))
+    checks.seed("--seed", seed)
+    checks.out_dir("--out", out)
+    if Path(out).resolve() == src.resolve():
+        raise MvbenchError(f"--out {str(out)!r} is the --dataset itself; re-render into another directory")
     env_id = cfg["env"]
+    if env_id not in TASKS:
+        raise unknown(f"env id in {str(src / ds.CONFIG)!r}:", env_id, TASKS)
     kwargs = dict(width=cfg["width"], height=cfg["height"], quality=cfg["quality"], **cfg.get("env_kwargs", {}))
     new_views = views is not None or jitter is not None
     identity = {"source": str(src.resolve()), "source_config": cfg, "views": views, "jitter": jitter, "seed": seed}

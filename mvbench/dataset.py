@@ -340,3 +340,45 @@ def load_config(root: Path) -> dict[str, Any]:
 def iter_episodes(root: Path) -> Iterator[tuple[int, Episode]]:
     for i in finished_episodes(root):
         yield i, read_episode(episode_path(root, i))
+
+
+def check_dataset(root: Path, need: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The config of the dataset at ``root``, after checking, cheaply and before any work, that it is one.
+
+    ``config.json`` must be a JSON object (holding the keys in ``need``), and the index and every
+    finished episode file must open as HDF5 and hold one episode: a truncated copy, a directory
+    of something else or another program's files is one clear error here, instead of an h5py
+    traceback after an output directory was made. Only headers are read, not the frames.
+    """
+    root = Path(root)
+    path = root / CONFIG
+    if not root.is_dir() or not path.is_file():
+        raise MvbenchError(f"{str(root)!r} is not an mvbench dataset (no {CONFIG}); give a directory written by mvbench collect")
+    try:
+        config = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise MvbenchError(f"{str(path)!r} is not valid JSON ({exc}); {str(root)!r} is not a usable mvbench dataset") from None
+    if not isinstance(config, dict):
+        raise MvbenchError(f"{str(path)!r} holds a JSON {type(config).__name__}, not a dataset config")
+    missing = [k for k in need if k not in config]
+    if missing:
+        raise MvbenchError(
+            f"{str(path)!r} has no {missing[0]!r}: {str(root)!r} was not written by mvbench collect "
+            f"(its keys: {', '.join(sorted(map(str, config))) or 'none'})"
+        )
+    if (root / INDEX).exists():
+        _check_hdf5(root / INDEX, lambda f: json.loads(f["data"].attrs["env_args"]))
+    for i in finished_episodes(root):
+        _check_hdf5(episode_path(root, i), lambda f, i=i: (f[f"data/demo_{i}"].attrs["num_samples"],
+                                                           f[f"data/demo_{i}/actions"].shape))  # fmt: skip
+    return config
+
+
+def _check_hdf5(path: Path, read) -> None:
+    """Open ``path`` read-only and ``read(file)`` a few headers; anything unreadable is one line."""
+    try:
+        with h5py.File(path, "r") as f:
+            read(f)
+    except (OSError, KeyError, ValueError) as exc:  # h5py: truncated or not HDF5 (OSError), a missing group (KeyError)
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise MvbenchError(f"{str(path)!r} is not a readable mvbench episode/index file ({first}); re-collect it") from None

@@ -40,6 +40,13 @@ from mvbench.errors import MvbenchError, unknown
 
 Interval = tuple[float, float]
 
+#: Largest offset magnitude of each parameter. Past a full turn an angle repeats itself, past a
+#: quarter turn of elevation the camera flips over the pole, and metres past 10 leave the scene
+#: (the table is about 1 m across): such a range is a typo or a unit mistake, not an experiment.
+#: fovy's range is checked against each view's own fovy when an env is built.
+LIMITS = {"azimuth": 360.0, "elevation": 90.0, "distance": 10.0, "roll": 360.0, "fovy": 180.0}
+_UNITS = {"distance": " m"}
+
 
 @dataclass(frozen=True)
 class Jitter:
@@ -57,6 +64,12 @@ class Jitter:
                     raise MvbenchError(f"jitter range {param}=[{lo}, {hi}] is not finite")
                 if lo > hi:
                     raise MvbenchError(f"jitter range {param}=[{lo}, {hi}] has min > max")
+                if max(abs(lo), abs(hi)) > LIMITS[param]:
+                    unit = _UNITS.get(param, " deg")
+                    raise MvbenchError(
+                        f"jitter range {param}=[{lo:g}, {hi:g}] goes beyond +-{LIMITS[param]:g}{unit}; "
+                        f"valid {param} offsets lie in [-{LIMITS[param]:g}, {LIMITS[param]:g}]"
+                    )
 
     def sample(self, rng: np.random.Generator) -> ViewOffset:
         """One offset; draws from ``rng`` for every parameter in a fixed order (reproducible)."""
@@ -180,7 +193,14 @@ def _parse_string(spec: str) -> Jitter:
 def _parse_mapping(spec: Mapping[str, Any]) -> Jitter:
     ranges: dict[str, tuple[Interval, ...]] = {}
     for param, value in spec.items():
-        arr = np.asarray(value, dtype=float)
+        if param not in PARAMS:
+            raise unknown("jitter parameter", param, PARAMS)
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):  # e.g. "abc", or ragged lists
+            raise MvbenchError(
+                f"jitter range for {param!r} must be a number, [lo, hi] or [[lo, hi], ...]; got {value!r}"
+            ) from None
         if arr.ndim == 0:
             arr = np.array([[arr, arr]])
         elif arr.ndim == 1 and arr.shape == (2,):

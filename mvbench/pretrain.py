@@ -5,7 +5,7 @@
 A pretrainable encoder subclasses :class:`Pretrainable` and its ``FrozenEncoder``: it says how to
 sample a training batch from :class:`~mvbench.demos.DemoData` and what its loss is; this module does
 everything else: seeding, AdamW, an optional EMA of the weights, a progress bar with the loss,
-periodic checkpoints (weights, optimizer, EMA and RNG states, all safetensors/JSON), resuming after
+periodic checkpoints (weights, optimizer, EMA and RNG states, one safetensors file), resuming after
 an interruption, a loss curve as CSV and PNG next to the final checkpoint, and ``--device auto|cpu|cuda``.
 
 EMA: a training setting ``ema_decay`` (a method's ``defaults``; absent or ``None``: off) keeps
@@ -14,8 +14,12 @@ diffusion-policy reference; decay capped at ``ema_decay``), and the averaged par
 ones saved, before :meth:`Pretrainable.finish_training` (so e.g. BatchNorm statistics are
 recomputed for them).
 
-Resuming: ``OUT/train_state/`` holds the latest checkpoint. Re-running the same command continues
-from it and ends with the same weights as an uninterrupted run; a finished ``OUT`` is left alone.
+Resuming: ``OUT/train_state/`` holds the latest checkpoint, one file replaced atomically (a kill
+while saving leaves the previous one). Re-running the same command continues from it, with every
+generator the loop draws from restored (torch's CPU one, each CUDA device's where CUDA is used, the
+run's numpy one), and ends with the same weights as an uninterrupted run: bit-identical on CPU
+(tests/test_pretrain.py); on CUDA only as far as the kernels are deterministic (not tested here).
+A finished ``OUT`` is left alone.
 """
 
 from __future__ import annotations
@@ -32,6 +36,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from mvbench import checks
+from mvbench import dataset as ds
 from mvbench.demos import DemoData
 from mvbench.encoders.registry import encoder_class
 from mvbench.encoders.weights import CONFIG, save_encoder
@@ -100,6 +106,38 @@ def resolve_device(device: str) -> torch.device:
 
 
 # ---------------------------------------------------------------------------- checkpoint state
+STATE_FILE = "state.safetensors"
+"""The checkpoint: weights, optimizer, EMA and RNG tensors, with everything else (step, identity,
+loss history, numpy RNG) as JSON in the same file's metadata, so that one ``os.replace`` publishes
+all of it: a kill at any moment leaves the previous checkpoint or the new one, never a mix."""
+LEGACY_META = "state.json"
+"""Where versions before the one-file checkpoint kept the metadata (still read, if consistent)."""
+_META_KEY = "mvbench.train_state"
+
+
+def _rng_tensors() -> dict[str, torch.Tensor]:
+    """The states of every torch generator the loop draws from: the CPU one and, where CUDA has been
+    used in this process, each device's (masks and noise drawn with ``device=cuda`` use those).
+
+    Python's ``random`` and numpy's global generator are not saved: nothing in training draws from
+    them (the run's numpy generator is passed to ``sample_batch`` and saved in the metadata), and
+    they are not seeded either, so an encoder that used them would not be reproducible anyway.
+    """
+    tensors = {"rng.torch": torch.get_rng_state()}
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        for i, state in enumerate(torch.cuda.get_rng_state_all()):
+            tensors[f"rng.cuda.{i}"] = state
+    return tensors
+
+
+def _restore_rngs(tensors: dict[str, torch.Tensor]) -> None:
+    torch.set_rng_state(tensors["rng.torch"])
+    cuda = sorted((int(k.rsplit(".", 1)[1]), v) for k, v in tensors.items() if k.startswith("rng.cuda."))
+    if cuda and torch.cuda.is_available():
+        for i, state in cuda[: torch.cuda.device_count()]:
+            torch.cuda.set_rng_state(state, i)
+
+
 def _save_state(d: Path, step: int, model, opt, ema, rng: np.random.Generator, history: list, identity: dict) -> None:
     from safetensors.torch import save_file
 
@@ -111,9 +149,7 @@ def _save_state(d: Path, step: int, model, opt, ema, rng: np.random.Generator, h
     for idx, st in opt_state["state"].items():
         for k, v in st.items():
             tensors[f"opt.{idx}.{k}"] = torch.as_tensor(v).detach().cpu().contiguous()
-    tensors["rng.torch"] = torch.get_rng_state()
-    tmp = d / "state.safetensors.tmp"
-    save_file(tensors, str(tmp))
+    tensors.update(_rng_tensors())
     meta = {
         "step": step,
         "identity": identity,
@@ -122,17 +158,54 @@ def _save_state(d: Path, step: int, model, opt, ema, rng: np.random.Generator, h
         "history": history,
         "ema_step": None if ema is None else ema.optimization_step,
     }
-    tmp_json = d / "state.json.tmp"
-    tmp_json.write_text(json.dumps(meta))
-    os.replace(tmp, d / "state.safetensors")  # weights first: state.json names a complete file
-    os.replace(tmp_json, d / "state.json")
+    tmp = d / f"{STATE_FILE}.tmp"
+    save_file(tensors, str(tmp), metadata={_META_KEY: json.dumps(meta)})
+    os.replace(tmp, d / STATE_FILE)  # the one step that publishes the checkpoint
+    (d / LEGACY_META).unlink(missing_ok=True)  # an older version's metadata, superseded (read only without ours)
 
 
-def _load_state(d: Path, model, opt, ema, rng: np.random.Generator) -> tuple[int, list]:
+def _read_state(d: Path) -> tuple[dict, dict[str, torch.Tensor]] | None:
+    """(metadata, tensors) of the checkpoint in ``d``, None if there is none; an unreadable or
+    inconsistent one is an error naming the directory."""
+    from safetensors import SafetensorError, safe_open
     from safetensors.torch import load_file
 
-    meta = json.loads((d / "state.json").read_text())
-    tensors = load_file(str(d / "state.safetensors"))
+    path = d / STATE_FILE
+    if not path.exists():
+        if (d / LEGACY_META).exists():
+            raise MvbenchError(
+                f"{str(d)!r} holds {LEGACY_META} without its {STATE_FILE}; delete {str(d)!r} to start over"
+            )
+        return None
+    try:
+        with safe_open(str(path), "pt") as f:
+            stored = (f.metadata() or {}).get(_META_KEY)
+        tensors = load_file(str(path))
+        meta = json.loads(stored if stored is not None else (d / LEGACY_META).read_text())
+    except (OSError, ValueError, SafetensorError) as exc:
+        raise MvbenchError(
+            f"{str(d)!r} holds an unreadable checkpoint ({exc}); delete {str(d)!r} to start over"
+        ) from None
+    if stored is None:  # an older version's pair, renamed one file after the other: check they match
+        opt_step = _optimizer_step(tensors)
+        if opt_step is not None and opt_step != int(meta["step"]):
+            raise MvbenchError(
+                f"{str(d)!r} holds the weights of step {opt_step} with the {LEGACY_META} of step {meta['step']} "
+                f"(killed while saving); delete {str(d)!r} to start over"
+            )
+    return meta, tensors
+
+
+def _optimizer_step(tensors: dict[str, torch.Tensor]) -> int | None:
+    """The step the optimizer state was saved at: AdamW counts the steps of each parameter, and the
+    parameters updated at every step have the loop's count."""
+    steps = [int(v.item()) for k, v in tensors.items() if k.startswith("opt.") and k.endswith(".step")]
+    return max(steps) if steps else None
+
+
+def _load_state(
+    meta: dict, tensors: dict[str, torch.Tensor], model, opt, ema, rng: np.random.Generator
+) -> tuple[int, list]:
     model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
     state: dict[int, dict] = {}
     for k, v in tensors.items():
@@ -144,7 +217,7 @@ def _load_state(d: Path, model, opt, ema, rng: np.random.Generator) -> tuple[int
         dev = ema.shadow_params[0].device
         ema.shadow_params = [tensors[f"ema.{i}"].to(dev) for i in range(len(ema.shadow_params))]
         ema.optimization_step = int(meta["ema_step"])
-    torch.set_rng_state(tensors["rng.torch"])
+    _restore_rngs(tensors)
     rng.bit_generator.state = meta["numpy_rng"]
     return int(meta["step"]), meta["history"]
 
@@ -202,19 +275,49 @@ def preset_settings(cls, preset: str, overrides: dict[str, Any]) -> tuple[dict[s
     return {**cls.defaults, **extra}, config
 
 
-# ---------------------------------------------------------------------------- the loop
-def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
-    """Train (or resume, or skip if finished) and return the checkpoint directory."""
+# ---------------------------------------------------------------------------- validation
+def validate(cfg: PretrainConfig) -> tuple[type, dict[str, Any], torch.device, dict[str, Any]]:
+    """Check every option before any work (minutes of training) and before any file is written.
+
+    Returns (encoder class, constructor arguments, device, training settings).
+    """
     cls = encoder_class(cfg.encoder)
     if not issubclass(cls, Pretrainable):
         raise MvbenchError(f"encoder {cfg.encoder!r} has nothing to pretrain; pretrainable: {', '.join(pretrainable())}")
     base, encoder_config = preset_settings(cls, cfg.preset, cfg.encoder_config)
     device = resolve_device(cfg.device)
-    demos = DemoData.load(cfg.dataset)
+    checks.seed("--seed", cfg.seed)
+    # --checkpoint-every 0 would divide by zero at the first step; a negative one never saves
+    checks.positive_int("--checkpoint-every", cfg.checkpoint_every)
     hp = {**base, **{k: v for k, v in (("steps", cfg.steps), ("batch_size", cfg.batch_size),
                                        ("lr", cfg.lr)) if v is not None}}  # fmt: skip
-    if hp["steps"] <= 0 or hp["batch_size"] <= 0:
-        raise MvbenchError(f"steps and batch size must be positive, got {hp['steps']} and {hp['batch_size']}")
+    checks.positive_int("--steps", hp["steps"])
+    checks.positive_int("--batch-size", hp["batch_size"])
+    checks.positive_float("--lr", hp["lr"])
+    checks.out_dir("--out", cfg.out)
+    ds.check_dataset(cfg.dataset)  # a truncated or foreign dataset: one line, not an h5py traceback
+    return cls, encoder_config, device, hp
+
+
+def _build(cls, demos: DemoData, encoder_config: dict[str, Any], user: dict[str, Any]):
+    """The untrained model for ``demos``. With ``--set`` values (``user``), a constructor that refuses them
+    (a ValueError, TypeError or assert in the encoder or torch) is the user's bad value: one line."""
+    if not user:  # the method's own settings: an error here is a bug, and its traceback is wanted
+        return cls.from_demos(demos, **encoder_config)
+    try:
+        return cls.from_demos(demos, **encoder_config)
+    except MvbenchError:
+        raise
+    except (TypeError, ValueError, AssertionError) as exc:
+        settings = " ".join(f"--set {k}={json.dumps(v)}" for k, v in user.items())
+        raise MvbenchError(f"encoder {cls.id!r} cannot be built with {settings}: {exc or type(exc).__name__}") from None
+
+
+# ---------------------------------------------------------------------------- the loop
+def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
+    """Train (or resume, or skip if finished) and return the checkpoint directory."""
+    cls, encoder_config, device, hp = validate(cfg)
+    demos = DemoData.load(cfg.dataset)
     out = Path(cfg.out)
     identity = {**cfg.identity(), **hp}
     final_cfg = out / CONFIG
@@ -226,7 +329,7 @@ def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
 
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    model = cls.from_demos(demos, **encoder_config).to(device)
+    model = _build(cls, demos, encoder_config, cfg.encoder_config).to(device)
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=hp["lr"], weight_decay=hp.get("weight_decay", 0.0))
     ema = None
@@ -236,11 +339,12 @@ def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
         ema = EMAModel(model.parameters(), decay=float(hp["ema_decay"]), use_ema_warmup=True, power=0.75)
     step, history = 0, []
     state_dir = out / STATE_DIR
-    if (state_dir / "state.json").exists():
-        meta = json.loads((state_dir / "state.json").read_text())
+    saved = _read_state(state_dir)
+    if saved is not None:
+        meta, tensors = saved
         if meta["identity"] != identity:
             raise MvbenchError(f"{str(out)!r} holds an interrupted run with other settings; choose another --out")
-        step, history = _load_state(state_dir, model, opt, ema, rng)
+        step, history = _load_state(meta, tensors, model, opt, ema, rng)
     bar = tqdm(total=hp["steps"], initial=step, desc=f"pretrain {cfg.encoder}", unit="step", disable=not progress)
     while step < hp["steps"]:
         batch = {k: v.to(device) for k, v in model.sample_batch(demos, rng, hp["batch_size"]).items()}
@@ -268,7 +372,7 @@ def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
                 "final_loss": history[-1]["loss"] if history else None, **finished}  # fmt: skip
     save_encoder(model, out, training=training)
     _write_curve(out, history)
-    for name in ("state.safetensors", "state.json"):
+    for name in (STATE_FILE, LEGACY_META, f"{STATE_FILE}.tmp"):
         (state_dir / name).unlink(missing_ok=True)
     if state_dir.exists():
         state_dir.rmdir()

@@ -1,6 +1,9 @@
 """mvbench pretrain: the loss goes down, the same seed gives the same weights, interruption resumes exactly."""
 
 import csv
+import json
+import os
+from pathlib import Path
 
 import pytest
 import torch
@@ -56,13 +59,126 @@ def test_interrupted_run_resumes_to_the_same_weights(tiny_demos, tmp_path, monke
     monkeypatch.setattr(MAEEncoder, "training_loss", dying)
     with pytest.raises(KeyboardInterrupt):
         pretrain(cfg, progress=False)
-    assert (tmp_path / "cut" / "train_state" / "state.json").exists()
+    assert (tmp_path / "cut" / "train_state" / "state.safetensors").exists()
     monkeypatch.setattr(MAEEncoder, "training_loss", real)
     resumed = pretrain(cfg, progress=False)
     wf, wr = _weights(full), _weights(resumed)
     assert all(torch.equal(wf[k], wr[k]) for k in wf)
     rows = list(csv.DictReader(open(resumed / "loss.csv")))
     assert [int(r["step"]) for r in rows] == list(range(1, 13))  # nothing lost, nothing twice
+
+
+def _killed_while_saving(monkeypatch, tiny_demos, out, at_step, after_rename):
+    """Run 12 steps with a checkpoint every 4, "killed" (KeyboardInterrupt) at the first file rename of
+    the checkpoint after ``at_step`` steps, just before or just after the rename; the config to resume with."""
+    from mvbench.encoders.mae import MAEEncoder
+
+    real_loss, real_replace = MAEEncoder.training_loss, os.replace
+    state = {"steps": 0, "killed": False}
+
+    def counting(self, batch):
+        state["steps"] += 1
+        return real_loss(self, batch)
+
+    def replace(src, dst):
+        due = Path(dst).parent.name == "train_state" and state["steps"] == at_step and not state["killed"]
+        if due and not after_rename:
+            state["killed"] = True
+            raise KeyboardInterrupt
+        real_replace(src, dst)
+        if due:
+            state["killed"] = True
+            raise KeyboardInterrupt
+
+    cfg = PretrainConfig("mae", str(tiny_demos), str(out), steps=12, batch_size=8, checkpoint_every=4)
+    with monkeypatch.context() as m:
+        m.setattr(MAEEncoder, "training_loss", counting)
+        m.setattr(os, "replace", replace)
+        with pytest.raises(KeyboardInterrupt):
+            pretrain(cfg, progress=False)
+    assert state["killed"]
+    return cfg
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tiny_demos, tmp_path_factory):
+    """The weights of the 12-step run that the interrupted ones must end with."""
+    out = pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path_factory.mktemp("full") / "run"), steps=12,
+                                  batch_size=8, checkpoint_every=4), progress=False)  # fmt: skip
+    return _weights(out)
+
+
+@pytest.mark.parametrize("after_rename", [False, True], ids=["before", "after"])
+def test_a_kill_while_saving_a_checkpoint_resumes_exactly(tiny_demos, tmp_path, monkeypatch, uninterrupted,
+                                                          after_rename):  # fmt: skip
+    """Killed at the first rename of the step-8 checkpoint. Versions that renamed the weights and then
+    state.json paired step-8 weights with step 4's state.json there, and resumed training from the wrong step."""
+    cfg = _killed_while_saving(monkeypatch, tiny_demos, tmp_path / "cut", 8, after_rename)
+    resumed = pretrain(cfg, progress=False)
+    wr = _weights(resumed)
+    assert all(torch.equal(uninterrupted[k], wr[k]) for k in uninterrupted)
+    rows = list(csv.DictReader(open(resumed / "loss.csv")))
+    assert [int(r["step"]) for r in rows] == list(range(1, 13))  # nothing lost, nothing twice
+
+
+def _as_legacy(state_dir, step=None):
+    """Rewrite a checkpoint the way versions before the one-file format kept it: tensors, plus state.json
+    (with another ``step``: the pair such a version left when killed between its two renames)."""
+    from safetensors import safe_open
+    from safetensors.torch import save_file
+
+    with safe_open(str(state_dir / "state.safetensors"), "pt") as f:
+        meta = json.loads(f.metadata()["mvbench.train_state"])
+    save_file(load_file(str(state_dir / "state.safetensors")), str(state_dir / "state.safetensors"))
+    (state_dir / "state.json").write_text(json.dumps({**meta, "step": meta["step"] if step is None else step}))
+
+
+def test_an_older_versions_checkpoint_resumes_or_is_refused_clearly(tiny_demos, tmp_path, monkeypatch,
+                                                                     uninterrupted):  # fmt: skip
+    # killed before the step-8 checkpoint's rename: the checkpoint is step 4's
+    cfg = _killed_while_saving(monkeypatch, tiny_demos, tmp_path / "old", 8, after_rename=False)
+    _as_legacy(tmp_path / "old" / "train_state")
+    wr = _weights(pretrain(cfg, progress=False))
+    assert all(torch.equal(uninterrupted[k], wr[k]) for k in uninterrupted)
+
+    cfg = _killed_while_saving(monkeypatch, tiny_demos, tmp_path / "mixed", 8, after_rename=False)
+    _as_legacy(tmp_path / "mixed" / "train_state", step=8)
+    with pytest.raises(MvbenchError, match="weights of step 4 with the state.json of step 8.*delete") as info:
+        pretrain(cfg, progress=False)
+    assert "\n" not in str(info.value)
+
+
+def test_the_checkpoint_holds_every_generator_the_loop_draws_from(tmp_path, monkeypatch):
+    """CPU torch, numpy, and each CUDA device's generator where CUDA is in use (faked here: no GPU)."""
+    import numpy as np
+
+    from mvbench import pretrain as pt
+
+    cuda = [torch.arange(16, dtype=torch.uint8), torch.arange(16, 32, dtype=torch.uint8)]
+    restored = {}
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "is_initialized", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    monkeypatch.setattr(torch.cuda, "get_rng_state_all", lambda: [t.clone() for t in cuda])
+    monkeypatch.setattr(torch.cuda, "set_rng_state", lambda state, device: restored.__setitem__(device, state))
+    model = torch.nn.Linear(3, 2)
+    opt = torch.optim.AdamW(model.parameters())
+    model(torch.ones(1, 3)).sum().backward()
+    opt.step()
+    rng = np.random.default_rng(0)
+    rng.random(3)
+    pt._save_state(tmp_path, 1, model, opt, None, rng, [], {"id": 1})
+    saved = load_file(str(tmp_path / "state.safetensors"))
+    assert torch.equal(saved["rng.torch"], torch.get_rng_state())
+    assert torch.equal(saved["rng.cuda.0"], cuda[0]) and torch.equal(saved["rng.cuda.1"], cuda[1])
+
+    want_cpu, want_np = torch.get_rng_state(), rng.random(4)
+    torch.rand(5)  # move both on, then restore
+    meta, tensors = pt._read_state(tmp_path)
+    fresh = np.random.default_rng(1)
+    pt._load_state(meta, tensors, model, opt, None, fresh)
+    assert torch.equal(torch.get_rng_state(), want_cpu) and np.array_equal(fresh.random(4), want_np)
+    assert sorted(restored) == [0, 1] and all(torch.equal(restored[i], cuda[i]) for i in (0, 1))
 
 
 def test_ema_weights_are_the_ones_saved(tiny_demos, tmp_path, monkeypatch):
