@@ -44,8 +44,13 @@ from mvbench import dataset as ds
 from mvbench.encoders.base import PRIVILEGED, FrozenEncoder, LatentActionEncoder
 from mvbench.errors import MvbenchError, unknown
 from mvbench.features import check_finite
+from mvbench.locks import file_lock
 
 DEFAULT_VIEWS = ["front", "left", "right", "top", "wrist"]
+PROBE_SEED = 10_000_000
+"""Probe episode i of seed s is reset with env seed ``PROBE_SEED + s + i``: never a demo's (seeds from
+:data:`mvbench.features.DEMO_SEED`, which default checkpoints are pretrained on) nor an evaluation
+episode's (:data:`mvbench.closed_loop.EVAL_SEED`), so no probed frame is one the encoder was trained on."""
 TEST_FRACTION = 0.3
 """Share of the episodes held out for the linear probe and retrieval (split by episode, seeded)."""
 VAL_FOLDS = 5
@@ -79,7 +84,8 @@ class ProbeConfig:
     """Paired expert episodes to record (at least 3: two train episodes to cross-validate, one held out)."""
     jitter: str = "none"
     seed: int = 0
-    """Seeds the collection (episode i is reset with seed + i), the frame subsample and the split."""
+    """Seeds the collection (episode i is reset with env seed ``PROBE_SEED + seed + i``), the frame
+    subsample and the split."""
     frames: int = 400
     """Frames subsampled (seeded, without replacement) for the metrics."""
     out: str | None = None
@@ -117,21 +123,24 @@ def _collect(cfg: ProbeConfig, views: list[str], image_size: int, progress: bool
     """The first ``cfg.episodes`` paired episodes of the cached collection (recorded or resumed as needed)."""
     from mvbench.cache import cache_dir
     from mvbench.collect import CollectConfig, collect
-    from mvbench.results import stable_hash
+    from mvbench.results import HARNESS_VERSION, stable_hash
 
     cc = CollectConfig(
         env=cfg.env,
         episodes=cfg.episodes,
         views=list(views),
         jitter=cfg.jitter,
-        seed=cfg.seed,
+        seed=PROBE_SEED + cfg.seed,
         width=image_size,
         height=image_size,
         mode="paired",
     )
-    cc.out = str(cache_dir("probe", stable_hash(cc.identity())))
-    root = collect(cc, progress=progress)
-    return [ds.read_episode(ds.episode_path(root, i)) for i in range(cfg.episodes)]
+    cc.out = str(cache_dir("probe", stable_hash({**cc.identity(), "harness_version": HARNESS_VERSION})))
+    # the cache is shared: one collector at a time, as features.demo_set does; a second probe of the
+    # same collection waits, then finds the episodes finished and only reads them
+    with file_lock(Path(cc.out).with_suffix(".lock")):
+        root = collect(cc, progress=progress)
+        return [ds.read_episode(ds.episode_path(root, i)) for i in range(cfg.episodes)]
 
 
 # ---------------------------------------------------------------------------- features

@@ -103,7 +103,7 @@ def test_result_has_every_matrix_over_the_views(pixels, tmp_path, mvbench_cache)
     out = tmp_path / "sub" / "probe.json"  # the cached collection is reused: no new episodes
     again = run_probe(ProbeConfig(encoder="pixels", out=str(out), **SMALL), progress=False)
     assert _metrics(json.loads(out.read_text())) == _metrics(again) == _metrics(r)
-    assert len(list((mvbench_cache / "probe").iterdir())) == 1
+    assert len([d for d in (mvbench_cache / "probe").iterdir() if d.is_dir()]) == 1  # (and its .lock file)
 
 
 def test_state_oracle_decodes_the_state_from_every_view():
@@ -212,3 +212,49 @@ def test_vipila_gets_the_next_frame_table(tmp_path):
     assert {"Ego→Ego", "Exo→Ego", "Exo→Exo", "Ego→Exo", "copy o_t (Ego)", "copy o_t (Exo)"} == set(nf["table"])
     assert all(math.isfinite(v["psnr"]) and v["mse"] > 0 for v in nf["table"].values())
     assert list(r["latent_action"]["cosine"]) == VIEWS and "PSNR" in format_probe(r)
+
+
+def test_the_collection_is_recorded_under_the_cache_lock(tmp_path, monkeypatch):
+    """Like features.demo_set, the probe collects into the shared cache only while holding its lock."""
+    import mvbench.collect
+    from mvbench.locks import file_lock
+
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    real, held = mvbench.collect.collect, []
+
+    def checking(cc, progress=True):
+        with file_lock(f"{cc.out}.lock", blocking=False) as free:
+            held.append(not free)
+        return real(cc, progress=progress)
+
+    monkeypatch.setattr(mvbench.collect, "collect", checking)
+    run_probe(ProbeConfig(encoder="pixels", **SMALL), progress=False)
+    assert held == [True]
+
+
+def _probe_in_a_process(cache: str, out: str) -> None:
+    """One ``mvbench probe`` in a fresh (spawned) process, on a cache shared with another one."""
+    import os
+
+    import torch
+
+    os.environ["MVBENCH_CACHE"] = cache
+    torch.set_num_threads(1)
+    run_probe(ProbeConfig(encoder="pixels", out=out, **SMALL), progress=False)
+
+
+def test_two_concurrent_probes_on_one_cache_both_succeed_with_the_same_result(tmp_path):
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    outs = [tmp_path / f"probe{i}.json" for i in range(2)]
+    procs = [ctx.Process(target=_probe_in_a_process, args=(str(tmp_path / "cache"), str(o))) for o in outs]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(timeout=540)
+        if p.is_alive():
+            p.kill()
+    assert [p.exitcode for p in procs] == [0, 0]
+    a, b = (_metrics(json.loads(o.read_text())) for o in outs)
+    assert a == b

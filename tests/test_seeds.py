@@ -1,0 +1,40 @@
+"""Held-out data shares no env seed with training data: demos (and the default checkpoints pretrained on
+them), evaluation episodes and probe episodes draw from disjoint seed ranges."""
+
+from mvbench.closed_loop import EVAL_SEED, eval_seeds
+from mvbench.evaluate import EvalConfig
+from mvbench.features import DEMO_SEED
+from mvbench.probe import PROBE_SEED, ProbeConfig
+from mvbench.quick import PRETRAIN_DEMOS
+
+
+def test_quick_preset_evaluates_on_seeds_no_demo_has():
+    cfg = EvalConfig(encoder="vipila")
+    trained_on = set(range(DEMO_SEED, DEMO_SEED + max(cfg.demos, PRETRAIN_DEMOS)))
+    for run_seed in range(10):
+        assert trained_on.isdisjoint(eval_seeds(run_seed, cfg.episodes))
+    assert EVAL_SEED > DEMO_SEED + 10 * cfg.demos  # room for much larger demo sets
+
+
+def test_probe_episodes_are_neither_demos_nor_evaluation_episodes(monkeypatch, tmp_path):
+    import mvbench.collect
+
+    seen = {}
+
+    def fake_collect(cc, progress=True):
+        seen["seed"] = cc.seed
+        raise RuntimeError("stop after recording the config")
+
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path))
+    monkeypatch.setattr(mvbench.collect, "collect", fake_collect)
+    from mvbench.probe import _collect
+
+    cfg = ProbeConfig(encoder="pixels")
+    try:
+        _collect(cfg, ["front"], 64, progress=False)
+    except RuntimeError:
+        pass
+    probe_seeds = set(range(seen["seed"], seen["seed"] + cfg.episodes))
+    assert seen["seed"] == PROBE_SEED + cfg.seed
+    assert probe_seeds.isdisjoint(range(DEMO_SEED, DEMO_SEED + 1000))
+    assert min(probe_seeds) > max(eval_seeds(9_899, 1000))  # any run seed below 9,900, any episode count
