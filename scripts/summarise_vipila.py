@@ -1,6 +1,6 @@
 """Figure 4 over training seeds: is ``vipila``'s cross-view latent cosine above ``vipila-self-view``'s?
 
-    python scripts/summarise_vipila.py runs/vipila-s*/evidence.json [--json summary.json]
+    python scripts/summarise_vipila.py runs/vipila-s*/evidence.json [--json summary.json] [--markdown tables.md]
 
 Each ``evidence.json`` is one seed of ``scripts/evidence_vipila.py``; a seed's two encoders (same
 budget, same seed, same held-out transitions) may come from one file or two. Per measure (the raw
@@ -9,7 +9,8 @@ difference ``vipila - vipila-self-view``, how many seeds are ahead, the mean dif
 t-interval over seeds, and the two-sided p-values of a paired t-test and of a Wilcoxon signed-rank
 test (scipy). The seed, not the
 transition, is the unit: the held-out transitions are shared, so the variation that matters is
-between training runs.
+between training runs. ``--markdown`` writes the per-seed tables of docs/encoders.md (cosines, and Table 2
+for the seeds that have it), each row linked to ``LINK_PREFIX/<file name>`` of its evidence file.
 """
 
 from __future__ import annotations
@@ -76,12 +77,47 @@ def summarise(runs: list[dict]) -> dict:
     return out
 
 
+COLUMNS = ("Ego→Ego", "Exo→Ego", "Exo→Exo", "Ego→Exo")
+
+
+def markdown_tables(runs: list[dict], link_prefix: str) -> str:
+    """The cosine table of every seed and the Table-2 table of the seeds that have one, as Markdown."""
+    def cell(run):
+        return f"[{run['seed']}]({link_prefix}/{Path(run['paths'][0]).name})"
+
+    out = ["| seed | encoder | raw, matched | raw, mismatched | centred, matched | centred, mismatched | view-mean cos | offset |",
+           "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for run in runs:
+        for name in PAIR:
+            e = run["encoders"][name]
+            out.append(f"| {cell(run)} | `{name}` | {e['cosine']:.3f} | {e['cosine_mismatched']:.3f} | "
+                       f"{e['cosine_centred']:.3f} | {e['cosine_centred_mismatched']:.3f} | {e['view_mean_cosine']:.3f} | "
+                       f"{e['offset_to_spread']:.2f} |")  # fmt: skip
+    with_t2 = [r for r in runs if all("table2" in r["encoders"][n] for n in PAIR)]
+    if with_t2:
+        out += ["", "| seed | encoder | " + " | ".join(COLUMNS) + " | z_gain (same order) |",
+                "|---|---|" + "---|" * (len(COLUMNS) + 1)]  # fmt: skip
+        for run in with_t2:
+            for name in PAIR:
+                e = run["encoders"][name]
+                cols = " | ".join(f"{e['table2'][c]['psnr']:.2f} / {e['table2'][c]['mse']:.4f}" for c in COLUMNS)
+                gains = " / ".join(f"{e['z_gain_heldout'][c]:.3f}" for c in COLUMNS)
+                out.append(f"| {cell(run)} | `{name}` | {cols} | {gains} |")
+        t2 = with_t2[0]["encoders"][PAIR[0]]["table2"]
+        out += ["", "Copy o_t: " + ", ".join(f"{k.split('(')[1].rstrip(')')} {v['psnr']:.2f} dB / {v['mse']:.4f}"
+                                           for k, v in t2.items() if k.startswith("copy"))]  # fmt: skip
+    return "\n".join(out) + "\n"
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("evidence", nargs="+", help="evidence.json files of scripts/evidence_vipila.py, one per seed")
     ap.add_argument("--json", help="also write the summary here")
+    ap.add_argument("--markdown", help="also write the per-seed tables here (Markdown)")
+    ap.add_argument("--link-prefix", default="evidence", help="where the tables' links point (default evidence)")
     args = ap.parse_args(argv)
-    s = summarise(load_runs(args.evidence))
+    runs = load_runs(args.evidence)
+    s = summarise(runs)
     print(f"{len(s['seeds'])} seeds ({', '.join(map(str, s['seeds']))}), {s['steps']} steps; vipila - vipila-self-view")
     for name, m in s["measures"].items():
         diffs = " ".join(f"{x:+.3f}" for x in m["diff"])
@@ -92,6 +128,8 @@ def main(argv=None) -> dict:
         print(line)
     if args.json:
         Path(args.json).write_text(json.dumps(s, indent=2) + "\n")
+    if args.markdown:
+        Path(args.markdown).write_text(markdown_tables(runs, args.link_prefix))
     return s
 
 
