@@ -176,7 +176,9 @@ def _encode(
 def _one_blas_thread():
     """One BLAS thread while the metrics run: their matrices are small (a few hundred frames), so more
     threads gain nothing, and on a busy 2-core machine OpenBLAS threads spin-wait for a core (one SVD
-    of 230 x 768 took 71 s with two threads, 0.1 s with one). A context: restored afterwards.
+    of 230 x 768, median: 639 ms with two threads, 93 ms with one, the other core
+    busy; docs/evidence/timing-blas-threads.json, ``scripts/measure_timings.py blas-threads --busy``).
+    A context: restored afterwards.
     Needs threadpoolctl (installed with scikit-learn); without it, BLAS keeps its own setting."""
     try:
         from threadpoolctl import threadpool_limits

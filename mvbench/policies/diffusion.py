@@ -37,8 +37,9 @@ identically).
 
 Sizes: the defaults (U-Net ``down_dims`` (64, 128), step embedding 64, ~1.4M parameters, batch 128,
 lr 1e-3 with cosine decay, ``default_steps`` 1500) are a CPU setting: on 50 demos x 100 steps
-(features 128, proprio 4) one gradient step costs ~0.15 s of one core, so the fit takes ~3.8 min of one
-core (226 s CPU time measured; less wall time with both cores of a 2-core CPU). The paper's setting, for a GPU, is
+(features 128, proprio 4) one gradient step costs ~0.16 s of one core, so the fit takes ~4 min of one
+core (242 s CPU time for 1500 steps, one torch thread, on a shared 2-core machine:
+docs/evidence/timing-diffusion-fit.json, ``scripts/measure_timings.py diffusion-fit``). The paper's setting, for a GPU, is
 ``down_dims=(256, 512, 1024)``, ``step_embed_dim=256`` (~69M parameters here), 100 DDPM steps, batch 256,
 lr 1e-4 with warm-up, ``ema_decay`` 0.9999, and far longer training.
 
