@@ -162,7 +162,7 @@ def cmd_pretrain(args) -> int:
 
     cfg = PretrainConfig(encoder=args.encoder, dataset=args.dataset, out=args.out, steps=args.steps, seed=args.seed,
                          device=args.device, batch_size=args.batch_size, lr=args.lr,
-                         checkpoint_every=args.checkpoint_every, preset=args.preset,
+                         checkpoint_every=args.checkpoint_every, preset=args.preset, threads=args.threads,
                          encoder_config=parse_settings(args.set))  # fmt: skip
     out = pretrain(cfg)
     print(f"wrote {out} (model.safetensors, config.json, loss.csv, loss.png)")
@@ -311,6 +311,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--checkpoint-every", type=int, default=250)
     sp.add_argument("--device", default="auto", help="auto (a GPU when present), cpu or cuda")
     sp.add_argument("--preset", default="cpu", help="cpu (the defaults: minutes on 2 cores) or gpu (closer to the paper)")
+    sp.add_argument("--threads", type=int, default=None,
+                    help="torch threads (default: torch's, one per core); the weights depend on it")
     sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="an encoder constructor argument, e.g. --set depth=8 (repeatable; JSON values)")
     sp.set_defaults(fn=cmd_pretrain)

@@ -169,7 +169,10 @@ def _train_identity(p: Plan, encoder, seed: int) -> dict:
             "harness_version": result_files.HARNESS_VERSION, "train_views": [vs.label for vs in p.train_sets],
             "train_jitter": c.train_jitter, "demos": c.demos, "budget": p.budget, "curve": c.curve, "seed": seed,
             "width": c.width, "quality": c.quality,
-            "prompt": [p.prompt_views[0], c.prompt_k] if p.prompt_views else None}  # fmt: skip
+            "prompt": [p.prompt_views[0], c.prompt_k] if p.prompt_views else None,
+            # the policy's weights depend on the torch thread count; the default (1) is left out of
+            # the identity so that cells recorded before it was added keep their hashes
+            **({"threads": c.threads} if c.threads != 1 else {})}  # fmt: skip
 
 
 @dataclass

@@ -86,11 +86,17 @@ class PretrainConfig:
     checkpoint_every: int = 250
     encoder_config: dict = field(default_factory=dict)
     preset: str = "cpu"
+    threads: int | None = None
+    """torch threads while training (None: torch's current setting, by default one per core). The
+    weights depend on it: float sums split over another number of threads round differently (ViPILA
+    after 4 steps: 1 and 2 threads give different weights, two runs with 2 threads identical ones)."""
 
     def identity(self) -> dict:
         d = asdict(self)
         d.pop("device")
         d.pop("out")
+        if d["threads"] is None:  # not pinned: a run may resume on a machine with other cores
+            d.pop("threads")
         d["dataset"] = str(Path(self.dataset).resolve())
         return d
 
@@ -289,6 +295,8 @@ def validate(cfg: PretrainConfig) -> tuple[type, dict[str, Any], torch.device, d
     checks.seed("--seed", cfg.seed)
     # --checkpoint-every 0 would divide by zero at the first step; a negative one never saves
     checks.positive_int("--checkpoint-every", cfg.checkpoint_every)
+    if cfg.threads is not None:
+        checks.positive_int("--threads", cfg.threads)
     hp = {**base, **{k: v for k, v in (("steps", cfg.steps), ("batch_size", cfg.batch_size),
                                        ("lr", cfg.lr)) if v is not None}}  # fmt: skip
     checks.positive_int("--steps", hp["steps"])
@@ -316,6 +324,17 @@ def _build(cls, demos: DemoData, encoder_config: dict[str, Any], user: dict[str,
 # ---------------------------------------------------------------------------- the loop
 def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
     """Train (or resume, or skip if finished) and return the checkpoint directory."""
+    validate(cfg)
+    before = torch.get_num_threads()
+    if cfg.threads is not None:
+        torch.set_num_threads(cfg.threads)
+    try:
+        return _pretrain(cfg, progress)
+    finally:
+        torch.set_num_threads(before)
+
+
+def _pretrain(cfg: PretrainConfig, progress: bool) -> Path:
     cls, encoder_config, device, hp = validate(cfg)
     demos = DemoData.load(cfg.dataset)
     out = Path(cfg.out)
@@ -369,6 +388,7 @@ def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
     finished = model.finish_training(demos, rng, hp["batch_size"])
     training = {"dataset": str(Path(cfg.dataset).resolve()), "views": demos.views, "episodes": len(demos.episodes),
                 "env": demos.config.get("env"), "seed": cfg.seed, **hp, "identity": identity,
+                "torch_threads": torch.get_num_threads(),
                 "final_loss": history[-1]["loss"] if history else None, **finished}  # fmt: skip
     save_encoder(model, out, training=training)
     _write_curve(out, history)

@@ -4,10 +4,17 @@ A pretrainable encoder without a checkpoint is pretrained once, with its CPU def
 (``mvbench pretrain``'s), on :data:`PRETRAIN_DEMOS` paired expert episodes of the evaluated env
 seen from :data:`PRETRAIN_VIEWS` with ``small`` jitter, and cached under
 ``cache_dir("checkpoints")``, keyed by the encoder's defaults and code version and the harness
-version (so a code change that bumps either pretrains afresh). The exact equivalent commands are::
+version (so a code change that bumps either pretrains afresh). It trains on
+:data:`PRETRAIN_THREADS` torch thread whatever the machine's cores, because the weights depend on
+the thread count (ViPILA after 4 steps: 1 and 2 threads give different weights), so an unpinned
+default checkpoint differed between a 2-core laptop and a 16-core workstation under one cache key.
+The exact equivalent commands are::
 
     mvbench collect --env ENV --views front,wrist --jitter small --episodes 20 --out DATA
-    mvbench pretrain --encoder ID --dataset DATA --seed 0 --out CKPT
+    mvbench pretrain --encoder ID --dataset DATA --seed 0 --threads 1 --out CKPT
+
+(One thread also gives the same weights on every machine only as far as its CPU's float kernels
+agree; a CPU with other vector instructions may still round differently.)
 
 Nothing is downloaded. Pretraining is resumable like ``mvbench pretrain`` itself.
 """
@@ -26,6 +33,7 @@ from mvbench.results import code_version, stable_hash
 PRETRAIN_DEMOS = 20
 PRETRAIN_VIEWS = ("front", "wrist")
 PRETRAIN_JITTER = "small"
+PRETRAIN_THREADS = 1
 
 
 def needs_checkpoint(encoder: str) -> bool:
@@ -44,11 +52,12 @@ def default_checkpoint(encoder: str, env: str, width: int = 64, quality: str = "
     init = {k: repr(v.default) for k, v in inspect.signature(cls.__init__).parameters.items() if k != "self"}
     # The code versions too: a checkpoint pretrained by older encoder or training code is not reused.
     key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": str(data), "seed": 0,
-           "encoder_version": code_version(cls), "harness_version": results.HARNESS_VERSION}  # fmt: skip
+           "threads": PRETRAIN_THREADS, "encoder_version": code_version(cls), "harness_version": results.HARNESS_VERSION}  # fmt: skip
     out = cache_dir("checkpoints") / f"{cls.id}-{env}-{stable_hash(key, 10)}"
     with file_lock(out.with_suffix(".lock")):
         if progress and not (out / "config.json").exists():
             print(f"mvbench: no --checkpoint for {encoder!r}: pretraining one with its CPU defaults on "
                   f"{PRETRAIN_DEMOS} paired demos of {env} (cached in {out})")  # fmt: skip
-        return pretrain(PretrainConfig(encoder=encoder, dataset=str(data), out=str(out), seed=0, device="cpu"),
+        return pretrain(PretrainConfig(encoder=encoder, dataset=str(data), out=str(out), seed=0, device="cpu",
+                                       threads=PRETRAIN_THREADS),
                         progress=progress)  # fmt: skip

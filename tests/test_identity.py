@@ -72,7 +72,8 @@ def test_cell_hash_covers_policy_settings_and_code_versions(tmp_path, monkeypatc
     with monkeypatch.context() as m:
         m.setattr(results, "HARNESS_VERSION", 99, raising=False)
         assert not set(_hashes(tmp_path)) & set(base)
-    assert _hashes(tmp_path) == base
+    assert not set(_hashes(tmp_path, threads=2)) & set(base)  # the policy's weights depend on it
+    assert _hashes(tmp_path, threads=1) == _hashes(tmp_path) == base
 
 
 @pytest.mark.parametrize("protocol", ["bc", "diffusion", "latent-prompt"])
@@ -179,6 +180,7 @@ def test_latents_are_recomputed_after_a_code_version_bump(monkeypatch):
 def test_default_checkpoints_are_keyed_by_code_versions(tmp_path, monkeypatch):
     import mvbench.features
     import mvbench.pretrain
+    import mvbench.quick
     from mvbench.encoders.mae import MAEEncoder
     from mvbench.quick import default_checkpoint
 
@@ -192,6 +194,21 @@ def test_default_checkpoints_are_keyed_by_code_versions(tmp_path, monkeypatch):
     with monkeypatch.context() as m:
         m.setattr(results, "HARNESS_VERSION", 99, raising=False)
         assert default_checkpoint("mae", ENV, progress=False) != base
+    with monkeypatch.context() as m:
+        m.setattr(mvbench.quick, "PRETRAIN_THREADS", 2)
+        assert default_checkpoint("mae", ENV, progress=False) != base
+
+
+def test_default_checkpoints_pretrain_on_a_fixed_thread_count(tmp_path, monkeypatch):
+    import mvbench.features
+    import mvbench.pretrain
+    from mvbench.quick import PRETRAIN_THREADS, default_checkpoint
+
+    got = []
+    monkeypatch.setattr(mvbench.features, "demo_set", lambda *a, **k: tmp_path / "data")
+    monkeypatch.setattr(mvbench.pretrain, "pretrain", lambda cfg, progress=True: got.append(cfg.threads) or Path(cfg.out))
+    default_checkpoint("mae", ENV, progress=False)
+    assert got == [PRETRAIN_THREADS] == [1]
 
 
 # ------------------------------------------------------------------------------------ missing cells

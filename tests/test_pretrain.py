@@ -39,6 +39,37 @@ def test_same_seed_same_weights(tiny_demos, tmp_path):
     assert not all(torch.equal(wa[k], wc[k]) for k in wa)
 
 
+def test_pinned_threads_train_on_that_many_whatever_the_caller_has(tiny_demos, tmp_path, monkeypatch):
+    from mvbench.encoders.mae import MAEEncoder
+
+    seen = []
+    real = MAEEncoder.training_loss
+    monkeypatch.setattr(MAEEncoder, "training_loss", lambda self, b: (seen.append(torch.get_num_threads()), real(self, b))[1])
+    before = torch.get_num_threads()
+    try:
+        outs = []
+        for caller in (1, 2):
+            torch.set_num_threads(caller)
+            cfg = PretrainConfig("mae", str(tiny_demos), str(tmp_path / f"t{caller}"), steps=3, batch_size=4, threads=1)
+            outs.append(pretrain(cfg, progress=False))
+            assert torch.get_num_threads() == caller  # restored
+    finally:
+        torch.set_num_threads(before)
+    assert seen == [1] * 6
+    wa, wb = _weights(outs[0]), _weights(outs[1])
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    training = json.loads((outs[0] / "config.json").read_text())["training"]
+    assert training["torch_threads"] == 1 and training["identity"]["threads"] == 1
+    unpinned = PretrainConfig("mae", str(tiny_demos), str(tmp_path / "u"))
+    assert "threads" not in unpinned.identity()  # an unpinned run may resume on a machine with other cores
+
+
+def test_bad_thread_count_is_refused_before_work(tiny_demos, tmp_path):
+    with pytest.raises(MvbenchError, match="--threads"):
+        pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / "x"), steps=3, threads=0), progress=False)
+    assert not (tmp_path / "x").exists()
+
+
 @pytest.mark.parametrize("ema", [None, 0.9999])
 def test_interrupted_run_resumes_to_the_same_weights(tiny_demos, tmp_path, monkeypatch, ema):
     from mvbench.encoders.mae import MAEEncoder
