@@ -28,6 +28,7 @@ from mvbench.envs.tasks import BY_METAWORLD_NAME, METAWORLD_VIEWS
 from mvbench.errors import MvbenchError, unknown
 from mvbench.jitter import Jitter, Shake, for_view_kind, parse_jitter
 from mvbench.render import MultiViewRenderer, get_quality
+from mvbench.timing import timed
 
 # Meta-World mutates these model arrays at every reset to place objects and goals; a stored
 # simulator state must carry them to be restored (and re-rendered) exactly.
@@ -218,7 +219,8 @@ class MultiViewMetaWorldEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            self._mw_obs, reward, _, _, mw_info = self._mw.step(action)
+            with timed("physics"):
+                self._mw_obs, reward, _, _, mw_info = self._mw.step(action)
         self._t += 1
         obs, info = self._observe(mw_info)
         terminated = bool(info["success"]) and self.terminate_on_success
@@ -263,7 +265,8 @@ class MultiViewMetaWorldEnv(gym.Env):
             self._renderer = MultiViewRenderer(
                 self.model, [(v.width, v.height) for v in self.views], self.quality, self.render_threads
             )
-        images = self._renderer.render(self.model, self.data, [poses[v.name] for v in self.views])
+        with timed("render"):
+            images = self._renderer.render(self.model, self.data, [poses[v.name] for v in self.views])
         return {v.name: img for v, img in zip(self.views, images, strict=False)}
 
     def camera_info(self, poses: Mapping, offsets: Mapping[str, ViewOffset]) -> dict[str, dict]:

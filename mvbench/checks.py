@@ -45,6 +45,19 @@ def seed(name: str, value: object) -> int:
     return non_negative_int(name, value)
 
 
+def seed_list(name: str, seeds: list[int]) -> list[int]:
+    """A non-empty list of distinct seeds (the same seed twice is the same run, counted twice: it would
+    narrow an interval for nothing)."""
+    if not seeds:
+        raise MvbenchError(f"{name} needs at least one seed")
+    for s in seeds:
+        seed(name, s)
+    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
+    if repeated:
+        raise MvbenchError(f"{name} repeats seed {repeated[0]} in {','.join(map(str, seeds))}; give each seed once")
+    return seeds
+
+
 def positive_float(name: str, value: object) -> float:
     """``value`` as a finite float > 0 (NaN and inf are refused: they train nothing)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or value <= 0:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 from mvbench import checks
@@ -177,11 +178,24 @@ def cmd_rerender(args) -> int:
     return 0
 
 
-def _seeds(text: str) -> list[int]:
+def _seeds(text: str, flag: str = "--seeds") -> list[int]:
     try:
         return [int(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise MvbenchError(f"--seeds must be comma-separated integers, got {text!r}") from None
+        raise MvbenchError(f"{flag} must be comma-separated integers, got {text!r}") from None
+
+
+def _pretrain_seeds(encoder: str, checkpoints: list[str] | None, text: str | None) -> list[int] | None:
+    """The pretraining seeds of default checkpoints to evaluate, or None (given checkpoints, or nothing to pretrain)."""
+    from mvbench.quick import needs_checkpoint
+
+    if text is None:
+        return None if checkpoints or not needs_checkpoint(encoder) else [0]
+    if checkpoints:
+        raise MvbenchError("give --checkpoint or --pretrain-seeds, not both: --pretrain-seeds picks default checkpoints")
+    if not needs_checkpoint(encoder):
+        raise MvbenchError(f"--pretrain-seeds: encoder {encoder!r} has nothing to pretrain; leave the flag out")
+    return checks.seed_list("--pretrain-seeds", _seeds(text, "--pretrain-seeds"))
 
 
 def _checkpoint(encoder: str, checkpoint: str | None, env: str, width: int, quality: str) -> str | None:
@@ -194,18 +208,45 @@ def _checkpoint(encoder: str, checkpoint: str | None, env: str, width: int, qual
 
 
 def cmd_evaluate(args) -> int:
+    import dataclasses
+
     from mvbench.evaluate import EvalConfig, evaluate, plan
     from mvbench.leaderboard import format_table, write_leaderboard
+    from mvbench.quick import default_checkpoint
 
-    cfg = EvalConfig(encoder=args.encoder, checkpoint=args.checkpoint, env=args.env, train_views=args.train_views,
+    from mvbench import timing
+
+    t0 = time.perf_counter()
+    timing.reset()
+    given = args.checkpoint or [None]
+    if len(set(given)) < len(given):
+        raise MvbenchError(f"--checkpoint repeats a directory in {' '.join(given)}; give each once")
+    cfg = EvalConfig(encoder=args.encoder, checkpoint=given[0], env=args.env, train_views=args.train_views,
                      eval_views=args.eval_views, train_jitter=args.train_jitter, eval_jitter=args.eval_jitter,
                      protocol=args.protocol, demos=args.demos, episodes=args.episodes, seeds=_seeds(args.seeds),
                      budget=args.budget, curve=args.curve, prompt_views=args.prompt_views, prompt_k=args.prompt_k, width=args.width,
                      quality=args.quality, out=args.out, threads=args.threads)  # fmt: skip
-    plan(cfg)  # every id and number checked before any work
-    cfg.checkpoint = _checkpoint(cfg.encoder, cfg.checkpoint, cfg.env, cfg.width, cfg.quality)
-    rows = evaluate(cfg)
+    seeds = _pretrain_seeds(cfg.encoder, args.checkpoint, args.pretrain_seeds)
+    runs = [dataclasses.replace(cfg, checkpoint=c) for c in given]
+    for run in runs:
+        plan(run)  # every id, number and given checkpoint checked before any work
+    rows = []
+    if seeds is None:
+        for run in runs:
+            rows += evaluate(run)
+    else:  # one default checkpoint per pretraining seed, each pretrained (or found cached) just before its cells
+        for s in seeds:
+            ckpt = default_checkpoint(cfg.encoder, cfg.env, cfg.width, cfg.quality, seed=s)
+            rows += evaluate(dataclasses.replace(cfg, checkpoint=str(ckpt)))
     print(format_table(rows))
+    draws = len({r["weights_hash"] for r in rows}), len(cfg.seeds)
+    if draws[0] * draws[1] == 1:
+        what = "pretraining seed and one policy seed" if seeds or args.checkpoint else "policy seed"
+        print(f"note: one draw (one {what}): a ranking from one draw is not a verdict; replicate with "
+              f"{'--pretrain-seeds 0,1,2 and ' if seeds or args.checkpoint else ''}--seeds 0,1,2, "
+              "or run mvbench sweep (docs/sweeps.md)")  # fmt: skip
+    print("where the time went (this process; cached work costs nothing):")
+    print(timing.format_report(timing.snapshot(), wall=time.perf_counter() - t0))
     paths = write_leaderboard([cfg.out], cfg.out)
     print(f"wrote {len(rows)} cells to {Path(cfg.out) / 'cells'}; tables: {', '.join(str(p) for p in paths[:3])}")
     return 0
@@ -335,8 +376,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument(
         "--checkpoint",
+        nargs="+",
         default=None,
-        help="encoder checkpoint dir (default for pretrainable encoders: pretrain one with the CPU defaults, cached)",
+        metavar="DIR",
+        help="encoder checkpoint dir(s), each evaluated in turn (default for pretrainable encoders: pretrain one "
+        "with the CPU defaults, cached)",
+    )
+    sp.add_argument(
+        "--pretrain-seeds",
+        default=None,
+        help="comma-separated pretraining seeds of the default checkpoint, each pretrained (cached) and evaluated: "
+        "the unit of replication (default 0)",
     )
     sp.add_argument("--env", default=d.env, help=f"env id (default {d.env})")
     sp.add_argument("--train-views", default=d.train_views, help=f"view sets to train on (default {d.train_views})")

@@ -22,6 +22,7 @@ from mvbench.errors import MvbenchError
 from mvbench.features import encode_frames
 from mvbench.jitter import parse_jitter
 from mvbench.policies.base import Policy
+from mvbench.timing import timed
 
 EVAL_SEED = 100_000
 """Evaluation episodes of run seed s use env seeds ``EVAL_SEED + 1000 s + i``: never a demo's seed."""
@@ -105,10 +106,12 @@ def run_episodes(env: gym.Env, vs: ViewSet, encoder: FrozenEncoder, policy: Poli
         success, t = bool(info["success"]), 0
         done = False
         while not done:
-            feats = encode_frames(encoder, {v: obs["pixels"][v][None] for v in vs.views},
-                                  info["privileged_state"][None])  # fmt: skip
+            with timed("encode"):
+                feats = encode_frames(encoder, {v: obs["pixels"][v][None] for v in vs.views},
+                                      info["privileged_state"][None])  # fmt: skip
             z = None if prompt is None else prompt[min(t, len(prompt) - 1)][None]
-            action = policy.act(feats, obs["state"][None], z)[0]
+            with timed("act"):
+                action = policy.act(feats, obs["state"][None], z)[0]
             obs, _, term, trunc, info = env.step(action)
             t += 1
             success = success or bool(info["success"])

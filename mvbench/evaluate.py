@@ -39,6 +39,7 @@ from mvbench.policies import policy_class
 from mvbench.policies.base import EpisodeFeatures, Policy
 from mvbench.render import get_quality
 from mvbench.results import cell_path, code_version, provenance, read_row, stable_hash, wilson, write_atomic, write_row
+from mvbench.timing import timed
 
 
 @dataclass
@@ -101,17 +102,6 @@ def _check_unique(sets: list[ViewSet], what: str, text: str) -> None:
         seen.add(vs)
 
 
-def _check_seeds(seeds: list[int]) -> None:
-    if not seeds:
-        raise MvbenchError("--seeds needs at least one seed")
-    for s in seeds:
-        checks.seed("--seeds", s)
-    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
-    if repeated:
-        # the same seed is the same cell: counted twice it would narrow the seeds' interval for nothing
-        raise MvbenchError(f"--seeds repeats seed {repeated[0]} in {','.join(map(str, seeds))}; give each seed once")
-
-
 def plan(cfg: EvalConfig) -> Plan:
     """Validate the config (before any work is done: no pretraining, collection or file) and expand it."""
     if cfg.env not in TASKS:
@@ -144,7 +134,7 @@ def plan(cfg: EvalConfig) -> Plan:
         checks.positive_int(f"--{name}", value)
     checks.positive_int("--width", cfg.width, MAX_IMAGE_SIZE)
     get_quality(cfg.quality)
-    _check_seeds(cfg.seeds)
+    checks.seed_list("--seeds", cfg.seeds)
     budget = cls.default_steps if cfg.budget is None else cfg.budget
     if not checks.is_int(budget) or not checks.is_int(cfg.curve) or budget <= 0 or not 0 <= cfg.curve <= budget:
         raise MvbenchError(f"--budget must be positive and --curve in [0, budget]; got {budget} and {cfg.curve}")
@@ -205,17 +195,21 @@ def cells(p: Plan, encoder) -> list[Cell]:
 def _demo_episodes(p: Plan, encoder, progress: bool) -> tuple[list[EpisodeFeatures], dict]:
     c = p.cfg
     views = list(dict.fromkeys(v for vs in p.train_sets for v in vs.views))
-    root = demo_set(c.env, c.demos, views, c.train_jitter, c.width, c.quality, progress)
+    with timed("demos"):
+        root = demo_set(c.env, c.demos, views, c.train_jitter, c.width, c.quality, progress)
     eps = [ep for _, ep in ds.iter_episodes(root)]
     if not eps:
         raise MvbenchError(f"demo dataset {str(root)!r} is empty")
     prompts = None
     if p.prompt_views:
-        proot = demo_set(c.env, c.demos, [p.prompt_views[0]], c.train_jitter, c.width, c.quality, progress)
-        prompts = episode_latents(encoder, proot, p.prompt_views[0], c.prompt_k, progress)
+        with timed("demos"):
+            proot = demo_set(c.env, c.demos, [p.prompt_views[0]], c.train_jitter, c.width, c.quality, progress)
+        with timed("encoding"):
+            prompts = episode_latents(encoder, proot, p.prompt_views[0], c.prompt_k, progress)
     out = []
     for vs in p.train_sets:
-        feats = episode_features(encoder, root, vs.views, progress)
+        with timed("encoding"):
+            feats = episode_features(encoder, root, vs.views, progress)
         for i, (f, ep) in enumerate(zip(feats, eps, strict=True)):
             out.append(EpisodeFeatures(f, ep.proprio, ep.actions, None if prompts is None else prompts[i]))
     info = {"dataset": str(root), "demo_success": float(np.mean([ep.success[-1] for ep in eps])),
@@ -245,7 +239,8 @@ def trained_policy(p: Plan, encoder, seed: int, demos_fn, progress: bool) -> dic
                 snaps.update({f"step{step}.{k}": v.detach().clone() for k, v in pol.state_dict().items()})
 
             t0 = time.perf_counter()
-            history = pol.fit(episodes, p.budget, seed, progress, on_checkpoint=snapshot, checkpoint_at=steps)
+            with timed("policy training"):
+                history = pol.fit(episodes, p.budget, seed, progress, on_checkpoint=snapshot, checkpoint_at=steps)
             state = {f"final.{k}": v.detach().contiguous() for k, v in pol.state_dict().items()} | snaps
             save_file({k: v.contiguous() for k, v in state.items()}, str(weights) + ".tmp")
             Path(str(weights) + ".tmp").replace(weights)
@@ -310,7 +305,8 @@ def _row(p: Plan, cell: Cell, encoder, outcomes_by_step: dict[int, list[dict]], 
         "weights_hash": encoder.weights_hash, "encoder_version": ident["encoder_version"], "protocol": c.protocol,
         "policy_version": ident["policy_version"], "train_views": ",".join(vs.label for vs in p.train_sets),
         "eval_view": cell.label, "train_jitter": c.train_jitter, "eval_jitter": c.eval_jitter, "width": c.width,
-        "quality": c.quality, "azimuth_offset": cell.vs.azimuth, "shift_deg": shift, "seed": cell.seed,
+        "quality": c.quality, "azimuth_offset": cell.vs.azimuth, "shift_deg": shift,
+        "in_distribution": in_distribution(p, cell.vs), "pretrain_seed": pretrain_seed(c.checkpoint), "seed": cell.seed,
         "demos": c.demos, "budget": p.budget, "n": len(final), "successes": succ, "success": succ / len(final),
         "ci_low": lo, "ci_high": hi, "auc": auc, "max": mx, "last4": last4,
         "mean_length": float(np.mean([o["length"] for o in final])), "harness_version": ident["harness_version"],
@@ -318,6 +314,26 @@ def _row(p: Plan, cell: Cell, encoder, outcomes_by_step: dict[int, list[dict]], 
         **provenance(), "checkpoint": c.checkpoint, "prompt_view": cell.prompt_view, "curve": curve,
         "outcomes": final, "config": ident,
     }  # fmt: skip
+
+
+def in_distribution(p: Plan, vs: ViewSet) -> bool:
+    """Whether the cell's viewpoints can be ones the policy was trained on: its view set is a train
+    view set and the eval jitter, turned by the set's azimuth, overlaps the train jitter (``small``
+    training with no eval jitter at the nominal view is; ``front@+10`` or ``small-heldout`` is not)."""
+    if not any(sorted(vs.views) == sorted(t.views) for t in p.train_sets):
+        return False
+    return parse_jitter(p.cfg.eval_jitter).shifted(vs.azimuth).overlaps(parse_jitter(p.cfg.train_jitter))
+
+
+def pretrain_seed(checkpoint: str | None) -> int | None:
+    """The pretraining seed a checkpoint's ``config.json`` records (None: no checkpoint, or none recorded)."""
+    if not checkpoint:
+        return None
+    try:
+        seed = json.loads((Path(checkpoint) / "config.json").read_text()).get("training", {}).get("seed")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return seed if checks.is_int(seed) else None
 
 
 def cell_steps(p: Plan) -> list[int]:
@@ -387,8 +403,9 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
                     bar.update(1)
                     bar.set_postfix_str(f"{cell.label} seed {cell.seed}: {wins[0]} ok")
 
-                results[step] = run_episodes(env, cell.vs, encoder, policies[step], eval_seeds(cell.seed, cfg.episodes),
-                                             prompts, on_episode=tick)  # fmt: skip
+                with timed("episodes"):
+                    results[step] = run_episodes(env, cell.vs, encoder, policies[step],
+                                                 eval_seeds(cell.seed, cfg.episodes), prompts, on_episode=tick)  # fmt: skip
         finally:
             env.close()
             if prompt_env is not None:

@@ -93,6 +93,14 @@ class Jitter:
                 return False
         return True
 
+    def overlaps(self, other: Jitter) -> bool:
+        """Whether some offset can be drawn from both (a parameter not listed is the point 0)."""
+        for param in PARAMS:
+            mine, theirs = self.ranges.get(param, ((0.0, 0.0),)), other.ranges.get(param, ((0.0, 0.0),))
+            if not any(lo <= b and a <= hi for lo, hi in mine for a, b in theirs):
+                return False
+        return True
+
     def to_dict(self) -> dict[str, list[list[float]]]:
         return {p: [[lo, hi] for lo, hi in iv] for p, iv in self.ranges.items()}
 

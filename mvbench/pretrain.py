@@ -40,6 +40,7 @@ from mvbench import checks
 from mvbench import dataset as ds
 from mvbench.demos import DemoData
 from mvbench.encoders.registry import encoder_class
+from mvbench.timing import timed
 from mvbench.encoders.weights import CONFIG, save_encoder
 from mvbench.errors import MvbenchError, unknown
 
@@ -329,7 +330,8 @@ def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
     if cfg.threads is not None:
         torch.set_num_threads(cfg.threads)
     try:
-        return _pretrain(cfg, progress)
+        with timed("pretraining"):
+            return _pretrain(cfg, progress)
     finally:
         torch.set_num_threads(before)
 

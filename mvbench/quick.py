@@ -24,6 +24,7 @@ from __future__ import annotations
 import inspect
 from pathlib import Path
 
+from mvbench import checks
 from mvbench import results  # results.HARNESS_VERSION, read when used
 from mvbench.cache import cache_dir
 from mvbench.encoders.registry import encoder_class
@@ -42,8 +43,13 @@ def needs_checkpoint(encoder: str) -> bool:
     return issubclass(encoder_class(encoder), Pretrainable)
 
 
-def default_checkpoint(encoder: str, env: str, width: int = 64, quality: str = "fast", progress: bool = True) -> Path:
-    """The cached default checkpoint of ``encoder`` for ``env`` (pretrained now if missing)."""
+def default_checkpoint(encoder: str, env: str, width: int = 64, quality: str = "fast", progress: bool = True,
+                       seed: int = 0) -> Path:
+    """The cached default checkpoint of ``encoder`` for ``env`` pretrained with ``seed`` (now, if missing).
+
+    The pretraining seed is the unit of replication (``mvbench evaluate --pretrain-seeds``): the demos
+    are the same for every seed, the initial weights and the batches drawn are not."""
+    checks.seed("--pretrain-seeds", seed)
     from mvbench.features import demo_set
     from mvbench.pretrain import PretrainConfig, pretrain
 
@@ -51,13 +57,14 @@ def default_checkpoint(encoder: str, env: str, width: int = 64, quality: str = "
     data = demo_set(env, PRETRAIN_DEMOS, list(PRETRAIN_VIEWS), PRETRAIN_JITTER, width, quality, progress)
     init = {k: repr(v.default) for k, v in inspect.signature(cls.__init__).parameters.items() if k != "self"}
     # The code versions too: a checkpoint pretrained by older encoder or training code is not reused.
-    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": str(data), "seed": 0,
+    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": str(data), "seed": seed,
            "threads": PRETRAIN_THREADS, "encoder_version": code_version(cls), "harness_version": results.HARNESS_VERSION}  # fmt: skip
-    out = cache_dir("checkpoints") / f"{cls.id}-{env}-{stable_hash(key, 10)}"
+    # seed 0 keeps the name it had before seeds were a choice
+    out = cache_dir("checkpoints") / f"{cls.id}-{env}-{stable_hash(key, 10)}{'' if seed == 0 else f'-s{seed}'}"
     with file_lock(out.with_suffix(".lock")):
         if progress and not (out / "config.json").exists():
-            print(f"mvbench: no --checkpoint for {encoder!r}: pretraining one with its CPU defaults on "
-                  f"{PRETRAIN_DEMOS} paired demos of {env} (cached in {out})")  # fmt: skip
-        return pretrain(PretrainConfig(encoder=encoder, dataset=str(data), out=str(out), seed=0, device="cpu",
+            print(f"mvbench: no --checkpoint for {encoder!r}: pretraining one (seed {seed}) with its CPU defaults "
+                  f"on {PRETRAIN_DEMOS} paired demos of {env} (cached in {out})")  # fmt: skip
+        return pretrain(PretrainConfig(encoder=encoder, dataset=str(data), out=str(out), seed=seed, device="cpu",
                                        threads=PRETRAIN_THREADS),
                         progress=progress)  # fmt: skip

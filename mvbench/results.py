@@ -24,8 +24,9 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-SCHEMA = 2
-"""Version of the row format (2: ``width``, ``quality`` and the code versions became columns)."""
+SCHEMA = 3
+"""Version of the row format (2: ``width``, ``quality`` and the code versions became columns;
+3: ``pretrain_seed`` and ``in_distribution``)."""
 CELLS = "cells"
 
 HARNESS_VERSION = 1
@@ -39,10 +40,14 @@ keyed by it, so nothing computed by the old code is reused. leaderboard/README.m
 ROW_FIELDS = (
     "env", "env_version", "encoder", "weights_hash", "encoder_version", "protocol", "policy_version",
     "train_views", "eval_view", "train_jitter", "eval_jitter", "width", "quality", "azimuth_offset", "shift_deg",
-    "seed", "demos", "budget", "n", "successes", "success", "ci_low", "ci_high", "auc", "max", "last4",
+    "in_distribution", "pretrain_seed", "seed", "demos", "budget", "n", "successes", "success", "ci_low", "ci_high", "auc", "max", "last4",
     "mean_length", "harness_version", "mvbench_version", "git_sha", "config_hash", "cell_hash", "date", "wall_s",
     "schema",
 )  # fmt: skip
+
+#: Columns a row of an older schema may lack; read as None ("not recorded"), so that upgrading mvbench
+#: does not recompute finished cells (their hash, which covers what changes the number, is unchanged).
+LATER_FIELDS = {"in_distribution": 3, "pretrain_seed": 3}
 
 
 def code_version(cls: type) -> str:
@@ -148,7 +153,12 @@ def read_row(path: str | os.PathLike) -> dict[str, Any] | None:
         row = json.loads(Path(path).read_text())
     except (OSError, ValueError):
         return None
-    return row if isinstance(row, dict) and all(k in row for k in ROW_FIELDS) else None
+    if not isinstance(row, dict):
+        return None
+    for k in LATER_FIELDS:
+        if k not in row and row.get("schema", SCHEMA) < LATER_FIELDS[k]:
+            row[k] = None
+    return row if all(k in row for k in ROW_FIELDS) else None
 
 
 def read_rows(roots: Iterable[str | os.PathLike]) -> list[dict[str, Any]]:

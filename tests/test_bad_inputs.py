@@ -157,6 +157,7 @@ CASES = [
     # pretrain
     (["pretrain", "--encoder", "mea", "--dataset", "FX/fake", "--out", "O"], ["'mea'", "mae"]),
     (["pretrain", "--encoder", "random-cnn", "--dataset", "FX/fake", "--out", "O"], ["'random-cnn'", "mae"]),
+    (["pretrain", "--encoder", "mae", "--dataset", "FX/fake", "--out", "O", "--threads", "0"], ["--threads", "got 0"]),
     (["pretrain", "--encoder", "mae", "--dataset", "FX/nope", "--out", "O"], ["FX/nope", "not an mvbench dataset"]),
     (["pretrain", "--encoder", "mae", "--dataset", "FX/notadataset", "--out", "O"], ["FX/notadataset", "dataset"]),
     (["pretrain", "--encoder", "mae", "--dataset", "FX/trunc", "--out", "O"], ["demo_00000.hdf5", "truncated"]),
@@ -213,6 +214,14 @@ CASES = [
     (["evaluate", "--encoder", "random-cnn", "--checkpoint", "FX/ckpt"], ["'mae'", "'random-cnn'"]),
     (["evaluate", "--encoder", "mae", "--checkpoint", "FX/ckpt"], ["FX/ckpt/model.safetensors", "safetensors"]),
     (["evaluate", "--encoder", "mae", "--checkpoint", "FX/badckpt"], ["FX/badckpt/config.json", "JSON"]),
+    (["evaluate", "--encoder", "random-cnn", "--pretrain-seeds", "0,1"], ["--pretrain-seeds", "'random-cnn'", "nothing"]),
+    (["evaluate", "--encoder", "mae", "--pretrain-seeds", "0,0"], ["--pretrain-seeds", "seed 0", "once"]),
+    (["evaluate", "--encoder", "mae", "--pretrain-seeds", "-1"], ["--pretrain-seeds", "got -1"]),
+    (["evaluate", "--encoder", "mae", "--pretrain-seeds", "x"], ["--pretrain-seeds", "'x'"]),
+    (["evaluate", "--encoder", "mae", "--pretrain-seeds", ""], ["--pretrain-seeds", "at least one"]),
+    (["evaluate", "--encoder", "mae", "--pretrain-seeds", "1", "--checkpoint", "FX/ckpt"], ["--pretrain-seeds", "not both"]),
+    (["evaluate", "--encoder", "mae", "--checkpoint", "FX/ckpt", "FX/ckpt"], ["--checkpoint", "repeats", "FX/ckpt"]),
+    (["evaluate", "--encoder", "mae", "--pretrain-seeds", "2", "--width", "96"], ["'mae'", "96px"]),
     # probe: its checks, the encoder's views, the seed and --json before a default checkpoint is pretrained
     (["probe", "--encoder", "random-cn"], ["'random-cn'", "random-cnn"]),
     (["probe", "--encoder", "random-cnn", "--env", "Nope"], ["'Nope'", ENV]),

@@ -1,0 +1,109 @@
+"""The pretraining seed as the unit of replication: cells record it, several checkpoints or default
+seeds are evaluated in one command, and cells say whether their viewpoints were in the training range."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import mvbench.quick
+from mvbench.cli import main
+from mvbench.evaluate import EvalConfig, in_distribution, plan
+from mvbench.jitter import parse_jitter
+from mvbench.pretrain import PretrainConfig, pretrain
+from mvbench.results import CELLS, read_row, read_rows
+
+ENV = "MultiView-Reach-v0"
+TINY = ["--env", ENV, "--train-views", "front", "--eval-views", "front,front@+30", "--demos", "3", "--episodes", "1",
+        "--budget", "50"]  # fmt: skip
+
+pytestmark = pytest.mark.usefixtures("mvbench_cache")
+
+
+@pytest.fixture(scope="module")
+def two_seeds(tiny_demos, tmp_path_factory):
+    """Two tiny MAE checkpoints of pretraining seeds 0 and 1 (3 steps each)."""
+    root = tmp_path_factory.mktemp("mae")
+    return [pretrain(PretrainConfig("mae", str(tiny_demos), str(root / f"s{s}"), steps=3, batch_size=4, seed=s,
+                                    threads=1), progress=False) for s in (0, 1)]  # fmt: skip
+
+
+def test_each_given_checkpoint_is_evaluated_and_its_cells_carry_its_seed(two_seeds, tmp_path, capsys):
+    out = tmp_path / "runs"
+    assert main(["evaluate", "--encoder", "mae", "--checkpoint", *map(str, two_seeds), *TINY, "--out", str(out)]) == 0
+    rows = read_rows([out])
+    assert sorted((r["pretrain_seed"], r["eval_view"]) for r in rows) == [
+        (0, "front"), (0, "front@+30"), (1, "front"), (1, "front@+30")]  # fmt: skip
+    assert len({r["weights_hash"] for r in rows}) == 2  # two pretraining seeds: two encoders' weights
+    assert {r["checkpoint"] for r in rows} == {str(p) for p in two_seeds}
+    assert "one draw" not in capsys.readouterr().out  # two pretraining seeds
+
+
+def test_pretrain_seeds_pretrain_one_default_checkpoint_each(two_seeds, tmp_path, monkeypatch):
+    asked = []
+
+    def fake_default(encoder, env, width=64, quality="fast", progress=True, seed=0):
+        asked.append((encoder, env, seed))
+        return two_seeds[seed]
+
+    monkeypatch.setattr(mvbench.quick, "default_checkpoint", fake_default)
+    out = tmp_path / "runs"
+    assert main(["evaluate", "--encoder", "mae", "--pretrain-seeds", "1,0", *TINY, "--out", str(out)]) == 0
+    assert asked == [("mae", ENV, 1), ("mae", ENV, 0)]
+    assert sorted({r["pretrain_seed"] for r in read_rows([out])}) == [0, 1]
+
+
+def test_a_bad_second_checkpoint_is_refused_before_the_first_is_evaluated(two_seeds, tmp_path, capsys):
+    out = tmp_path / "runs"
+    rc = main(["evaluate", "--encoder", "mae", "--checkpoint", str(two_seeds[0]), str(tmp_path / "nope"), *TINY,
+               "--out", str(out)])  # fmt: skip
+    assert rc == 2 and "not an encoder checkpoint" in capsys.readouterr().err
+    assert not (out / CELLS).exists()
+
+
+def test_an_encoder_without_pretraining_has_no_pretrain_seed(tmp_path, capsys):
+    out = tmp_path / "runs"
+    assert main(["evaluate", "--encoder", "state", *TINY, "--eval-views", "front", "--out", str(out)]) == 0
+    (row,) = read_rows([out])
+    assert row["pretrain_seed"] is None and row["in_distribution"] is True
+    assert "one draw (one policy seed)" in capsys.readouterr().out  # said wherever a single draw is shown
+
+
+@pytest.mark.parametrize(
+    "eval_views, eval_jitter, expected",
+    [
+        ("front", "none", True),  # the nominal view lies inside small's +-5 deg
+        ("front@+3", "none", True),  # still inside it
+        ("front@+10", "none", False),
+        ("front", "small-heldout", False),  # disjoint from small in every parameter
+        ("front", "medium", True),  # overlaps small
+        ("front@+30", "medium", False),  # azimuth +15..+45 misses small's -5..+5
+        ("wrist", "none", False),  # a view the policy was not trained on
+    ],
+)
+def test_in_distribution(eval_views, eval_jitter, expected, tmp_path):
+    p = plan(EvalConfig(encoder="state", env=ENV, train_views="front", eval_views=eval_views, eval_jitter=eval_jitter,
+                        out=str(tmp_path)))  # fmt: skip
+    assert in_distribution(p, p.eval_sets[0]) is expected
+
+
+def test_jitter_overlap():
+    small, held = parse_jitter("small"), parse_jitter("small-heldout")
+    assert small.overlaps(small) and not small.overlaps(held) and not held.overlaps(small)
+    assert parse_jitter("none").overlaps(small) and not parse_jitter("none").shifted(10).overlaps(small)
+    assert parse_jitter("azimuth=-10:-7.5|7.5:10").overlaps(parse_jitter("azimuth=9:20"))
+    assert not parse_jitter("azimuth=-10:-7.5|7.5:10").overlaps(parse_jitter("azimuth=-7:7"))
+
+
+def test_a_schema_2_row_is_read_with_the_new_columns_unrecorded(tmp_path):
+    assert main(["evaluate", "--encoder", "state", *TINY, "--eval-views", "front", "--out", str(tmp_path)]) == 0
+    (path,) = (tmp_path / CELLS).glob("*.json")
+    row = json.loads(path.read_text())
+    for k in ("pretrain_seed", "in_distribution"):
+        del row[k]
+    path.write_text(json.dumps({**row, "schema": 2}))
+    old = read_row(path)
+    assert old is not None and old["pretrain_seed"] is None and old["in_distribution"] is None
+    path.write_text(json.dumps({**row, "schema": 3}))  # a current row without them is incomplete
+    assert read_row(path) is None
