@@ -11,6 +11,8 @@
     mvbench evaluate --encoder random-cnn --env MultiView-ButtonPress-v0 --train-views front \
         --eval-views front,front@+30,left --protocol bc --seeds 0,1 --out runs/eval
     mvbench leaderboard runs/eval --out leaderboard/
+    mvbench evaluate --encoder vipila --pretrain-seeds 0,1,2    # replicate over pretraining seeds
+    mvbench sweep leaderboard/sweeps/smoke.yaml [--backend local|ray] [--address ADDR] [--workers N] [--dry-run]
     mvbench probe --encoder random-cnn --views front,left,wrist
 
 Every subcommand builds a typed config and calls a library function, so tests call those without
@@ -164,6 +166,7 @@ def cmd_pretrain(args) -> int:
     cfg = PretrainConfig(encoder=args.encoder, dataset=args.dataset, out=args.out, steps=args.steps, seed=args.seed,
                          device=args.device, batch_size=args.batch_size, lr=args.lr,
                          checkpoint_every=args.checkpoint_every, preset=args.preset, threads=args.threads,
+                         snapshots=tuple(_seeds(args.snapshots, "--snapshots")),
                          encoder_config=parse_settings(args.set))  # fmt: skip
     out = pretrain(cfg)
     print(f"wrote {out} (model.safetensors, config.json, loss.csv, loss.png)")
@@ -354,6 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--preset", default="cpu", help="cpu (the defaults: minutes on 2 cores) or gpu (closer to the paper)")
     sp.add_argument("--threads", type=int, default=None,
                     help="torch threads (default: torch's, one per core); the weights depend on it")
+    sp.add_argument("--snapshots", default="", metavar="STEPS",
+                    help="comma-separated steps at which OUT/step-N is also written: the checkpoint an N-step run "
+                    "ends with (a pretraining-budget curve from one run)")
     sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="an encoder constructor argument, e.g. --set depth=8 (repeatable; JSON values)")
     sp.set_defaults(fn=cmd_pretrain)
@@ -436,6 +442,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", default="leaderboard", help="where to write the tables (default leaderboard/)")
     sp.add_argument("--name", default="results", help="file name stem (default results)")
     sp.set_defaults(fn=cmd_leaderboard)
+
+    from mvbench.sweep import add_parser as add_sweep_parser
+
+    add_sweep_parser(sub)
     return p
 
 

@@ -1,8 +1,10 @@
 """The leaderboard: CSV, Markdown and plots derived from per-cell result files, never edited by hand.
 
 Every evaluation cell leaves one row in ``DIR/cells/<cell_hash>.json`` (:mod:`mvbench.results`).
-This module reads those rows, pools the seeds of each configuration and writes the tables that
-``leaderboard/README.md`` documents column by column::
+This module reads those rows, pools the seeds of each configuration, adds the aggregates over runs
+of :mod:`mvbench.aggregate` (IQM, mean, probability of improvement, performance profiles; runs are
+never pooled as episodes), and writes the tables and plots that ``leaderboard/README.md`` documents
+column by column::
 
     from mvbench.leaderboard import write_leaderboard, format_table, load_rows
     write_leaderboard(["runs/eval"], "leaderboard/")   # results.csv, results-summary.csv, results.md, PNGs
@@ -23,9 +25,12 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
-from mvbench import checks
+from mvbench import aggregate, checks
+from mvbench.aggregate import shared as _shared
+from mvbench.aggregate import train_sets as _train_sets
 from mvbench.errors import MvbenchError
 from mvbench.results import CELLS, ROW_FIELDS, read_rows, stable_hash, wilson, write_atomic
 
@@ -39,11 +44,12 @@ GROUP_KEYS = ("env", "encoder", "weights_hash", "encoder_version", "protocol", "
 SUMMARY_FIELDS = ("env", "encoder", "weights_hash", "encoder_version", "protocol", "policy_version", "train_views",
                   "train_jitter", "eval_view", "eval_jitter", "width", "quality", "azimuth_offset", "shift_deg",
                   "demos", "budget", "harness_version", "seeds", "n_seeds", "cells", "n", "successes", "success",
-                  "ci_low", "ci_high", "success_seed_std")  # fmt: skip
+                  "ci_low", "ci_high", "success_seed_std", "in_distribution", "pretrain_seed")  # fmt: skip
 
 _FLOAT_FIELDS = ("azimuth_offset", "shift_deg", "success", "ci_low", "ci_high", "auc", "max", "last4",
                  "mean_length", "wall_s")  # fmt: skip
-_INT_FIELDS = ("seed", "demos", "budget", "width", "n", "successes", "harness_version", "schema")
+_INT_FIELDS = ("seed", "pretrain_seed", "demos", "budget", "width", "n", "successes", "harness_version", "schema")
+_BOOL_FIELDS = ("in_distribution",)
 _STR_FIELDS = ("env", "env_version", "encoder", "weights_hash", "encoder_version", "protocol", "policy_version",
                "train_views", "eval_view", "train_jitter", "eval_jitter", "quality", "mvbench_version", "git_sha",
                "config_hash", "cell_hash", "date")  # fmt: skip
@@ -76,6 +82,9 @@ def _clean(row: Mapping[str, Any]) -> dict[str, Any]:
     for k in _STR_FIELDS:
         v = out.get(k)
         out[k] = None if v is None else str(v)
+    for k in _BOOL_FIELDS:
+        v = out.get(k)
+        out[k] = None if v is None else bool(v)
     return out
 
 
@@ -132,10 +141,6 @@ def _typed(df: pd.DataFrame, fields: Sequence[str]) -> pd.DataFrame:
 
 
 # ----------------------------------------------------------------------------------------- view order
-
-
-def _train_sets(train_views: Any) -> list[str]:
-    return [s for s in str(train_views or "").split(",") if s]
 
 
 def _base(eval_view: Any) -> str:
@@ -203,7 +208,8 @@ def summarise(df: pd.DataFrame | Iterable[Mapping[str, Any]]) -> pd.DataFrame:
     ``n`` and ``successes`` are summed over the seeds' cells and the Wilson interval is taken of the
     pooled counts, which treats all episodes as one binomial sample (an approximation: it ignores
     seed-to-seed variation of the policy; ``success_seed_std`` shows that spread, NaN for one seed).
-    ``shift_deg`` is the mean over the cells (the same for every seed in practice).
+    ``shift_deg`` is the mean over the cells (the same for every seed in practice); ``in_distribution``
+    and ``pretrain_seed`` are the value the cells share (empty where they differ or none is recorded).
     """
     rows = [_clean(r) for r in _records(df)]
     groups: dict[tuple, list[dict[str, Any]]] = {}
@@ -226,11 +232,12 @@ def summarise(df: pd.DataFrame | Iterable[Mapping[str, Any]]) -> pd.DataFrame:
         out.append({**dict(zip(GROUP_KEYS, key)), "shift_deg": math.fsum(shifts) / len(shifts) if shifts else None,
                     "seeds": ",".join(_s(s) for s in seeds), "n_seeds": len(seeds), "cells": len(cells), "n": n,
                     "successes": k, "success": k / n if n else math.nan, "ci_low": lo, "ci_high": hi,
-                    "success_seed_std": std})  # fmt: skip
+                    "success_seed_std": std, "in_distribution": _shared(c["in_distribution"] for c in cells),
+                    "pretrain_seed": _shared(c["pretrain_seed"] for c in cells)})  # fmt: skip
     out.sort(key=_row_key)
     frame = pd.DataFrame.from_records(out, columns=list(SUMMARY_FIELDS))
     frame = _typed(frame, SUMMARY_FIELDS)
-    for c in ("n_seeds", "cells"):
+    for c in ("n_seeds", "cells", "pretrain_seed"):
         frame[c] = frame[c].astype("Int64")
     frame["success_seed_std"] = frame["success_seed_std"].astype("float64")
     return frame
@@ -296,11 +303,32 @@ def _short(field: str, value: Any) -> str:
     return _s(value)[:8] if field == "weights_hash" else _s(value)
 
 
-def _label(r: Mapping[str, Any], extras: Sequence[str]) -> str:
-    """An encoder's row label, with its weights hash and code version when one table holds several."""
-    name = _s(r["encoder"])
-    own = [_short(f, r.get(f)) for f in _PER_ENCODER if f in extras]
-    return f"{name} ({', '.join(own)})" if own else name
+def _labels(recs: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The row label of each row of one table: the encoder id, with what tells its rows apart where that
+    encoder has several: its pretraining seed (in place of the weights hash where each seed has one
+    checkpoint), its weights hash, its code version."""
+    mine: dict[str, list[Mapping[str, Any]]] = {}
+    for r in recs:
+        mine.setdefault(_s(r["encoder"]), []).append(r)
+    fields = {}
+    for enc, rs in mine.items():
+        fs = [f for f in ("pretrain_seed", *_PER_ENCODER) if len({_s(r.get(f)) for r in rs}) > 1]
+        per_seed: dict[tuple, set[str]] = {}
+        for r in rs:
+            per_seed.setdefault((_s(r.get("pretrain_seed")), _s(r.get("encoder_version"))), set()).add(
+                _s(r.get("weights_hash")))
+        if "pretrain_seed" in fs and all(len(h) == 1 for h in per_seed.values()):
+            fs = [f for f in fs if f != "weights_hash"]
+        fields[enc] = fs
+
+    def part(r: Mapping[str, Any], f: str) -> str:
+        return f"pretrain seed {_s(r.get(f)) or '?'}" if f == "pretrain_seed" else _short(f, r.get(f))
+
+    out = []
+    for r in recs:
+        own = [part(r, f) for f in fields[_s(r["encoder"])]]
+        out.append(f"{_s(r['encoder'])} ({', '.join(own)})" if own else _s(r["encoder"]))
+    return out
 
 
 def _extras_text(r: Mapping[str, Any]) -> str:
@@ -394,8 +422,9 @@ def _tables(recs: Sequence[dict[str, Any]]) -> dict[tuple, list[dict[str, Any]]]
 
 def to_markdown(summary: pd.DataFrame, n_cells: int) -> str:
     """``<name>.md``: one table per (env, protocol, train views) (and per jitter, demos, budget, image
-    size, quality and policy or harness code version where those differ): rows are encoders, columns
-    eval views, cells ``0.85 [0.64, 0.95]``."""
+    size, quality and policy or harness code version where those differ): rows are encoders (one per
+    checkpoint: an encoder with several pretraining seeds has a row per seed), columns eval views,
+    cells ``0.85 [0.64, 0.95]``, with a trailing ``†`` where the cell is in distribution."""
     recs = _records(summary)
     out = ["# Cross-view success", "",
            f"Derived by `mvbench leaderboard` from {n_cells} result cells; do not edit by hand. Each cell is the "
@@ -403,26 +432,32 @@ def to_markdown(summary: pd.DataFrame, n_cells: int) -> str:
            "Wilson 95% interval in brackets; the column header gives the eval view and its angular shift from the "
            "train camera. See leaderboard/README.md for the columns of the CSV files."]  # fmt: skip
     for (env, protocol, train_views, *_), rs in _tables(recs).items():
-        extras = _varying(rs, _PER_ENCODER)
         cols = _columns(rs)
         ns = sorted({int(r["n"]) for r in rs})
         seeds = sorted({_s(r["seeds"]) for r in rs})
         out += ["", f"## {_md_escape(env)} · {_md_escape(protocol)} · train `{_md_escape(train_views)}`", "",
                 f"{_extras_text(rs[0])}; seeds {' / '.join(seeds)}; "
                 f"{ns[0] if len(ns) == 1 else f'{ns[0]}–{ns[-1]}'} episodes per cell.", ""]  # fmt: skip
+        if all(r["n_seeds"] == 1 for r in rs):
+            out += ["One draw: each cell is one policy seed of one checkpoint, and its interval covers only the "
+                    "episodes, not another seed or checkpoint; the aggregates over runs are below.", ""]  # fmt: skip
         heads = [f"{c} ({_deg(r['shift_deg'] for r in rs if r['eval_view'] == c)})" for c in cols]
         out.append("| encoder | " + " | ".join(_md_escape(h) for h in heads) + " |")
         out.append("|---|" + "---:|" * len(cols))
         table: dict[str, dict[str, dict[str, Any]]] = {}
-        for r in rs:
-            table.setdefault(_label(r, extras), {})[r["eval_view"]] = r
+        for r, label in zip(rs, _labels(rs)):
+            table.setdefault(label, {})[r["eval_view"]] = r
         for label, cells in table.items():
             vals = []
             for c in cols:
                 r = cells.get(c)
                 vals.append(_MISSING if r is None or _isna(r["success"]) else
-                            f"{_fmt(r['success'])} [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]")  # fmt: skip
+                            f"{_fmt(r['success'])} [{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]"
+                            + (" †" if r.get("in_distribution") is True else ""))  # fmt: skip
             out.append(f"| {_md_escape(label)} | " + " | ".join(vals) + " |")
+        if any(r.get("in_distribution") is True for r in rs):
+            out += ["", "† in distribution: the cell's viewpoints can be ones the policy was trained on "
+                    "(`in_distribution`)."]  # fmt: skip
     return "\n".join(out) + "\n"
 
 
@@ -492,62 +527,217 @@ def _heatmap(encoder: str, recs: list[dict[str, Any]], path: Path) -> Path:
     return _save_png(fig, path)
 
 
-def _shift_rows(recs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Rows whose eval view is a train view, shifted in azimuth or not."""
-    return [r for r in recs if _base(r["eval_view"]) in _train_sets(r["train_views"])]
+def _colours(labels: Sequence[str]) -> dict[str, Any]:
+    """One colour per encoder label, the same in every plot of one leaderboard."""
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10" if len(labels) <= 10 else "tab20"]
+    return {label: cmap(i % cmap.N) for i, label in enumerate(labels)}
 
 
-def _shift_plot(recs: list[dict[str, Any]], path: Path) -> Path | None:
-    """Success vs azimuth offset per encoder (Wilson band) for each (env, protocol, train views)."""
-    panels: dict[tuple, list[dict[str, Any]]] = {}
-    for r in sorted(_shift_rows(recs), key=_row_key):
-        panels.setdefault((_s(r["env"]), _s(r["protocol"]), _s(r["train_views"])), []).append(r)
-    panels = {k: rs for k, rs in panels.items() if any(_shifted(r["eval_view"], r["azimuth_offset"]) for r in rs)}
-    if not panels:
+def _by_setting(recs: Iterable[Mapping[str, Any]]) -> dict[tuple, list[Mapping[str, Any]]]:
+    out: dict[tuple, list[Mapping[str, Any]]] = {}
+    for r in recs:
+        out.setdefault(tuple(r.get(k) for k in aggregate.SETTING_KEYS), []).append(r)
+    return out
+
+
+def _setting_title(key: tuple) -> str:
+    return aggregate.setting_text(dict(zip(aggregate.SETTING_KEYS, key)))
+
+
+def _tick(r: Mapping[str, Any]) -> str:
+    """A condition as an axis label: eval view (``†`` when in distribution), its jitter unless none, its shift."""
+    text = _s(r["eval_view"]) + (" †" if r.get("in_distribution") is True else "")
+    if _s(r["eval_jitter"]) not in ("", "none"):
+        text += f"\n{_s(r['eval_jitter'])}"
+    return text + ("\n?°" if _isna(r.get("shift_deg")) else f"\n{float(r['shift_deg']):.0f}°")
+
+
+def _shift_plot(runs: pd.DataFrame, aggregates: pd.DataFrame, path: Path) -> Path | None:
+    """Success against viewpoint shift: one block per setting with two or more conditions, one panel per
+    encoder sharing the y axis 0..1, every condition on the x axis in order of ``shift_deg``. The bold line
+    is the mean over the encoder's runs × tasks with its stratified-bootstrap 95% interval; each faint line
+    is one pretraining draw (mean over its policy seeds and tasks); hollow markers are held-out eval
+    jitter. An encoder with one run also shows the Wilson 95% interval of that run's episodes."""
+    from matplotlib.lines import Line2D
+
+    aggs = [r for r in _records(aggregates) if r["score"] == "success"]
+    blocks = {k: rs for k, rs in _by_setting(aggs).items() if len({r["condition"] for r in rs}) > 1}
+    if not blocks:
         return None
-    ncols = min(3, len(panels))
-    nrows = math.ceil(len(panels) / ncols)
-    fig = _figure(5.0 * ncols, 3.6 * nrows)
-    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
-    palette = [f"C{i}" for i in range(10)]
-    encoders = sorted({_s(r["encoder"]) for rs in panels.values() for r in rs})
-    colour = {e: palette[i % len(palette)] for i, e in enumerate(encoders)}  # one colour per encoder everywhere
-    styles, markers = ["-", "--", ":", "-."], ["o", "s", "^", "D"]  # several curves of one encoder
-    for ax, ((env, protocol, train_views), rs) in zip(axes, panels.items()):
-        extras = _varying(rs, (*_PER_ENCODER, *_TABLE_EXTRAS))
-        bases = {_base(r["eval_view"]) for r in rs}
-        curves: dict[str, list[dict[str, Any]]] = {}
-        encoder_of: dict[str, str] = {}
-        for r in rs:
-            label = _s(r["encoder"])
-            if len(bases) > 1:
-                label += f" ({_base(r['eval_view'])})"
-            if extras:
-                label += " " + " ".join(f"{f}={_short(f, r.get(f))}" for f in extras)
-            curves.setdefault(label, []).append(r)
-            encoder_of[label] = _s(r["encoder"])
-        used: dict[str, int] = {}
-        for label, pts in curves.items():
-            pts = sorted((p for p in pts if not _isna(p["success"])), key=lambda p: _offset(p["azimuth_offset"]))
-            x = [_offset(p["azimuth_offset"]) for p in pts]
-            y, lo, hi = ([float(p[k]) for p in pts] for k in ("success", "ci_low", "ci_high"))
-            c = colour[encoder_of[label]]
-            i = used.get(c, 0)
-            used[c] = i + 1
-            ax.plot(x, y, marker=markers[i % len(markers)], color=c, linestyle=styles[i % len(styles)], label=label)
-            if len(x) > 1:
-                ax.fill_between(x, lo, hi, color=c, alpha=0.2, linewidth=0)
-            else:  # a band needs two offsets; one point gets an error bar
-                ax.errorbar(x, y, yerr=[[y[0] - lo[0]], [hi[0] - y[0]]], color=c, capsize=3)
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_xlabel("azimuth offset of the eval camera (degrees)", fontsize=8)
-        ax.set_ylabel("success", fontsize=8)
-        ax.set_title(f"{env} · {protocol} · train {train_views}", fontsize=8)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    for ax in axes[len(panels) :]:
-        ax.set_visible(False)
-    fig.suptitle("Viewpoint shift: success, Wilson 95% band\n(episodes pooled over seeds)", fontsize=9)
+    run_blocks = _by_setting(_records(runs))
+    labels_all = sorted({_s(r["label"]) for r in aggs})
+    colour = _colours(labels_all)
+    most = min(5, max(len({r["label"] for r in rs}) for rs in blocks.values()))  # panels of one size in every block
+    shapes = {k: (math.ceil(len({r["label"] for r in rs}) / most), most) for k, rs in blocks.items()}
+    ncond = max(len({r["condition"] for r in rs}) for rs in blocks.values())
+    width = max(c for _, c in shapes.values()) * max(3.0, 0.45 * ncond + 1.0) + 0.5
+    heights = [3.0 * rows + 0.7 for rows, _ in shapes.values()]
+    fig = _figure(width, sum(heights) + 0.8)
+    subs = fig.subfigures(len(blocks), 1, squeeze=False, height_ratios=heights)[:, 0]
+    for sf, (key, rs) in zip(subs, blocks.items()):
+        conds = list(dict.fromkeys(r["condition"] for r in rs))  # aggregate rows are in order of shift
+        meta = {r["condition"]: r for r in rs}
+        labels = sorted({_s(r["label"]) for r in rs})
+        nrows, ncols = shapes[key]
+        axes = sf.subplots(nrows, ncols, squeeze=False, sharey=True).ravel()
+        for ax, label in zip(axes, labels):
+            c = colour[label]
+            mine = {r["condition"]: r for r in rs if r["label"] == label}
+            cells = [r for r in run_blocks.get(key, []) if r["label"] == label and r["success"] is not None]
+            draws: dict[str, dict[str, list[float]]] = {}
+            for r in cells:
+                draws.setdefault(_s(r["run"]).split("/")[0], {}).setdefault(r["condition"], []).append(r["success"])
+            for draw in sorted(draws):
+                xs = [i for i, cond in enumerate(conds) if cond in draws[draw]]
+                ys = [sum(draws[draw][conds[i]]) / len(draws[draw][conds[i]]) for i in xs]
+                ax.plot(xs, ys, color=c, alpha=0.3, linewidth=1, marker=".", markersize=3)
+            xs = [i for i, cond in enumerate(conds) if cond in mine and mine[cond]["mean"] is not None]
+            y = [float(mine[conds[i]]["mean"]) for i in xs]
+            lo = [float(mine[conds[i]]["mean_low"]) for i in xs]
+            hi = [float(mine[conds[i]]["mean_high"]) for i in xs]
+            ax.plot(xs, y, color=c, linewidth=2)
+            ax.errorbar(xs, y, yerr=[[a - b for a, b in zip(y, lo)], [b - a for a, b in zip(y, hi)]], fmt="none",
+                        ecolor=c, capsize=3, linewidth=1.2)  # fmt: skip
+            for i, v in zip(xs, y):
+                face = "white" if meta[conds[i]]["heldout"] else c  # hollow: held-out eval jitter
+                ax.plot(i, v, marker="o", markersize=6, color=c, markerfacecolor=face)
+            n_runs = max((int(r["n_runs"]) for r in mine.values()), default=0)
+            n_tasks = max((int(r["n_tasks"]) for r in mine.values()), default=0)
+            if n_runs == 1:
+                for i in xs:
+                    here = [r for r in cells if r["condition"] == conds[i]]
+                    k, n = sum(int(r["successes"]) for r in here), sum(int(r["n"]) for r in here)
+                    a, b = wilson(k, n)
+                    ax.errorbar(i + 0.15, k / n, yerr=[[k / n - a], [b - k / n]], fmt="none", ecolor="0.45",
+                                capsize=2, linewidth=0.8)  # fmt: skip
+            draw_note = " · one draw" if n_runs == 1 else ""
+            ax.set_title(f"{label}\n{n_runs} run(s) × {n_tasks} task(s){draw_note}", fontsize=8)
+            ticks = [_tick(meta[cond]).replace("\n", " · ") for cond in conds]
+            ax.set_xticks(range(len(conds)), ticks, rotation=40, ha="right", rotation_mode="anchor", fontsize=6)
+            ax.set_xlim(-0.5, len(conds) - 0.5)
+            ax.set_ylim(-0.03, 1.03)
+            ax.tick_params(axis="y", labelsize=7)
+            ax.grid(alpha=0.3)
+        for ax in axes[::ncols]:
+            ax.set_ylabel("success", fontsize=8)
+        for ax in axes[len(labels) :]:
+            ax.set_visible(False)
+        one = any(int(r["n_runs"]) == 1 for r in rs)
+        sf.suptitle(_setting_title(key) + (f"\n{aggregate.ONE_DRAW}" if one else ""), fontsize=8)
+    handles = [Line2D([], [], color="0.2", linewidth=2, marker="o", label="mean over runs × tasks, bootstrap 95%"),
+               Line2D([], [], color="0.2", alpha=0.3, linewidth=1, marker=".", label="one pretraining draw"),
+               Line2D([], [], color="0.2", linewidth=0, marker="o", markerfacecolor="white",
+                      label="held-out eval jitter"),
+               Line2D([], [], color="0.45", linewidth=0.8, label="Wilson 95%, episodes of a single run")]  # fmt: skip
+    fig.legend(handles=handles, loc="outside lower center", ncols=4 if width > 9 else 2, fontsize=7, frameon=False)
+    fig.suptitle("Viewpoint shift: success per condition, ordered by shift († in distribution)", fontsize=9)
+    return _save_png(fig, path)
+
+
+_INTERVAL_ROWS = (("success", "iqm", "IQM success"), ("success", "mean", "mean success"),
+                  ("relative", "iqm", "IQM relative"), ("relative", "mean", "mean relative"))  # fmt: skip
+
+
+def _interval_plot(aggregates: pd.DataFrame, path: Path) -> Path | None:
+    """rliable's interval-estimate plot: per setting, a row per metric (IQM and mean of success and of
+    relative success) and a column per condition; each bar is an encoder's 95% interval, the black tick
+    its point estimate. Drawn here on one Agg figure: ``rliable.plot_utils.plot_interval_estimates``
+    opens a pyplot figure per call and holds one condition."""
+    recs = _records(aggregates)
+    blocks = _by_setting(recs)
+    if not any(r["iqm"] is not None for r in recs):
+        return None
+    colour = _colours(sorted({_s(r["label"]) for r in recs}))
+    layout = []
+    for key, rs in blocks.items():
+        conds = list(dict.fromkeys(r["condition"] for r in rs if r["score"] == "success"))
+        specs = [s for s in _INTERVAL_ROWS if any(r["score"] == s[0] for r in rs)]
+        labels = sorted({_s(r["label"]) for r in rs})
+        layout.append((key, rs, conds, specs, labels))
+    width = 1.8 + 2.1 * max(len(conds) for _, _, conds, _, _ in layout)
+    heights = [len(specs) * (0.55 + 0.2 * len(labels)) + 0.6 for _, _, _, specs, labels in layout]
+    fig = _figure(width, sum(heights))
+    subs = fig.subfigures(len(layout), 1, squeeze=False, height_ratios=heights)[:, 0]
+    for sf, (key, rs, conds, specs, labels) in zip(subs, layout):
+        axes = sf.subplots(len(specs), len(conds), squeeze=False)
+        at = {(r["score"], r["condition"], _s(r["label"])): r for r in rs}
+        meta = {r["condition"]: r for r in rs if r["score"] == "success"}
+        for i, (score, metric, name) in enumerate(specs):
+            highs = [float(r[f"{metric}_high"]) for r in rs if r["score"] == score and r[metric] is not None]
+            right = 1.0 if score == "success" else max([1.0, *highs]) * 1.05
+            for j, cond in enumerate(conds):
+                ax = axes[i, j]
+                for y, label in enumerate(labels):
+                    r = at.get((score, cond, label))
+                    if r is None:
+                        continue
+                    if r[metric] is None:
+                        ax.text(0.01 * right, y, "skipped", fontsize=6, va="center", color="0.4")
+                        continue
+                    lo, hi = float(r[f"{metric}_low"]), float(r[f"{metric}_high"])
+                    ax.barh(y, hi - lo, left=lo, height=0.6, color=colour[label], alpha=0.75)
+                    ax.vlines(float(r[metric]), y - 0.3, y + 0.3, color="k", alpha=0.6)
+                if score == "relative" and not any((score, cond, label) in at for label in labels):
+                    ax.text(0.5, 0.5, "in-view reference", transform=ax.transAxes, ha="center", fontsize=7,
+                            color="0.4")  # fmt: skip
+                if score == "relative":
+                    ax.axvline(1.0, color="0.6", linewidth=0.8, linestyle=":")  # as good as in view
+                ax.set_xlim(0.0, right)
+                ax.set_ylim(len(labels) - 0.5, -0.5)
+                ax.set_yticks(range(len(labels)), labels if j == 0 else [], fontsize=7)
+                ax.tick_params(axis="x", labelsize=6)
+                ax.grid(True, axis="x", alpha=0.25)
+                if i == 0:
+                    ax.set_title(_tick(meta[cond]).replace("\n", " · "), fontsize=7)
+                if j == 0:
+                    ax.set_ylabel(name, fontsize=8)
+        one = any(int(r["n_runs"]) == 1 for r in rs)
+        sf.suptitle(_setting_title(key) + (f"\n{aggregate.ONE_DRAW}" if one else ""), fontsize=8)
+    fig.suptitle("Aggregates over runs × tasks with stratified-bootstrap 95% intervals (rliable)", fontsize=9)
+    return _save_png(fig, path)
+
+
+def _profile_plot(profiles: pd.DataFrame, path: Path) -> Path | None:
+    """Performance profiles (``rliable.plot_utils.plot_performance_profiles``): per setting, one panel per
+    condition, the fraction of each encoder's runs × tasks with success above τ, with its 95% band."""
+    from matplotlib.lines import Line2D
+    from rliable import plot_utils
+
+    recs = _records(profiles)
+    if not recs:
+        return None
+    blocks = _by_setting(recs)
+    colour = _colours(sorted({_s(r["label"]) for r in recs}))
+    most = min(3, max(len({r["condition"] for r in rs}) for rs in blocks.values()))
+    shapes = {k: (math.ceil(len({r["condition"] for r in rs}) / most), most) for k, rs in blocks.items()}
+    width = 3.6 * max(c for _, c in shapes.values()) + 0.4
+    heights = [3.0 * rows + 0.6 for rows, _ in shapes.values()]
+    fig = _figure(width, sum(heights) + 0.6)
+    subs = fig.subfigures(len(blocks), 1, squeeze=False, height_ratios=heights)[:, 0]
+    for sf, (key, rs) in zip(subs, blocks.items()):
+        conds = list(dict.fromkeys(r["condition"] for r in rs))
+        nrows, ncols = shapes[key]
+        axes = sf.subplots(nrows, ncols, squeeze=False).ravel()
+        for ax, cond in zip(axes, conds):
+            mine = [r for r in rs if r["condition"] == cond]
+            labels = list(dict.fromkeys(_s(r["label"]) for r in mine))
+            curve = {lab: [r for r in mine if _s(r["label"]) == lab] for lab in labels}
+            plot_utils.plot_performance_profiles(
+                {lab: np.array([r["fraction"] for r in c]) for lab, c in curve.items()}, np.array(aggregate.TAUS),
+                performance_profile_cis={lab: np.array([[r["fraction_low"] for r in c], [r["fraction_high"] for r in c]])
+                                         for lab, c in curve.items()},
+                ax=ax, colors={lab: colour[lab] for lab in labels}, xlabel="success τ",
+                ylabel="fraction of runs × tasks > τ", labelsize=7, ticklabelsize=6, wrect=4, hrect=4)  # fmt: skip
+            ax.set_title(_tick(mine[0]).replace("\n", " · "), fontsize=7)
+        for ax in axes[len(conds) :]:
+            ax.set_visible(False)
+        one = any(int(r["n_runs"]) == 1 for r in rs)
+        sf.suptitle(_setting_title(key) + (f"\n{aggregate.ONE_DRAW}" if one else ""), fontsize=8)
+    handles = [Line2D([], [], color=colour[lab], linewidth=2, label=lab) for lab in colour]
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(5, len(handles)), fontsize=7, frameon=False)
+    fig.suptitle("Performance profiles of success, stratified-bootstrap 95% bands (rliable)", fontsize=9)
     return _save_png(fig, path)
 
 
@@ -559,11 +749,15 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
     """Write the leaderboard files derived from the result cells under ``dirs`` into ``out_dir``.
 
     Files: ``{name}.csv`` (every cell, :data:`~mvbench.results.ROW_FIELDS` columns),
-    ``{name}-summary.csv`` (seeds pooled, :data:`SUMMARY_FIELDS`), ``{name}.md`` (cross-view tables),
-    ``{name}-heatmap-<encoder>.png`` per encoder, and ``{name}-shift.png`` when there are
-    azimuth-shifted eval views of a train view. Every file is written atomically; the CSV and
-    Markdown files are byte-identical for the same input. Heatmaps or a shift plot of ``name`` left
-    by an earlier run that this input no longer produces are removed.
+    ``{name}-summary.csv`` (seeds pooled, :data:`SUMMARY_FIELDS`), ``{name}.md`` (cross-view tables,
+    then the aggregates over runs), the aggregates of :mod:`mvbench.aggregate`: ``{name}-runs.csv``
+    (:data:`~mvbench.aggregate.RUN_FIELDS`), ``{name}-aggregate.csv``, ``{name}-improvement.csv``,
+    ``{name}-profiles.csv``; then the plots: ``{name}-heatmap-<encoder>.png`` per encoder,
+    ``{name}-shift.png`` when a setting has two or more conditions, ``{name}-intervals.png`` when some
+    aggregate has a value, and ``{name}-profiles.png`` when some encoder has a success profile. Every
+    file is written atomically; the CSV and Markdown files are byte-identical for the same input (the
+    bootstrap is seeded, :data:`~mvbench.aggregate.SEED`). Plots of ``name`` left by an earlier run
+    that this input no longer produces are removed.
 
     Returns:
         The paths written, in the order above.
@@ -585,7 +779,14 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
 
     text(out / f"{name}.csv", cells[list(ROW_FIELDS)].to_csv(index=False, lineterminator="\n"))
     text(out / f"{name}-summary.csv", summary.to_csv(index=False, lineterminator="\n"))
-    text(out / f"{name}.md", to_markdown(summary, len(cells)))
+    runs = aggregate.run_scores(cells)
+    matrices = aggregate.score_matrices(runs)
+    aggs = aggregate.aggregate(matrices)
+    profs = aggregate.profiles(matrices)
+    text(out / f"{name}.md", to_markdown(summary, len(cells)) + "\n" + aggregate.to_markdown(aggs, name))
+    for suffix, frame in (("runs", runs), ("aggregate", aggs), ("improvement", aggregate.improvement(matrices)),
+                          ("profiles", profs)):  # fmt: skip
+        text(out / f"{name}-{suffix}.csv", frame.to_csv(index=False, lineterminator="\n"))
 
     recs = _records(summary)
     encoders = sorted({_s(r["encoder"]) for r in recs})
@@ -596,11 +797,12 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
     pngs = []
     for e in encoders:
         pngs.append(_heatmap(e, [r for r in recs if _s(r["encoder"]) == e], out / f"{name}-heatmap-{slugs[e]}.png"))
-    shift = _shift_plot(recs, out / f"{name}-shift.png")
-    if shift is not None:
-        pngs.append(shift)
+    plots = [_shift_plot(runs, aggs, out / f"{name}-shift.png"), _interval_plot(aggs, out / f"{name}-intervals.png"),
+             _profile_plot(profs, out / f"{name}-profiles.png")]  # fmt: skip
+    pngs += [p for p in plots if p is not None]
     keep = set(pngs)
-    for stale in [*out.glob(f"{name}-heatmap-*.png"), out / f"{name}-shift.png"]:
+    ours = [*out.glob(f"{name}-heatmap-*.png"), *(out / f"{name}-{k}.png" for k in ("shift", "intervals", "profiles"))]
+    for stale in ours:
         if stale not in keep and stale.is_file():
             stale.unlink()
     return written + pngs

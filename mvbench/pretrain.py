@@ -91,11 +91,16 @@ class PretrainConfig:
     """torch threads while training (None: torch's current setting, by default one per core). The
     weights depend on it: float sums split over another number of threads round differently (ViPILA
     after 4 steps: 1 and 2 threads give different weights, two runs with 2 threads identical ones)."""
+    snapshots: tuple[int, ...] = ()
+    """Steps (each < ``steps``) at which a complete checkpoint is also written to ``OUT/step-<N>``: the
+    weights (EMA applied, ``finish_training`` run) an ``N``-step run would end with, bit for bit, for a
+    pretraining-budget curve from one run. Taking them changes nothing in the run itself."""
 
     def identity(self) -> dict:
         d = asdict(self)
         d.pop("device")
         d.pop("out")
+        d.pop("snapshots")  # they do not change the run's weights (tests/test_pretrain.py)
         if d["threads"] is None:  # not pinned: a run may resume on a machine with other cores
             d.pop("threads")
         d["dataset"] = str(Path(self.dataset).resolve())
@@ -301,6 +306,11 @@ def validate(cfg: PretrainConfig) -> tuple[type, dict[str, Any], torch.device, d
     hp = {**base, **{k: v for k, v in (("steps", cfg.steps), ("batch_size", cfg.batch_size),
                                        ("lr", cfg.lr)) if v is not None}}  # fmt: skip
     checks.positive_int("--steps", hp["steps"])
+    for s in cfg.snapshots:
+        if not checks.is_int(s) or not 0 < s < hp["steps"]:
+            raise MvbenchError(f"--snapshots must be steps between 1 and {hp['steps'] - 1} (--steps - 1); got {s!r}")
+    if len(set(cfg.snapshots)) != len(cfg.snapshots):
+        raise MvbenchError(f"--snapshots repeats a step in {list(cfg.snapshots)}; give each once")
     checks.positive_int("--batch-size", hp["batch_size"])
     checks.positive_float("--lr", hp["lr"])
     checks.out_dir("--out", cfg.out)
@@ -323,6 +333,32 @@ def _build(cls, demos: DemoData, encoder_config: dict[str, Any], user: dict[str,
 
 
 # ---------------------------------------------------------------------------- the loop
+def _finish(model, ema, demos: DemoData, rng: np.random.Generator, hp: dict, history: list, cfg: PretrainConfig,
+            out: Path, identity: dict) -> None:  # fmt: skip
+    """The checkpoint a run ends with: the EMA's weights, ``finish_training``, weights, config and curve."""
+    if ema is not None:
+        ema.copy_to(model.parameters())
+    finished = model.finish_training(demos, rng, hp["batch_size"])
+    training = {"dataset": str(Path(cfg.dataset).resolve()), "views": demos.views, "episodes": len(demos.episodes),
+                "env": demos.config.get("env"), "seed": cfg.seed, **hp, "identity": identity,
+                "torch_threads": torch.get_num_threads(),
+                "final_loss": history[-1]["loss"] if history else None, **finished}  # fmt: skip
+    save_encoder(model, out, training=training)
+    _write_curve(out, history)
+
+
+def _write_snapshot(path: Path, model, ema, demos: DemoData, rng: np.random.Generator, hp: dict, history: list,
+                    cfg: PretrainConfig) -> None:  # fmt: skip
+    """``path`` as the checkpoint of a run of ``len(history)`` steps, from copies: the run goes on untouched
+    (its model, EMA, numpy generator and torch's generators are not advanced)."""
+    import copy
+
+    short = {**hp, "steps": len(history)}
+    with torch.random.fork_rng(devices=[]):
+        _finish(copy.deepcopy(model), copy.deepcopy(ema), demos, copy.deepcopy(rng), short, list(history), cfg, path,
+                {**cfg.identity(), **short})  # fmt: skip
+
+
 def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
     """Train (or resume, or skip if finished) and return the checkpoint directory."""
     validate(cfg)
@@ -381,19 +417,13 @@ def _pretrain(cfg: PretrainConfig, progress: bool) -> Path:
         history.append({"step": step, "loss": float(loss.item()), **{k: float(v) for k, v in metrics.items()}})
         bar.update(1)
         bar.set_postfix(loss=f"{history[-1]['loss']:.4f}")
+        if step in cfg.snapshots:
+            _write_snapshot(out / f"step-{step}", model, ema, demos, rng, hp, history, cfg)
         if step % cfg.checkpoint_every == 0 and step < hp["steps"]:
             _save_state(state_dir, step, model, opt, ema, rng, history, identity)
             _write_curve(out, history)
     bar.close()
-    if ema is not None:
-        ema.copy_to(model.parameters())
-    finished = model.finish_training(demos, rng, hp["batch_size"])
-    training = {"dataset": str(Path(cfg.dataset).resolve()), "views": demos.views, "episodes": len(demos.episodes),
-                "env": demos.config.get("env"), "seed": cfg.seed, **hp, "identity": identity,
-                "torch_threads": torch.get_num_threads(),
-                "final_loss": history[-1]["loss"] if history else None, **finished}  # fmt: skip
-    save_encoder(model, out, training=training)
-    _write_curve(out, history)
+    _finish(model, ema, demos, rng, hp, history, cfg, out, identity)
     for name in (STATE_FILE, LEGACY_META, f"{STATE_FILE}.tmp"):
         (state_dir / name).unlink(missing_ok=True)
     if state_dir.exists():

@@ -31,7 +31,7 @@ def make_row(encoder, seed, eval_view, successes, n=N, train_views="front", **ov
               "quality": "fast", "harness_version": 1, "encoder_version": f"{encoder}=1",
               "policy_version": "BCPolicy=1,Policy=1"} | over  # fmt: skip
     lo, hi = wilson(successes, n)
-    return config | {
+    return {"in_distribution": None, "pretrain_seed": None} | config | {
         "env_version": "v0", "shift_deg": shift, "successes": successes, "success": successes / n, "ci_low": lo,
         "ci_high": hi, "auc": None, "max": None, "last4": None, "mean_length": 42.0, "mvbench_version": "0.1.0",
         "git_sha": "abc", "config_hash": stable_hash(config), "cell_hash": stable_hash(config),
@@ -90,8 +90,10 @@ def test_outputs_deterministic_and_complete(tmp_path, results):
     a = write_leaderboard([results], tmp_path / "a")
     b = write_leaderboard([results], tmp_path / "b", name="results")
     names = [p.name for p in a]
-    assert names == ["results.csv", "results-summary.csv", "results.md", "results-heatmap-enc-a.png",
-                     "results-heatmap-enc-b.png", "results-shift.png"]  # fmt: skip
+    assert names == ["results.csv", "results-summary.csv", "results.md", "results-runs.csv", "results-aggregate.csv",
+                     "results-improvement.csv", "results-profiles.csv", "results-heatmap-enc-a.png",
+                     "results-heatmap-enc-b.png", "results-shift.png", "results-intervals.png",
+                     "results-profiles.png"]  # fmt: skip
     for pa, pb in zip(a, b):
         if pa.suffix in (".csv", ".md"):
             assert pa.read_bytes() == pb.read_bytes(), pa.name
@@ -121,18 +123,27 @@ def test_same_output_whatever_the_order_rows_were_written(tmp_path):
         write_row(second, row)
     a = write_leaderboard(first, tmp_path / "a")
     b = write_leaderboard(second, tmp_path / "b")
-    assert [p.read_bytes() for p in a[:3]] == [p.read_bytes() for p in b[:3]]
+    assert [p.read_bytes() for p in a[:7]] == [p.read_bytes() for p in b[:7]]  # the tables, aggregates included
 
 
-def test_stale_plots_are_removed_and_no_shift_plot_without_shifted_views(tmp_path, results):
+def test_stale_plots_are_removed_and_no_shift_plot_for_one_condition(tmp_path, results):
     out = tmp_path / "out"
     write_leaderboard(results, out)
     (out / "results-heatmap-gone.png").write_bytes(b"old")
     only = tmp_path / "only"
     write_row(only, make_row("enc-b", 0, "left", 3))
     paths = write_leaderboard(only, out)
-    assert [p.name for p in paths][3:] == ["results-heatmap-enc-b.png"]
-    assert sorted(p.name for p in out.glob("*.png")) == ["results-heatmap-enc-b.png"]
+    pngs = ["results-heatmap-enc-b.png", "results-intervals.png", "results-profiles.png"]
+    assert [p.name for p in paths][7:] == pngs  # one condition: nothing to draw against shift
+    assert sorted(p.name for p in out.glob("*.png")) == sorted(pngs)
+
+
+def test_shift_plot_covers_named_views_that_are_not_azimuth_offsets(tmp_path):
+    root = tmp_path / "r"
+    for seed in (0, 1):
+        write_row(root, make_row("enc-a", seed, "front", 4))
+        write_row(root, make_row("enc-a", seed, "left", 1))  # 90° away, but no azimuth offset of `front`
+    assert "results-shift.png" in [p.name for p in write_leaderboard(root, tmp_path / "o")]
 
 
 def test_format_table_lists_every_encoder_and_view(results):
@@ -154,7 +165,7 @@ def test_several_train_views_and_extras_get_their_own_rows(tmp_path):
     write_row(root, make_row("enc-a", 0, "left", 1, eval_jitter="small-heldout"))
     text = format_table(load_rows(root))
     assert "enc-a [bc, front,left]" in text and "eval_jitter=small-heldout" in text
-    md = write_leaderboard(root, tmp_path / "o")[2].read_text()
+    md = write_leaderboard(root, tmp_path / "o")[2].read_text().split("\n## Aggregates over runs")[0]
     assert md.count("\n## ") == 3  # (front, none), (front, small-heldout), (front,left, none)
 
 
@@ -173,7 +184,7 @@ def test_cells_differing_only_in_quality_or_code_version_are_not_pooled(tmp_path
     assert "quality=full" in text and "harness_version=2" in text and "encoder_version=enc-a=2" in text
     out = write_leaderboard(root, tmp_path / "o")
     assert "quality" in out[0].read_text().splitlines()[0].split(",")
-    md = out[2].read_text()
+    md = out[2].read_text().split("\n## Aggregates over runs")[0]  # the per-cell tables
     assert md.count("\n## ") == 3  # fast, full, harness 2; the encoder's two code versions are two rows
     assert "`full` quality" in md and "0.20 [" in md and "0.60 [" in md and "0.80 [" in md and "0.40 [" in md
 

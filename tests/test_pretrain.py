@@ -64,6 +64,33 @@ def test_pinned_threads_train_on_that_many_whatever_the_caller_has(tiny_demos, t
     assert "threads" not in unpinned.identity()  # an unpinned run may resume on a machine with other cores
 
 
+def test_a_snapshot_is_the_checkpoint_a_shorter_run_ends_with(tiny_demos, tmp_path):
+    """ViPILA: an EMA and a finish_training that draws batches, the two places a snapshot could leak into."""
+    kw = dict(batch_size=4, threads=1, checkpoint_every=3)
+    long = pretrain(PretrainConfig("vipila", str(tiny_demos), str(tmp_path / "long"), steps=5, snapshots=(2, 4), **kw),
+                    progress=False)  # fmt: skip
+    plain = pretrain(PretrainConfig("vipila", str(tiny_demos), str(tmp_path / "plain"), steps=5, **kw), progress=False)
+    short = pretrain(PretrainConfig("vipila", str(tiny_demos), str(tmp_path / "short"), steps=2, **kw), progress=False)
+    wl, wp = _weights(long), _weights(plain)
+    assert all(torch.equal(wl[k], wp[k]) for k in wl)  # taking snapshots changed nothing in the run
+    snap, ws = _weights(long / "step-2"), _weights(short)
+    assert all(torch.equal(snap[k], ws[k]) for k in ws)
+    assert not all(torch.equal(snap[k], wl[k]) for k in wl)
+    cfg = json.loads((long / "step-4" / "config.json").read_text())["training"]
+    assert cfg["steps"] == 4 and cfg["identity"]["steps"] == 4 and "snapshots" not in cfg["identity"]
+    assert len(list(csv.DictReader(open(long / "step-4" / "loss.csv")))) == 4
+    # a 2-step run pointed at the snapshot finds it finished: the same identity
+    assert pretrain(PretrainConfig("vipila", str(tiny_demos), str(long / "step-2"), steps=2, **kw), progress=False)
+
+
+@pytest.mark.parametrize("snapshots", [(0,), (5,), (7,), (2, 2)])
+def test_bad_snapshots_are_refused_before_work(tiny_demos, tmp_path, snapshots):
+    with pytest.raises(MvbenchError, match="--snapshots"):
+        pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / "x"), steps=5, snapshots=snapshots),
+                 progress=False)  # fmt: skip
+    assert not (tmp_path / "x").exists()
+
+
 def test_bad_thread_count_is_refused_before_work(tiny_demos, tmp_path):
     with pytest.raises(MvbenchError, match="--threads"):
         pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / "x"), steps=3, threads=0), progress=False)

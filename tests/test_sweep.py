@@ -1,0 +1,260 @@
+"""``mvbench sweep``: the config is refused before any work, local and Ray write the same cells, resume.
+
+Tiny settings (1 demo, 1 episode per cell, 50 gradient steps): the numbers mean nothing, the files do.
+"""
+
+import argparse
+import contextlib
+import io
+import json
+import multiprocessing
+import os
+import re
+import shutil
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from mvbench.errors import MvbenchError
+from mvbench.sweep import cmd_sweep, run_sweep, run_unit
+from mvbench.sweep_config import load_sweep
+
+ENV = "MultiView-Reach-v0"
+NAN_ENCODER = f"{Path(__file__).parent / 'fakes' / 'nan_encoder.py'}:NaNEncoder"
+VOLATILE = ("date", "wall_s", "git_sha")
+TINY = {"encoders": ["state", "random-cnn"], "envs": [ENV], "seeds": [0],
+        "evaluations": [{"train_views": "front", "eval_views": "front"}], "demos": 1, "episodes": 1, "budget": 50}  # fmt: skip
+
+
+def write_config(path: Path, **changes) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump({"out": str(path.parent / "out"), **TINY, **changes}, sort_keys=False))
+    return path
+
+
+def sweep_args(config, **kw) -> argparse.Namespace:
+    return argparse.Namespace(**{"config": str(config), "backend": "local", "address": None, "workers": None,
+                                 "dry_run": False, **kw})  # fmt: skip
+
+
+def cells(out: Path) -> dict[str, dict]:
+    """cell file name -> its row without the fields that differ between two runs of the same cell."""
+    return {p.name: {k: v for k, v in json.loads(p.read_text()).items() if k not in VOLATILE}
+            for p in sorted((out / "cells").glob("*.json"))}  # fmt: skip
+
+
+def mtimes(out: Path) -> dict[str, int]:
+    return {p.name: p.stat().st_mtime_ns for p in (out / "cells").glob("*.json")}
+
+
+# ------------------------------------------------------------------------------------ validation
+BAD = {  # name: (config text or changes to TINY, what the one line must name)
+    "unknown key": ({"seed": [0]}, "unknown key 'seed' (did you mean 'seeds'?)"),
+    "unknown evaluation key": ({"evaluations": [{"eval_view": "front"}]}, "evaluations[0]: unknown key 'eval_view'"),
+    "unknown encoder": ({"encoders": ["state", "stat"]}, "encoders: unknown encoder 'stat' (did you mean 'state'?)"),
+    "unknown env": ({"envs": ["MultiView-Rech-v0"]}, "envs: unknown env id 'MultiView-Rech-v0'"),
+    "unknown protocol": ({"protocols": ["bcc"]}, "protocols: unknown protocol 'bcc'"),
+    "unknown view": ({"evaluations": [{"eval_views": "front,lefty"}]}, "unknown eval view 'lefty'"),
+    "negative seed": ({"seeds": [0, -1]}, "seeds must be a list of integers >= 0, e.g. [0, 1, 2]; got -1"),
+    "bool seed": ({"pretrain_seeds": [True]}, "pretrain_seeds must be a list of integers >= 0, e.g. [0, 1, 2]; got True"),
+    "repeated seed": ({"seeds": [1, 1]}, "seeds repeats 1"),
+    "seeds not a list": ({"seeds": "0,1"}, "seeds must be a non-empty list, e.g. [0, 1, 2]; got '0,1'"),
+    "wrong type": ({"demos": "3"}, "demos must be positive (an integer >= 1), got '3'"),
+    "zero episodes": ({"episodes": 0}, "episodes must be positive (an integer >= 1), got 0"),
+    "unknown quality": ({"quality": "ultra"}, "unknown render quality 'ultra'"),
+    "missing key": ({"envs": None}, "the key 'envs' is required"),
+    "cell given twice": ({"evaluations": [{"eval_views": "front,left"}, {"eval_views": "left"}]},
+                         "evaluations[0] and evaluations[1] both evaluate view set 'left'"),
+    "encoder cannot do protocol": ({"protocols": ["latent-prompt"]}, "'state' is not one"),
+    "default checkpoint lacks a view": ({"encoders": ["mv-mae"], "evaluations": [{"eval_views": "left"}]},
+                                        "covers views front, wrist only, not 'left'"),
+    "not a mapping": ("- state\n- random-cnn\n", "must be a mapping of keys"),
+    "key twice": ("out: a\nencoders: [state]\nenvs: [MultiView-Reach-v0]\nseeds: [0]\nseeds: [1]\n",
+                  "key 'seeds' is given twice (line 5)"),
+    "bad yaml": ("out: a\nencoders: [state\n", "is not valid YAML at line"),
+    "missing file": (None, "does not exist"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_configs_are_refused_with_one_line_before_any_work(case, tmp_path, monkeypatch):
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    content, expected = BAD[case]
+    config = tmp_path / "sweep.yaml"
+    if isinstance(content, dict):
+        data = {"out": str(tmp_path / "out"), **TINY, **content}
+        config.write_text(yaml.safe_dump({k: v for k, v in data.items() if v is not None}))
+    elif isinstance(content, str):
+        config.write_text(content.replace("out: a", f"out: {tmp_path / 'out'}"))
+    with pytest.raises(MvbenchError) as err:
+        cmd_sweep(sweep_args(config))
+    message = str(err.value)
+    assert expected in message and "\n" not in message
+    assert message.startswith(f"sweep config {str(config)!r}: ")
+    assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()  # nothing written
+
+
+@pytest.mark.parametrize("change, expected", [
+    ({"workers": 0}, "--workers must be positive (an integer >= 1), got 0"),
+    ({"address": "10.0.0.1:6379"}, "--address 10.0.0.1:6379 needs --backend ray"),
+])  # fmt: skip
+def test_bad_backend_options_are_refused_before_any_work(change, expected, tmp_path):
+    with pytest.raises(MvbenchError, match=re.escape(expected)):
+        cmd_sweep(sweep_args(write_config(tmp_path / "sweep.yaml"), **change))
+    assert not (tmp_path / "out").exists()
+
+
+def test_units_are_encoder_pretrain_seed_env_and_the_dry_run_writes_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    config = write_config(tmp_path / "sweep.yaml", encoders=["state", "tcn"], envs=[ENV, "MultiView-ButtonPress-v0"],
+                          pretrain_seeds=[0, 2], seeds=[0, 1], protocols=["bc", "diffusion"],
+                          evaluations=[{"eval_views": "front,front@+30"}, {"train_views": ["front", "left"],
+                                                                           "eval_views": ["right"]}])  # fmt: skip
+    sweep = load_sweep(config)
+    names = [u.name for u in sweep.units]
+    assert names == [f"state on {ENV}", "state on MultiView-ButtonPress-v0",  # nothing to pretrain: one unit
+                     f"tcn (pretrain seed 0) on {ENV}", "tcn (pretrain seed 0) on MultiView-ButtonPress-v0",
+                     f"tcn (pretrain seed 2) on {ENV}", "tcn (pretrain seed 2) on MultiView-ButtonPress-v0"]  # fmt: skip
+    for u in sweep.units:
+        assert len(u.configs) == 4 and u.cells == (2 + 1) * 2 * 2  # (views) x policy seeds x protocols
+        assert all(c.checkpoint is None and c.threads == 1 and c.out == str(tmp_path / "out") for c in u.configs)
+    assert sweep.units[1].configs[3].train_views == "front,left" and sweep.units[1].configs[3].protocol == "diffusion"
+    assert sweep.cells == 6 * 12
+    assert cmd_sweep(sweep_args(config, dry_run=True)) == 0
+    printed = capsys.readouterr().out
+    assert "6 units, 72 cells" in printed and f"tcn (pretrain seed 2) on {ENV}: 12 cells" in printed
+    assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
+
+
+def test_the_documented_example_and_the_smoke_config_are_valid(tmp_path, monkeypatch):
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    root = Path(__file__).resolve().parents[1]
+    example = re.search(r"```yaml\n(.*?)```", (root / "docs" / "sweeps.md").read_text(), re.S).group(1)
+    config = tmp_path / "example.yaml"
+    config.write_text(example.replace("out: runs/my-sweep", f"out: {tmp_path / 'out'}"))
+    sweep = load_sweep(config)
+    assert (len(sweep.units), sweep.cells) == (8, 80)  # what docs/sweeps.md says it is
+    smoke = load_sweep(root / "leaderboard" / "sweeps" / "smoke.yaml")
+    assert [u.name for u in smoke.units] == [f"state on {ENV}", f"random-cnn on {ENV}"] and smoke.cells == 8
+    assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
+
+
+# ------------------------------------------------------------------------------------ runs
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory, module_cache):
+    """The tiny sweep plus a unit that fails (NaN features), run with ``--backend local`` by cmd_sweep."""
+    root = tmp_path_factory.mktemp("local")
+    config = write_config(root / "sweep.yaml", encoders=[*TINY["encoders"], NAN_ENCODER])
+    out = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(out):
+        mp.setenv("MVBENCH_CACHE", str(module_cache))
+        t0 = time.perf_counter()
+        code = cmd_sweep(sweep_args(config, workers=2))
+    print(f"local sweep: {time.perf_counter() - t0:.0f} s")
+    return code, out.getvalue(), root / "out"
+
+
+def test_a_failed_unit_is_reported_and_the_others_finish(local_sweep):
+    code, printed, out = local_sweep
+    assert code == 1  # one unit failed
+    assert f"failed: {NAN_ENCODER} on {ENV}: encoder 'nan-encoder' produced non-finite (NaN or infinite)" in printed
+    assert "2 of 3 units done, 1 failed; 2 of 3 cells" in printed
+    assert len(cells(out)) == 2
+    (log,) = (out / "failures").glob("*.txt")
+    assert "Traceback" in log.read_text() and "NaN" in log.read_text()
+
+
+def test_the_sweep_records_where_its_time_went(local_sweep):
+    import json
+
+    _, printed, out = local_sweep
+    (line,) = (out / "sweep-cost.jsonl").read_text().splitlines()
+    cost = json.loads(line)
+    assert cost["units"] == 3 and cost["failed"] == 1 and cost["wall_s"] > 0 and cost["backend"] == "local"
+    for stage in ("demos", "encoding", "policy training", "episodes", "episodes/render", "episodes/physics",
+                  "episodes/encode", "episodes/act"):  # fmt: skip
+        assert cost["stages"][stage]["calls"] > 0, stage  # summed from the worker processes
+    assert "where the time went" in printed and "episodes" in printed
+
+
+def test_ray_writes_the_cells_that_local_writes(local_sweep, tmp_path, mvbench_cache):
+    ray = pytest.importorskip("ray")
+    _, _, local_out = local_sweep
+    config = write_config(tmp_path / "sweep.yaml", encoders=[*TINY["encoders"], NAN_ENCODER])
+    t0 = time.perf_counter()
+    results = run_sweep(load_sweep(config), backend="ray", workers=2, progress=False)  # a local Ray of 2 CPUs
+    print(f"ray sweep: {time.perf_counter() - t0:.0f} s")
+    assert not ray.is_initialized()  # the Ray it started is shut down
+    assert [r.ok for r in results] == [True, True, False] and "NaN or infinite" in results[2].error
+    ray_cells = cells(tmp_path / "out")
+    assert len(ray_cells) == 2 and ray_cells == cells(local_out)  # same file names (cell hashes), same rows
+    assert all(len(row["outcomes"]) == 1 for row in ray_cells.values())
+
+
+def test_a_resumed_sweep_redoes_only_the_missing_cell(local_sweep, tmp_path, mvbench_cache):
+    _, _, local_out = local_sweep
+    out = tmp_path / "out"
+    shutil.copytree(local_out, out)  # copy2: the cells keep their mtimes
+    config = write_config(tmp_path / "sweep.yaml")  # the same units, less the failing one
+    sweep = load_sweep(config)
+    before = cells(out)
+    lost = next(name for name, row in before.items() if row["encoder"] == "state")
+    (out / "cells" / lost).unlink()  # as if the sweep had been killed before this cell was written
+    kept = mtimes(out)
+    results = run_sweep(sweep, workers=1, progress=False)
+    assert all(r.ok for r in results) and [r.cells for r in results] == [1, 1]
+    assert cells(out) == before  # recomputed identically, nothing missing, nothing extra
+    now = mtimes(out)
+    assert {k: v for k, v in now.items() if k != lost} == kept  # the finished cell was not recomputed
+    assert sorted(now) == sorted(before) and len(now) == sweep.cells
+
+
+@pytest.mark.slow
+def test_a_killed_worker_has_its_unit_redone_without_recomputing_its_finished_cells(tmp_path, mvbench_cache):
+    config = write_config(tmp_path / "sweep.yaml", encoders=["state"], seeds=[0, 1, 2])
+    sweep = load_sweep(config)
+    out, killed = tmp_path / "out", {}
+
+    def kill_the_worker_after_its_first_cell():
+        while not list((out / "cells").glob("*.json")):
+            time.sleep(0.2)
+        (worker,) = multiprocessing.active_children()  # the pool's one worker process
+        killed["t"], killed["cells"] = time.time_ns(), mtimes(out)
+        os.kill(worker.pid, signal.SIGKILL)
+
+    watcher = threading.Thread(target=kill_the_worker_after_its_first_cell, daemon=True)
+    watcher.start()
+    (result,) = run_sweep(sweep, workers=1, progress=False)
+    watcher.join(timeout=5)
+    assert result.ok and result.cells == 3, result.error
+    assert 1 <= len(killed["cells"]) < 3  # killed mid-unit
+    now = mtimes(out)
+    assert len(now) == sweep.cells == 3
+    assert all(now[k] == v for k, v in killed["cells"].items())  # finished before the kill: not recomputed
+    assert all(v > killed["t"] for k, v in now.items() if k not in killed["cells"])  # the rest: by the redo
+
+
+@pytest.mark.slow
+def test_a_pretrainable_unit_evaluates_the_default_checkpoint_of_its_seed(tmp_path, mvbench_cache, tiny_demos,
+                                                                         monkeypatch):  # fmt: skip
+    from mvbench.pretrain import PretrainConfig, pretrain
+
+    asked = []
+
+    def fake_default_checkpoint(encoder, env, width, quality, progress, seed):  # a tiny one, not the CPU defaults
+        asked.append((encoder, env, seed))
+        return pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / f"mae-s{seed}"), steps=2, batch_size=4,
+                                       seed=seed, threads=1), progress=False)  # fmt: skip
+
+    monkeypatch.setattr("mvbench.quick.default_checkpoint", fake_default_checkpoint)
+    config = write_config(tmp_path / "sweep.yaml", encoders=["mae"], pretrain_seeds=[3])
+    (unit,) = load_sweep(config).units
+    result = run_unit(unit, str(mvbench_cache))  # in this process, so that the fake is the one called
+    assert result.ok and result.cells == 1, result.error
+    assert asked == [("mae", ENV, 3)]
+    (row,) = cells(tmp_path / "out").values()
+    assert row["encoder"] == "mae" and row["pretrain_seed"] == 3 and row["checkpoint"] == str(tmp_path / "mae-s3")
