@@ -3,6 +3,8 @@ on held-out paired episodes (the paper's Figure 4 cross-view latent cosine and T
 
     python scripts/evidence_vipila.py --dataset data/vp --unpaired data/vu --heldout-dataset data/vp-heldout --out runs/vipila-s0
 
+``--unpaired`` may name several datasets, comma-separated (e.g. one per Meta-World task: the
+multi-task setting in which ViPILA's language-weighted pseudo-pairing has work to do).
 Every episode of ``--dataset`` and ``--unpaired`` is written to ``OUT/train_data`` and trained on with
 ``mvbench pretrain``'s trainer; the paired episodes of ``--heldout-dataset`` are the held-out set. A held-out
 episode whose env seed is in either training dataset is refused (it would be trained on, from the same initial
@@ -31,8 +33,8 @@ TARGETS = {"vipila": "mvbench.encoders.vipila:ViPILAEncoder",
            "vipila-pair-only": "mvbench.encoders.vipila:ViPILAPairOnlyEncoder"}  # fmt: skip
 
 
-def write_train_data(paired: DemoData, unpaired: DemoData | None, root: Path) -> Path:
-    eps = paired.episodes + (unpaired.episodes if unpaired else [])
+def write_train_data(paired: DemoData, unpaired: list[DemoData], root: Path) -> Path:
+    eps = paired.episodes + [ep for data in unpaired for ep in data.episodes]
     ds.prepare_dir(root, paired.config)
     if len(ds.finished_episodes(root)) != len(eps):
         for i, ep in enumerate(eps):
@@ -53,7 +55,8 @@ def load_trained(target: str, ckpt: Path):
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dataset", required=True, help="paired (time-synchronised ego/exo) dataset")
-    ap.add_argument("--unpaired", help="unpaired dataset (one view per episode), pseudo-paired in training")
+    ap.add_argument("--unpaired", help="unpaired dataset(s) (one view per episode), comma-separated, pseudo-paired "
+                    "in training")
     ap.add_argument("--out", required=True)
     ap.add_argument("--encoders", default="vipila,vipila-self-view")
     ap.add_argument("--steps", type=int, help="training steps (default: the encoder's defaults)")
@@ -76,13 +79,14 @@ def main(argv=None) -> dict:
     settings = parse_settings(args.set)
     out = Path(args.out)
     paired = DemoData.load(args.dataset)
-    unpaired = DemoData.load(args.unpaired) if args.unpaired else None
+    unpaired = [DemoData.load(p) for p in (args.unpaired or "").split(",") if p]
     heldout = DemoData.load(args.heldout_dataset)
-    require_disjoint([paired] + ([unpaired] if unpaired else []), heldout)
+    require_disjoint([paired, *unpaired], heldout)
     train_dir = write_train_data(paired, unpaired, out / "train_data")
     results = {"dataset": str(Path(args.dataset).resolve()), "unpaired": args.unpaired,
                "heldout_dataset": str(Path(args.heldout_dataset).resolve()),
-               "train_seeds": sorted(paired.seeds | (unpaired.seeds if unpaired else set())),
+               "train_seeds": sorted(paired.seeds.union(*(u.seeds for u in unpaired))),
+               "unpaired_tasks": sorted({u.config.get("env") for u in unpaired}),
                "heldout_seeds": sorted(heldout.seeds),
                "seed": args.seed, "settings": settings, "k": args.k, "ddim_steps": args.ddim_steps, "threads": torch.get_num_threads(),
                "encoders": {}}  # fmt: skip

@@ -23,10 +23,16 @@ import numpy as np
 from scipy import stats
 
 PAIR = ("vipila", "vipila-self-view")
+"""The default comparison; ``--against vipila-pair-only`` compares with the ablation that uses true pairs only."""
 MEASURES = {"raw": "cosine", "centred": "cosine_centred"}
 
 
-def load_runs(paths: list[str]) -> list[dict]:
+def _key(name: str) -> str:
+    """The JSON key of a comparator: ``self_view`` for vipila-self-view, ``pair_only`` for vipila-pair-only."""
+    return name.removeprefix("vipila-").replace("-", "_")
+
+
+def load_runs(paths: list[str], pair: tuple[str, str] = PAIR) -> list[dict]:
     """One run per seed, its two encoders from one file or from two (e.g. ``--encoders vipila`` runs)."""
     by_seed: dict[int, dict] = {}
     seen_settings: list[dict] = []
@@ -42,10 +48,10 @@ def load_runs(paths: list[str]) -> list[dict]:
                 raise SystemExit(f"seed {r['seed']}: {name} is in more than one file ({', '.join(run['paths'])})")
             run["encoders"][name] = res
     for seed, run in by_seed.items():
-        missing = [e for e in PAIR if e not in run["encoders"]]
+        missing = [e for e in pair if e not in run["encoders"]]
         if missing:
             raise SystemExit(f"seed {seed}: no {', '.join(missing)} result in {', '.join(run['paths'])}")
-        steps = {run["encoders"][e]["steps"] for e in PAIR}
+        steps = {run["encoders"][e]["steps"] for e in pair}
         if len(steps) != 1:
             raise SystemExit(f"seed {seed}: the two encoders trained for different budgets ({sorted(steps)} steps)")
         run["steps"] = steps.pop()
@@ -58,15 +64,16 @@ def load_runs(paths: list[str]) -> list[dict]:
     return [by_seed[s] for s in sorted(by_seed)]
 
 
-def summarise(runs: list[dict]) -> dict:
-    out = {"steps": runs[0]["steps"], "seeds": [r["seed"] for r in runs], "measures": {}}
+def summarise(runs: list[dict], pair: tuple[str, str] = PAIR) -> dict:
+    out = {"steps": runs[0]["steps"], "seeds": [r["seed"] for r in runs], "against": pair[1], "measures": {}}
+    other = _key(pair[1])
     for name, key in MEASURES.items():
-        a = np.array([r["encoders"][PAIR[0]][key] for r in runs])
-        b = np.array([r["encoders"][PAIR[1]][key] for r in runs])
+        a = np.array([r["encoders"][pair[0]][key] for r in runs])
+        b = np.array([r["encoders"][pair[1]][key] for r in runs])
         d = a - b
         n = len(d)
-        m = {"vipila": a.round(4).tolist(), "self_view": b.round(4).tolist(), "diff": d.round(4).tolist(),
-             "ahead": int((d > 0).sum()), "n": n, "mean_vipila": float(a.mean()), "mean_self_view": float(b.mean()),
+        m = {"vipila": a.round(4).tolist(), other: b.round(4).tolist(), "diff": d.round(4).tolist(),
+             "ahead": int((d > 0).sum()), "n": n, "mean_vipila": float(a.mean()), f"mean_{other}": float(b.mean()),
              "mean_diff": float(d.mean())}  # fmt: skip
         if n >= 2:
             half = stats.t.ppf(0.975, n - 1) * d.std(ddof=1) / np.sqrt(n)
@@ -80,7 +87,7 @@ def summarise(runs: list[dict]) -> dict:
 COLUMNS = ("Ego→Ego", "Exo→Ego", "Exo→Exo", "Ego→Exo")
 
 
-def markdown_tables(runs: list[dict], link_prefix: str) -> str:
+def markdown_tables(runs: list[dict], link_prefix: str, pair: tuple[str, str] = PAIR) -> str:
     """The cosine table of every seed and the Table-2 table of the seeds that have one, as Markdown."""
     def cell(run):
         return f"[{run['seed']}]({link_prefix}/{Path(run['paths'][0]).name})"
@@ -88,22 +95,22 @@ def markdown_tables(runs: list[dict], link_prefix: str) -> str:
     out = ["| seed | encoder | raw, matched | raw, mismatched | centred, matched | centred, mismatched | view-mean cos | offset |",
            "|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for run in runs:
-        for name in PAIR:
+        for name in pair:
             e = run["encoders"][name]
             out.append(f"| {cell(run)} | `{name}` | {e['cosine']:.3f} | {e['cosine_mismatched']:.3f} | "
                        f"{e['cosine_centred']:.3f} | {e['cosine_centred_mismatched']:.3f} | {e['view_mean_cosine']:.3f} | "
                        f"{e['offset_to_spread']:.2f} |")  # fmt: skip
-    with_t2 = [r for r in runs if all("table2" in r["encoders"][n] for n in PAIR)]
+    with_t2 = [r for r in runs if all("table2" in r["encoders"][n] for n in pair)]
     if with_t2:
         out += ["", "| seed | encoder | " + " | ".join(COLUMNS) + " | z_gain (same order) |",
                 "|---|---|" + "---|" * (len(COLUMNS) + 1)]  # fmt: skip
         for run in with_t2:
-            for name in PAIR:
+            for name in pair:
                 e = run["encoders"][name]
                 cols = " | ".join(f"{e['table2'][c]['psnr']:.2f} / {e['table2'][c]['mse']:.4f}" for c in COLUMNS)
                 gains = " / ".join(f"{e['z_gain_heldout'][c]:.3f}" for c in COLUMNS)
                 out.append(f"| {cell(run)} | `{name}` | {cols} | {gains} |")
-        t2 = with_t2[0]["encoders"][PAIR[0]]["table2"]
+        t2 = with_t2[0]["encoders"][pair[0]]["table2"]
         out += ["", "Copy o_t: " + ", ".join(f"{k.split('(')[1].rstrip(')')} {v['psnr']:.2f} dB / {v['mse']:.4f}"
                                            for k, v in t2.items() if k.startswith("copy"))]  # fmt: skip
     return "\n".join(out) + "\n"
@@ -115,13 +122,17 @@ def main(argv=None) -> dict:
     ap.add_argument("--json", help="also write the summary here")
     ap.add_argument("--markdown", help="also write the per-seed tables here (Markdown)")
     ap.add_argument("--link-prefix", default="evidence", help="where the tables' links point (default evidence)")
+    ap.add_argument("--against", default=PAIR[1], choices=("vipila-self-view", "vipila-pair-only"),
+                    help="the encoder vipila is compared with (default vipila-self-view)")
     args = ap.parse_args(argv)
-    runs = load_runs(args.evidence)
-    s = summarise(runs)
-    print(f"{len(s['seeds'])} seeds ({', '.join(map(str, s['seeds']))}), {s['steps']} steps; vipila - vipila-self-view")
+    pair = (PAIR[0], args.against)
+    runs = load_runs(args.evidence, pair)
+    s = summarise(runs, pair)
+    other = _key(pair[1])
+    print(f"{len(s['seeds'])} seeds ({', '.join(map(str, s['seeds']))}), {s['steps']} steps; vipila - {pair[1]}")
     for name, m in s["measures"].items():
         diffs = " ".join(f"{x:+.3f}" for x in m["diff"])
-        line = f"{name:8s} {diffs}  ahead {m['ahead']}/{m['n']}  mean {m['mean_vipila']:.3f} vs {m['mean_self_view']:.3f}"
+        line = f"{name:8s} {diffs}  ahead {m['ahead']}/{m['n']}  mean {m['mean_vipila']:.3f} vs {m[f'mean_{other}']:.3f}"
         if "diff_ci95" in m:
             lo, hi = m["diff_ci95"]
             line += f"  diff {m['mean_diff']:+.3f} [{lo:+.3f}, {hi:+.3f}]  p {m['p_ttest']:.3f} (t), {m['p_wilcoxon']:.3f} (Wilcoxon)"
@@ -129,7 +140,7 @@ def main(argv=None) -> dict:
     if args.json:
         Path(args.json).write_text(json.dumps(s, indent=2) + "\n")
     if args.markdown:
-        Path(args.markdown).write_text(markdown_tables(runs, args.link_prefix))
+        Path(args.markdown).write_text(markdown_tables(runs, args.link_prefix, pair))
     return s
 
 
