@@ -132,8 +132,10 @@ def quickstart(args) -> dict:
         from mvbench.results import read_rows
 
         rows = read_rows([str(Path(tmp) / "eval")])
+    stages = res.stdout.split("where the time went", 1)[-1].splitlines()[1:] if "where the time went" in res.stdout else []
     return {"what": "wall time of the README's main job from an empty $MVBENCH_CACHE", "command": " ".join(cmd[:4]),
-            "wall_s": wall, "success": {r["eval_view"]: r["success"] for r in rows}}  # fmt: skip
+            "wall_s": wall, "success": {r["eval_view"]: r["success"] for r in rows},
+            "stages": [ln for ln in stages if ln.strip() and not ln.startswith("wrote ")]}  # fmt: skip
 
 
 JOBS = {"mlp-threads": mlp_threads, "blas-threads": blas_threads, "diffusion-fit": diffusion_fit, "quickstart": quickstart}
@@ -156,10 +158,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--steps", type=int, help="diffusion-fit: gradient steps (default: the policy's)")
     args = ap.parse_args(argv)
-    load0 = os.getloadavg()
+    load0, sha = os.getloadavg(), git_sha()  # the code that runs: read before, not after, a long job
     result = JOBS[args.job](args)
     record = {"job": args.job, "command": "python scripts/measure_timings.py " + " ".join(argv or sys.argv[1:]),
-              "git_sha": git_sha(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "machine": platform.machine(),
+              "git_sha": sha, "date": time.strftime("%Y-%m-%d %H:%M:%S"), "machine": platform.machine(),
               "cpus": os.cpu_count(), "python": platform.python_version(), "busy_core": args.busy,
               "loadavg_before": load0, "loadavg_after": os.getloadavg(), **result}  # fmt: skip
     path = Path(args.out) / f"timing-{args.job}.json"
