@@ -1,8 +1,9 @@
 """Aggregates over runs × tasks: IQM, mean, probability of improvement and performance profiles.
 
 The unit of replication is the *run*: one pretraining draw of an encoder (its ``pretrain_seed``, or its
-``weights_hash`` where no seed is recorded) with one policy ``seed``. A *task* is an env. For each
-setting (:data:`SETTING_KEYS`), evaluation condition (eval view + eval jitter) and encoder, the scores
+``weights_hash`` where no seed is recorded) with one policy ``seed``. A *task* is an env. An *encoder* is
+its id, code version and pretraining budget (``pretrain_steps``). For each setting (:data:`SETTING_KEYS`),
+evaluation condition (eval view + eval jitter) and encoder, the scores
 form a runs × tasks matrix of per-run success rates; aggregates are taken over that matrix with the
 stratified bootstrap of rliable (Agarwal et al., 2021), never over episodes pooled across runs::
 
@@ -58,13 +59,13 @@ ONE_DRAW = "one draw: intervals over one run are not a verdict"
 
 _CONDITION = ("condition", "eval_view", "eval_jitter", "shift_deg", "in_distribution", "heldout")
 #: Columns of ``{name}-runs.csv``: one row per (setting, encoder, run, env, condition).
-RUN_FIELDS = (*SETTING_KEYS, "encoder", "encoder_version", "label", "run", "pretrain_seed", "weights_hash", "seed",
-              "env", *_CONDITION, "reference", "cells", "n", "successes", "success", "in_view_success",
-              "relative")  # fmt: skip
+RUN_FIELDS = (*SETTING_KEYS, "encoder", "encoder_version", "pretrain_steps", "label", "run", "pretrain_seed",
+              "weights_hash", "seed", "env", *_CONDITION, "reference", "cells", "n", "successes", "success",
+              "in_view_success", "relative")  # fmt: skip
 #: Columns of ``{name}-aggregate.csv``: one row per (setting, score, condition, encoder).
-AGGREGATE_FIELDS = (*SETTING_KEYS, "score", *_CONDITION, "label", "encoder", "encoder_version", "n_runs", "n_tasks",
-                    "tasks", "runs", "runs_dropped", "excluded_zero_in_view", "missing_in_view", "iqm", "iqm_low",
-                    "iqm_high", "mean", "mean_low", "mean_high", "note")  # fmt: skip
+AGGREGATE_FIELDS = (*SETTING_KEYS, "score", *_CONDITION, "label", "encoder", "encoder_version", "pretrain_steps",
+                    "n_runs", "n_tasks", "tasks", "runs", "runs_dropped", "excluded_zero_in_view", "missing_in_view",
+                    "iqm", "iqm_low", "iqm_high", "mean", "mean_low", "mean_high", "note")  # fmt: skip
 #: Columns of ``{name}-improvement.csv``: one row per (setting, score, condition, ordered encoder pair).
 IMPROVEMENT_FIELDS = (*SETTING_KEYS, "score", *_CONDITION, "x", "y", "n_runs_x", "n_runs_y", "n_tasks", "p", "p_low",
                       "p_high", "note")  # fmt: skip
@@ -141,14 +142,20 @@ def _run_label(pretrain_seed: Any, weights_hash: Any, seed: Any) -> str:
     return f"{draw}/s{seed}"
 
 
-def _seed_of_weights(rows: Sequence[Mapping[str, Any]]) -> dict[Any, Any]:
-    """The pretraining seed of each weights hash that some row records one for (and only one), so that an
-    older row of the same checkpoint, which lacks the column, joins the same run."""
-    seeds: dict[Any, set] = {}
+def _of_weights(rows: Sequence[Mapping[str, Any]], field: str) -> dict[Any, int]:
+    """The ``field`` (``pretrain_seed``, ``pretrain_steps``) of each weights hash that some row records one
+    for (and only one), so that an older row of the same checkpoint, which lacks the column, joins it."""
+    values: dict[Any, set] = {}
     for r in rows:
-        if r.get("pretrain_seed") is not None:
-            seeds.setdefault(r.get("weights_hash"), set()).add(int(r["pretrain_seed"]))
-    return {w: s.pop() for w, s in seeds.items() if len(s) == 1}
+        if r.get(field) is not None:
+            values.setdefault(r.get("weights_hash"), set()).add(int(r[field]))
+    return {w: v.pop() for w, v in values.items() if len(v) == 1}
+
+
+def _recorded(r: Mapping[str, Any], field: str, of_weights: Mapping[Any, int]) -> int | None:
+    """The row's ``field``, or else the one its weights hash has in other rows (None: unknown)."""
+    v = r.get(field)
+    return int(v) if v is not None else of_weights.get(r.get("weights_hash"))
 
 
 def run_scores(cells: pd.DataFrame | Iterable[Mapping[str, Any]]) -> pd.DataFrame:
@@ -158,30 +165,30 @@ def run_scores(cells: pd.DataFrame | Iterable[Mapping[str, Any]]) -> pd.DataFram
     score: their episodes are pooled, and ``cells`` says how many. ``in_view_success`` is the run's success
     in its in-view reference cell(s) of the same env (:func:`in_view`; episodes pooled where training had
     several view sets); ``relative`` is ``success / in_view_success``, empty where the run has no in-view
-    cell or its in-view success is 0. ``label`` is the encoder id, with its code version where the setting
-    holds several versions of one encoder.
+    cell or its in-view success is 0. Two pretraining budgets (``pretrain_steps``) of one encoder are two
+    encoders, never runs of one. ``label`` is the encoder id, with its code version and its budget where
+    the setting holds several of them for one encoder.
 
     Args:
         cells: result rows (:func:`mvbench.leaderboard.load_rows`, or dicts with the result-row columns).
     """
     rows = _rows(cells)
-    seed_of = _seed_of_weights(rows)
+    seed_of, steps_of = _of_weights(rows, "pretrain_seed"), _of_weights(rows, "pretrain_steps")
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
-        pseed = r.get("pretrain_seed")
-        pseed = int(pseed) if pseed is not None else seed_of.get(r.get("weights_hash"))
-        key = (*(r.get(k) for k in SETTING_KEYS), r.get("encoder"), r.get("encoder_version"),
+        pseed, steps = _recorded(r, "pretrain_seed", seed_of), _recorded(r, "pretrain_steps", steps_of)
+        key = (*(r.get(k) for k in SETTING_KEYS), r.get("encoder"), r.get("encoder_version"), steps,
                _run_label(pseed, r.get("weights_hash"), r.get("seed")), r.get("env"), r.get("eval_view"),
                r.get("eval_jitter") or "none")  # fmt: skip
         groups.setdefault(key, []).append({**r, "pretrain_seed": pseed})
     out = []
     for key, cs in groups.items():
         setting = dict(zip(SETTING_KEYS, key))
-        encoder, version, run, env, eval_view, eval_jitter = key[len(SETTING_KEYS) :]
+        encoder, version, steps, run, env, eval_view, eval_jitter = key[len(SETTING_KEYS) :]
         n = sum(int(c.get("n") or 0) for c in cs)
         k = sum(int(c.get("successes") or 0) for c in cs)
         shifts = [float(c["shift_deg"]) for c in cs if c.get("shift_deg") is not None]
-        out.append({**setting, "encoder": encoder, "encoder_version": version, "run": run,
+        out.append({**setting, "encoder": encoder, "encoder_version": version, "pretrain_steps": steps, "run": run,
                     "pretrain_seed": cs[0]["pretrain_seed"], "seed": cs[0].get("seed"),
                     "weights_hash": ",".join(sorted({str(c.get("weights_hash")) for c in cs})), "env": env,
                     "condition": f"{eval_view} / {eval_jitter}", "eval_view": eval_view, "eval_jitter": eval_jitter,
@@ -194,7 +201,8 @@ def run_scores(cells: pd.DataFrame | Iterable[Mapping[str, Any]]) -> pd.DataFram
     _add_labels(out)
     out.sort(key=_run_key(out))
     frame = pd.DataFrame.from_records(out, columns=list(RUN_FIELDS))
-    for c in ("pretrain_seed", "seed", "demos", "budget", "width", "harness_version", "cells", "n", "successes"):
+    for c in ("pretrain_steps", "pretrain_seed", "seed", "demos", "budget", "width", "harness_version", "cells", "n",
+              "successes"):
         frame[c] = frame[c].astype("Int64")
     for c in ("shift_deg", "success", "in_view_success", "relative"):
         frame[c] = frame[c].astype("float64")
@@ -202,7 +210,8 @@ def run_scores(cells: pd.DataFrame | Iterable[Mapping[str, Any]]) -> pd.DataFram
 
 
 def _run_id(r: Mapping[str, Any]) -> tuple:
-    return (*(r.get(k) for k in SETTING_KEYS), r["encoder"], r["encoder_version"], r["run"], r["env"])
+    return (*(r.get(k) for k in SETTING_KEYS), r["encoder"], r["encoder_version"], r["pretrain_steps"], r["run"],
+            r["env"])  # fmt: skip
 
 
 def _add_relative(recs: list[dict[str, Any]]) -> None:
@@ -221,12 +230,19 @@ def _add_relative(recs: list[dict[str, Any]]) -> None:
 
 
 def _add_labels(recs: list[dict[str, Any]]) -> None:
-    versions: dict[tuple, set] = {}
+    """Each row's ``label``: the encoder id, plus its code version and its pretraining budget where its
+    setting holds several of them for that encoder (``vipila (600 steps)``; ``? steps``: not recorded)."""
+    seen: dict[tuple, tuple[set, set]] = {}
     for r in recs:
-        versions.setdefault((*(r.get(k) for k in SETTING_KEYS), r["encoder"]), set()).add(r["encoder_version"])
+        versions, budgets = seen.setdefault((*(r.get(k) for k in SETTING_KEYS), r["encoder"]), (set(), set()))
+        versions.add(r["encoder_version"])
+        budgets.add(r["pretrain_steps"])
     for r in recs:
-        several = len(versions[(*(r.get(k) for k in SETTING_KEYS), r["encoder"])]) > 1
-        r["label"] = f"{r['encoder']} ({r['encoder_version']})" if several else str(r["encoder"])
+        versions, budgets = seen[(*(r.get(k) for k in SETTING_KEYS), r["encoder"])]
+        parts = [str(r["encoder_version"])] if len(versions) > 1 else []
+        if len(budgets) > 1:
+            parts.append(f"{'?' if r['pretrain_steps'] is None else r['pretrain_steps']} steps")
+        r["label"] = f"{r['encoder']} ({', '.join(parts)})" if parts else str(r["encoder"])
 
 
 def _condition_shift(recs: Sequence[Mapping[str, Any]]) -> dict[tuple, float]:
@@ -273,6 +289,8 @@ class ScoreMatrix:
     label: str
     encoder: str
     encoder_version: str
+    pretrain_steps: int | None
+    """The pretraining budget (None: not recorded, or nothing pretrained)."""
     tasks: tuple[str, ...]
     """The condition's envs in this setting (every encoder's matrix has all of them, or is skipped)."""
     runs: tuple[str, ...]
@@ -349,7 +367,8 @@ def _matrix(setting: dict, score: str, cond: dict, label: str, rs: list[dict], t
         notes.append(ONE_DRAW)
     values = np.array([[by_task[t][run] for t in tasks] for run in kept], dtype=float) if kept else None
     return ScoreMatrix(setting=setting, score=score, condition=cond, label=label, encoder=str(rs[0]["encoder"]),
-                       encoder_version=str(rs[0]["encoder_version"]), tasks=tasks, runs=kept, values=values,
+                       encoder_version=str(rs[0]["encoder_version"]), pretrain_steps=rs[0]["pretrain_steps"],
+                       tasks=tasks, runs=kept, values=values,
                        runs_dropped=dropped, excluded_zero_in_view=zero, missing_in_view=missing,
                        note="; ".join(notes))  # fmt: skip
 
@@ -419,7 +438,8 @@ def aggregate(matrices: Sequence[ScoreMatrix], reps: int = REPS, seed: int = SEE
     out = []
     for m in matrices:
         row = {**_keys(m), "label": m.label, "encoder": m.encoder, "encoder_version": m.encoder_version,
-               "n_runs": len(m.runs), "n_tasks": len(m.tasks), "tasks": ";".join(m.tasks), "runs": ";".join(m.runs),
+               "pretrain_steps": m.pretrain_steps, "n_runs": len(m.runs), "n_tasks": len(m.tasks),
+               "tasks": ";".join(m.tasks), "runs": ";".join(m.runs),
                "runs_dropped": len(m.runs_dropped), "excluded_zero_in_view": m.excluded_zero_in_view,
                "missing_in_view": m.missing_in_view, "note": m.note}  # fmt: skip
         if m.values is not None:
@@ -428,8 +448,8 @@ def aggregate(matrices: Sequence[ScoreMatrix], reps: int = REPS, seed: int = SEE
                 lo, hi = _interval(stat(boot))
                 row |= {name: float(point(m.values)), f"{name}_low": float(lo), f"{name}_high": float(hi)}
         out.append(row)
-    return _frame(out, AGGREGATE_FIELDS, ("n_runs", "n_tasks", "runs_dropped", "excluded_zero_in_view",
-                                          "missing_in_view"))  # fmt: skip
+    return _frame(out, AGGREGATE_FIELDS, ("pretrain_steps", "n_runs", "n_tasks", "runs_dropped",
+                                          "excluded_zero_in_view", "missing_in_view"))  # fmt: skip
 
 
 def improvement(matrices: Sequence[ScoreMatrix], reps: int = REPS, seed: int = SEED) -> pd.DataFrame:

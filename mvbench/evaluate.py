@@ -306,7 +306,8 @@ def _row(p: Plan, cell: Cell, encoder, outcomes_by_step: dict[int, list[dict]], 
         "policy_version": ident["policy_version"], "train_views": ",".join(vs.label for vs in p.train_sets),
         "eval_view": cell.label, "train_jitter": c.train_jitter, "eval_jitter": c.eval_jitter, "width": c.width,
         "quality": c.quality, "azimuth_offset": cell.vs.azimuth, "shift_deg": shift,
-        "in_distribution": in_distribution(p, cell.vs), "pretrain_seed": pretrain_seed(c.checkpoint), "seed": cell.seed,
+        "in_distribution": in_distribution(p, cell.vs), "pretrain_seed": pretrain_seed(c.checkpoint),
+        "pretrain_steps": pretrain_steps(c.checkpoint), "seed": cell.seed,
         "demos": c.demos, "budget": p.budget, "n": len(final), "successes": succ, "success": succ / len(final),
         "ci_low": lo, "ci_high": hi, "auc": auc, "max": mx, "last4": last4,
         "mean_length": float(np.mean([o["length"] for o in final])), "harness_version": ident["harness_version"],
@@ -325,15 +326,27 @@ def in_distribution(p: Plan, vs: ViewSet) -> bool:
     return parse_jitter(p.cfg.eval_jitter).shifted(vs.azimuth).overlaps(parse_jitter(p.cfg.train_jitter))
 
 
-def pretrain_seed(checkpoint: str | None) -> int | None:
-    """The pretraining seed a checkpoint's ``config.json`` records (None: no checkpoint, or none recorded)."""
+def _training_int(checkpoint: str | None, key: str) -> int | None:
+    """An integer ``key`` of the ``training`` record in a checkpoint's ``config.json`` (None: no checkpoint,
+    or none recorded)."""
     if not checkpoint:
         return None
     try:
-        seed = json.loads((Path(checkpoint) / "config.json").read_text()).get("training", {}).get("seed")
+        value = json.loads((Path(checkpoint) / "config.json").read_text()).get("training", {}).get(key)
     except (OSError, ValueError, AttributeError):
         return None
-    return seed if checks.is_int(seed) else None
+    return value if checks.is_int(value) else None
+
+
+def pretrain_seed(checkpoint: str | None) -> int | None:
+    """The pretraining seed a checkpoint's ``config.json`` records (None: no checkpoint, or none recorded)."""
+    return _training_int(checkpoint, "seed")
+
+
+def pretrain_steps(checkpoint: str | None) -> int | None:
+    """The pretraining budget (steps trained) a checkpoint's ``config.json`` records (None: no checkpoint,
+    or none recorded)."""
+    return _training_int(checkpoint, "steps")
 
 
 def cell_steps(p: Plan) -> list[int]:

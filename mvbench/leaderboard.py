@@ -58,7 +58,7 @@ SUMMARY_FIELDS = ("env", "encoder", "weights_hash", "encoder_version", "protocol
 
 _FLOAT_FIELDS = ("azimuth_offset", "shift_deg", "success", "ci_low", "ci_high", "auc", "max", "last4",
                  "mean_length", "wall_s")  # fmt: skip
-_INT_FIELDS = ("seed", "pretrain_seed", "demos", "budget", "width", "n", "successes", "harness_version", "schema")
+_INT_FIELDS = ("seed", "pretrain_seed", "pretrain_steps", "demos", "budget", "width", "n", "successes", "harness_version", "schema")
 _BOOL_FIELDS = ("in_distribution",)
 _STR_FIELDS = ("env", "env_version", "encoder", "weights_hash", "encoder_version", "protocol", "policy_version",
                "train_views", "eval_view", "train_jitter", "eval_jitter", "quality", "mvbench_version", "git_sha",

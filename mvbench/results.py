@@ -24,9 +24,9 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-SCHEMA = 3
+SCHEMA = 4
 """Version of the row format (2: ``width``, ``quality`` and the code versions became columns;
-3: ``pretrain_seed`` and ``in_distribution``)."""
+3: ``pretrain_seed`` and ``in_distribution``; 4: ``pretrain_steps``)."""
 CELLS = "cells"
 
 HARNESS_VERSION = 1
@@ -40,14 +40,14 @@ keyed by it, so nothing computed by the old code is reused. leaderboard/README.m
 ROW_FIELDS = (
     "env", "env_version", "encoder", "weights_hash", "encoder_version", "protocol", "policy_version",
     "train_views", "eval_view", "train_jitter", "eval_jitter", "width", "quality", "azimuth_offset", "shift_deg",
-    "in_distribution", "pretrain_seed", "seed", "demos", "budget", "n", "successes", "success", "ci_low", "ci_high", "auc", "max", "last4",
-    "mean_length", "harness_version", "mvbench_version", "git_sha", "config_hash", "cell_hash", "date", "wall_s",
-    "schema",
+    "in_distribution", "pretrain_seed", "pretrain_steps", "seed", "demos", "budget", "n", "successes", "success",
+    "ci_low", "ci_high", "auc", "max", "last4", "mean_length", "harness_version", "mvbench_version", "git_sha",
+    "config_hash", "cell_hash", "date", "wall_s", "schema",
 )  # fmt: skip
 
 #: Columns a row of an older schema may lack; read as None ("not recorded"), so that upgrading mvbench
 #: does not recompute finished cells (their hash, which covers what changes the number, is unchanged).
-LATER_FIELDS = {"in_distribution": 3, "pretrain_seed": 3}
+LATER_FIELDS = {"in_distribution": 3, "pretrain_seed": 3, "pretrain_steps": 4}
 
 
 def code_version(cls: type) -> str:
@@ -138,12 +138,18 @@ def cell_path(root: str | os.PathLike, cell_hash: str) -> Path:
     return Path(root) / CELLS / f"{cell_hash}.json"
 
 
+def _unrecorded(row: Mapping[str, Any], field: str) -> bool:
+    """Whether ``row`` lacks ``field`` because its schema predates the column (:data:`LATER_FIELDS`)."""
+    return field not in row and row.get("schema", SCHEMA) < LATER_FIELDS.get(field, 0)
+
+
 def write_row(root: str | os.PathLike, row: Mapping[str, Any]) -> Path:
-    missing = [k for k in ROW_FIELDS if k not in row]
+    """Write a complete row (one of an older ``schema`` may lack the columns added since) as its cell's file."""
+    missing = [k for k in ROW_FIELDS if k not in row and not _unrecorded(row, k)]
     if missing:
         raise ValueError(f"result row lacks {missing}")
     path = cell_path(root, row["cell_hash"])
-    write_atomic(path, json.dumps({k: row[k] for k in ROW_FIELDS} | dict(row), indent=2, default=float))
+    write_atomic(path, json.dumps({k: row[k] for k in ROW_FIELDS if k in row} | dict(row), indent=2, default=float))
     return path
 
 
@@ -156,7 +162,7 @@ def read_row(path: str | os.PathLike) -> dict[str, Any] | None:
     if not isinstance(row, dict):
         return None
     for k in LATER_FIELDS:
-        if k not in row and row.get("schema", SCHEMA) < LATER_FIELDS[k]:
+        if _unrecorded(row, k):
             row[k] = None
     return row if all(k in row for k in ROW_FIELDS) else None
 

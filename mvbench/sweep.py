@@ -84,7 +84,7 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
         if unit.pretrain_seed is not None:
             c = unit.configs[0]
             checkpoint = str(default_checkpoint(unit.encoder, unit.env, c.width, c.quality, progress=False,
-                                                seed=unit.pretrain_seed))  # fmt: skip
+                                                seed=unit.pretrain_seed, steps=unit.pretrain_steps))  # fmt: skip
         cells = sum(len(evaluate(replace(cfg, checkpoint=checkpoint), progress=False)) for cfg in unit.configs)
     except Exception as exc:
         log.parent.mkdir(parents=True, exist_ok=True)

@@ -1,7 +1,7 @@
 """The sweep config file: its schema, its validation, and its expansion into units of work.
 
     sweep = load_sweep("leaderboard/sweeps/smoke.yaml")   # every value checked, every cell planned
-    sweep.units        # one Unit per (encoder, pretraining seed, env)
+    sweep.units        # one Unit per (encoder, pretraining seed, pretraining budget, env)
     sweep.cells        # how many result files the sweep will have written
 
 docs/sweeps.md documents the schema. A bad config raises :class:`~mvbench.errors.MvbenchError`
@@ -26,7 +26,7 @@ from mvbench.render import get_quality
 #: Top-level keys: the lists the sweep crosses, where the results go, and settings shared by every cell.
 LIST_KEYS = ("encoders", "envs", "pretrain_seeds", "seeds", "protocols", "evaluations")
 SETTING_KEYS = ("demos", "episodes", "budget", "curve", "width", "quality", "prompt_views", "prompt_k")
-TOP_KEYS = ("out", *LIST_KEYS, *SETTING_KEYS)
+TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", *SETTING_KEYS)
 REQUIRED_KEYS = ("out", "encoders", "envs")
 #: Keys of one entry of ``evaluations``: what the policy is trained on and what it is evaluated on.
 EVALUATION_KEYS = ("train_views", "eval_views", "train_jitter", "eval_jitter")
@@ -34,8 +34,9 @@ EVALUATION_KEYS = ("train_views", "eval_views", "train_jitter", "eval_jitter")
 
 @dataclass
 class Unit:
-    """One unit of work: an encoder's checkpoint for one pretraining seed (None: nothing to pretrain),
-    and every evaluation of it on one env. Units are independent: any worker may run them, in any order."""
+    """One unit of work: an encoder's checkpoint for one pretraining seed (None: nothing to pretrain) and
+    budget, and every evaluation of it on one env. Units are independent: any worker may run them, in any
+    order."""
 
     encoder: str
     pretrain_seed: int | None
@@ -43,10 +44,13 @@ class Unit:
     configs: list[EvalConfig]
     """One per (evaluation, protocol); ``checkpoint`` is None: the worker resolves the default one."""
     cells: int
+    pretrain_steps: int | None = None
+    """The pretraining budget of the checkpoint (None: the encoder's CPU default, or nothing to pretrain)."""
 
     @property
     def name(self) -> str:
-        seed = "" if self.pretrain_seed is None else f" (pretrain seed {self.pretrain_seed})"
+        steps = "" if self.pretrain_steps is None else f", {self.pretrain_steps} steps"
+        seed = "" if self.pretrain_seed is None else f" (pretrain seed {self.pretrain_seed}{steps})"
         return f"{self.encoder}{seed} on {self.env}"
 
 
@@ -124,6 +128,30 @@ def _seeds(key: str, value) -> list[int]:
     return _list(key, value, "[0, 1, 2]", check)
 
 
+def _budgets(key: str, value) -> list[int]:
+    """Pretraining budgets: an integer >= 1, or a non-empty list of them (one unit each)."""
+
+    def check(item):
+        if not checks.is_int(item) or item < 1:
+            raise MvbenchError(f"{key} must be an integer >= 1 or a list of them, e.g. 600 or [300, 600]; got {item!r}")
+
+    return _list(key, value if isinstance(value, list) else [value], "[300, 600]", check)
+
+
+def _pretrain_steps(value, encoders: list[str], pretrained: list[str]) -> dict[str, list[int]]:
+    """``{encoder: [steps, ...]}`` from ``{encoder: steps or [steps, ...]}``, for pretrained encoders of the sweep."""
+    if not isinstance(value, dict) or not value:
+        raise MvbenchError("pretrain_steps must be a mapping of encoder id to steps, e.g. {vipila: 600} or "
+                           f"{{vipila: [300, 600, 1200]}}; got {value!r}")  # fmt: skip
+    for encoder in value:
+        if encoder not in encoders:
+            raise MvbenchError(f"pretrain_steps: {unknown('encoder', encoder, encoders)}")
+        if encoder not in pretrained:
+            raise MvbenchError(f"pretrain_steps: encoder {encoder!r} has nothing to pretrain; give steps only for "
+                               f"pretrained encoders ({', '.join(pretrained) or 'none in encoders'})")  # fmt: skip
+    return {encoder: _budgets(f"pretrain_steps.{encoder}", steps) for encoder, steps in value.items()}
+
+
 def _views(key: str, value) -> str:
     """A view-set list as ``mvbench evaluate`` takes it: ``"front,front@+30"`` or ``[front, front@+30]``."""
     if isinstance(value, str) and value.strip():
@@ -177,8 +205,8 @@ def _evaluations(value) -> list[dict]:
     return out
 
 
-def _unit(encoder: str, pretrain_seed: int | None, env: str, data: dict, evaluations: list[dict],
-          settings: dict) -> Unit:  # fmt: skip
+def _unit(encoder: str, pretrain_seed: int | None, pretrain_steps: int | None, env: str, data: dict,
+          evaluations: list[dict], settings: dict) -> Unit:  # fmt: skip
     """The unit's EvalConfigs, each validated by plan(); two evaluations may not share a cell."""
     configs, cells, seen = [], 0, {}
     for i, ev in enumerate(evaluations):
@@ -198,7 +226,7 @@ def _unit(encoder: str, pretrain_seed: int | None, env: str, data: dict, evaluat
                 seen[key] = i
             configs.append(cfg)
             cells += len(p.eval_sets) * len(cfg.seeds) * max(1, len(p.prompt_views))
-    return Unit(encoder, pretrain_seed, env, configs, cells)
+    return Unit(encoder, pretrain_seed, env, configs, cells, pretrain_steps)
 
 
 def _parse(path: str, data: dict) -> Sweep:
@@ -229,11 +257,14 @@ def _parse(path: str, data: dict) -> Sweep:
             raise MvbenchError(f"protocols: {exc}") from None
     _seeds("pretrain_seeds", data["pretrain_seeds"])
     _seeds("seeds", data["seeds"])
+    pretrained = [e for e in data["encoders"] if needs_checkpoint(e)]
+    budgets = _pretrain_steps(data["pretrain_steps"], data["encoders"], pretrained) if "pretrain_steps" in data else {}
     evaluations, settings = _evaluations(data["evaluations"]), _settings(data)
     units = [
-        _unit(encoder, ps, env, data, evaluations, settings)
+        _unit(encoder, ps, steps, env, data, evaluations, settings)
         for encoder in data["encoders"]
-        for ps in (data["pretrain_seeds"] if needs_checkpoint(encoder) else [None])  # nothing to pretrain: one unit
+        for ps in (data["pretrain_seeds"] if encoder in pretrained else [None])  # nothing to pretrain: one unit
+        for steps in budgets.get(encoder, [None])  # None: the encoder's CPU default
         for env in data["envs"]
     ]
     return Sweep(path, data["out"], units)

@@ -20,10 +20,12 @@ A, B, C = "MultiView-ButtonPress-v0", "MultiView-PickPlace-v0", "MultiView-Reach
 VIEWS = {"front": (0.0, 0.0), "front@+10": (10.0, 10.0), "front@+30": (30.0, 30.0), "left": (0.0, 60.0)}
 
 
-def row(encoder, env, eval_view, successes, n=20, pretrain_seed=None, seed=0, eval_jitter="none", **over):
-    """One complete result row (schema 3). A pretrained encoder's seeds have their own weights hash."""
+def row(encoder, env, eval_view, successes, n=20, pretrain_seed=None, seed=0, eval_jitter="none", pretrain_steps=None,
+        **over):  # fmt: skip
+    """One complete result row (schema 4). A pretrained encoder's seeds and budgets have their own weights hash."""
     offset, shift = VIEWS[eval_view]
     weights = f"{encoder}-{env}-p{pretrain_seed}" if pretrain_seed is not None else f"{encoder}-fixed"
+    weights += "" if pretrain_steps is None else f"-n{pretrain_steps}"
     config = {"env": env, "encoder": encoder, "weights_hash": stable_hash(weights, 64), "protocol": "bc",
               "train_views": "front", "eval_view": eval_view, "train_jitter": "small", "eval_jitter": eval_jitter,
               "azimuth_offset": offset, "seed": seed, "demos": 50, "budget": 3000, "n": n, "width": 64,
@@ -32,10 +34,11 @@ def row(encoder, env, eval_view, successes, n=20, pretrain_seed=None, seed=0, ev
     lo, hi = wilson(successes, n)
     return config | {
         "env_version": "v0", "shift_deg": shift, "in_distribution": eval_view == "front" and eval_jitter == "none",
-        "pretrain_seed": pretrain_seed, "successes": successes, "success": successes / n, "ci_low": lo,
-        "ci_high": hi, "auc": None, "max": None, "last4": None, "mean_length": 100.0, "mvbench_version": "0.1.0",
+        "pretrain_seed": pretrain_seed, "pretrain_steps": pretrain_steps, "successes": successes,
+        "success": successes / n, "ci_low": lo, "ci_high": hi, "auc": None, "max": None, "last4": None,
+        "mean_length": 100.0, "mvbench_version": "0.1.0",
         "git_sha": "abc", "config_hash": stable_hash(config), "cell_hash": stable_hash(config),
-        "date": "2026-01-01T00:00:00+00:00", "wall_s": 1.0, "schema": 3,
+        "date": "2026-01-01T00:00:00+00:00", "wall_s": 1.0, "schema": 4,
     }  # fmt: skip
 
 
@@ -145,6 +148,37 @@ def test_pretrain_seeds_are_runs_never_pooled_episodes(tmp_path):
     lo, hi = wilson(20, 40)
     assert hi - lo < 0.35 and r.mean_high - r.mean_low == 1.0
     assert r.note == ""  # two runs: no one-draw note
+
+
+def test_pretraining_budgets_are_entries_of_their_own_never_pooled_runs(tmp_path):
+    succ = {600: {"front": (10, 12), "front@+30": (4, 6)}, 1200: {"front": (16, 18), "front@+30": (12, 14)}}
+    rows = [row("enc-a", A, v, ks[p], pretrain_seed=p, pretrain_steps=n) for n, views in succ.items()
+            for v, ks in views.items() for p in (0, 1)]  # fmt: skip
+    old = row("enc-a", A, "front@+10", 8, pretrain_seed=0, pretrain_steps=600)  # the 600-step checkpoint of seed 0 ...
+    del old["pretrain_steps"]
+    rows.append(old | {"schema": 3})  # ... in a row written before budgets were a column
+    runs = agg.run_scores(load_rows(write(tmp_path / "eval", rows)))
+    assert set(runs.label) == {"enc-a (600 steps)", "enc-a (1200 steps)"}
+    assert pick(runs, eval_view="front@+10").pretrain_steps == 600  # matched by its weights hash
+    shifted = runs[runs.eval_view == "front@+30"].set_index(["pretrain_steps", "run"])
+    # relative to the same budget's in-view success, never to the other budget's
+    assert shifted.loc[(1200, "p0/s0"), "relative"] == pytest.approx(12 / 16)
+    assert shifted.loc[(600, "p1/s0"), "relative"] == pytest.approx(6 / 12)
+    table = agg.aggregate(agg.score_matrices(runs))
+    for steps, mean in ((600, (4 + 6) / 40), (1200, (12 + 14) / 40)):
+        r = pick(table, label=f"enc-a ({steps} steps)", score="success", eval_view="front@+30")
+        assert (r.pretrain_steps, r.n_runs, r.runs, r["mean"]) == (steps, 2, "p0/s0;p1/s0", pytest.approx(mean))
+    assert len(table[(table.score == "success") & (table.eval_view == "front@+30")]) == 2  # not one pooled entry
+    unknown = row("enc-a", A, "front", 9, pretrain_seed=5)  # no budget recorded, and no other row of its weights
+    del unknown["pretrain_steps"]
+    runs = agg.run_scores(load_rows(write(tmp_path / "eval2", [*rows, unknown | {"schema": 3}])))
+    assert pick(runs, run="p5/s0").label == "enc-a (? steps)" and pd.isna(pick(runs, run="p5/s0").pretrain_steps)
+
+
+def test_one_pretraining_budget_keeps_the_plain_label(tmp_path):
+    rows = [row("enc-a", A, "front", 10 + p, pretrain_seed=p, pretrain_steps=600) for p in (0, 1)]
+    r = pick(agg.aggregate(matrices_of(tmp_path, rows)), score="success")
+    assert (r.label, r.pretrain_steps, r.n_runs) == ("enc-a", 600, 2)
 
 
 def test_relative_score_is_per_run_and_excludes_zero_in_view(tmp_path):

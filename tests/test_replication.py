@@ -1,18 +1,23 @@
-"""The pretraining seed as the unit of replication: cells record it, several checkpoints or default
-seeds are evaluated in one command, and cells say whether their viewpoints were in the training range."""
+"""The pretraining seed as the unit of replication: cells record it (and the pretraining budget), several
+checkpoints or default seeds are evaluated in one command, a budget is a default checkpoint of its own, and
+cells say whether their viewpoints were in the training range."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
+import mvbench.features
+import mvbench.pretrain
 import mvbench.quick
 from mvbench.cli import main
+from mvbench.errors import MvbenchError
 from mvbench.evaluate import EvalConfig, in_distribution, plan
 from mvbench.jitter import parse_jitter
 from mvbench.pretrain import PretrainConfig, pretrain
-from mvbench.results import CELLS, read_row, read_rows
+from mvbench.results import CELLS, read_row, read_rows, stable_hash
 
 ENV = "MultiView-Reach-v0"
 TINY = ["--env", ENV, "--train-views", "front", "--eval-views", "front,front@+30", "--demos", "3", "--episodes", "1",
@@ -37,6 +42,7 @@ def test_each_given_checkpoint_is_evaluated_and_its_cells_carry_its_seed(two_see
         (0, "front"), (0, "front@+30"), (1, "front"), (1, "front@+30")]  # fmt: skip
     assert len({r["weights_hash"] for r in rows}) == 2  # two pretraining seeds: two encoders' weights
     assert {r["checkpoint"] for r in rows} == {str(p) for p in two_seeds}
+    assert {r["pretrain_steps"] for r in rows} == {3}  # the budget each checkpoint's config.json records
     assert "one draw" not in capsys.readouterr().out  # two pretraining seeds
 
 
@@ -66,7 +72,7 @@ def test_an_encoder_without_pretraining_has_no_pretrain_seed(tmp_path, capsys):
     out = tmp_path / "runs"
     assert main(["evaluate", "--encoder", "state", *TINY, "--eval-views", "front", "--out", str(out)]) == 0
     (row,) = read_rows([out])
-    assert row["pretrain_seed"] is None and row["in_distribution"] is True
+    assert row["pretrain_seed"] is None and row["pretrain_steps"] is None and row["in_distribution"] is True
     assert "one draw (one policy seed)" in capsys.readouterr().out  # said wherever a single draw is shown
 
 
@@ -96,14 +102,64 @@ def test_jitter_overlap():
     assert not parse_jitter("azimuth=-10:-7.5|7.5:10").overlaps(parse_jitter("azimuth=-7:7"))
 
 
-def test_a_schema_2_row_is_read_with_the_new_columns_unrecorded(tmp_path):
+def test_older_rows_are_read_with_the_new_columns_unrecorded(tmp_path):
     assert main(["evaluate", "--encoder", "state", *TINY, "--eval-views", "front", "--out", str(tmp_path)]) == 0
     (path,) = (tmp_path / CELLS).glob("*.json")
     row = json.loads(path.read_text())
+    assert row["schema"] == 4
+    del row["pretrain_steps"]
+    path.write_text(json.dumps({**row, "schema": 3}))  # as the cells written before budgets were a column
+    old = read_row(path)
+    assert old is not None and old["pretrain_steps"] is None and old["in_distribution"] is True
+    path.write_text(json.dumps({**row, "schema": 4}))  # a current row without it is incomplete
+    assert read_row(path) is None
     for k in ("pretrain_seed", "in_distribution"):
         del row[k]
     path.write_text(json.dumps({**row, "schema": 2}))
     old = read_row(path)
     assert old is not None and old["pretrain_seed"] is None and old["in_distribution"] is None
-    path.write_text(json.dumps({**row, "schema": 3}))  # a current row without them is incomplete
+    assert old["pretrain_steps"] is None
+    path.write_text(json.dumps({**row, "schema": 3}))  # a schema-3 row without them is incomplete
     assert read_row(path) is None
+
+
+@pytest.fixture
+def fake_pretraining(tmp_path, monkeypatch):
+    """default_checkpoint with demos and pretraining faked: the steps each pretraining was asked for, and
+    the cache key of each call."""
+    asked = {"steps": [], "keys": [], "demos": 0}
+
+    def demo_set(*a, **k):
+        asked["demos"] += 1
+        return tmp_path / "data"
+
+    def spy(obj, length=16):
+        asked["keys"].append(obj)
+        return stable_hash(obj, length)
+
+    monkeypatch.setattr(mvbench.features, "demo_set", demo_set)
+    monkeypatch.setattr(mvbench.pretrain, "pretrain", lambda cfg, progress=True: asked["steps"].append(cfg.steps)
+                        or Path(cfg.out))  # fmt: skip
+    monkeypatch.setattr(mvbench.quick, "stable_hash", spy)
+    return asked
+
+
+def test_a_pretraining_budget_is_a_default_checkpoint_of_its_own(fake_pretraining):
+    default = mvbench.quick.default_checkpoint("mae", ENV, progress=False)
+    budget = mvbench.quick.default_checkpoint("mae", ENV, progress=False, steps=600)
+    seeded = mvbench.quick.default_checkpoint("mae", ENV, progress=False, seed=2, steps=600)
+    plain, with_steps, _ = fake_pretraining["keys"]
+    # without a budget: the key and name of the checkpoints cached before budgets were a choice
+    assert sorted(plain) == ["data", "defaults", "encoder", "encoder_version", "harness_version", "init", "seed",
+                             "threads"]  # fmt: skip
+    assert default.name == f"mae-{ENV}-{stable_hash(plain, 10)}"
+    assert with_steps == {**plain, "steps": 600} and budget.name == f"mae-{ENV}-{stable_hash(with_steps, 10)}-n600"
+    assert seeded.name.endswith("-s2-n600") and len({default, budget, seeded}) == 3
+    assert fake_pretraining["steps"] == [None, 600, 600]  # None: the encoder's CPU default
+
+
+@pytest.mark.parametrize("steps", [0, -5, True, 2.5, "600"])
+def test_a_bad_pretraining_budget_is_refused_before_any_work(steps, fake_pretraining):
+    with pytest.raises(MvbenchError, match=f"pretrain steps must be positive.*got {steps!r}"):
+        mvbench.quick.default_checkpoint("mae", ENV, progress=False, steps=steps)
+    assert fake_pretraining == {"steps": [], "keys": [], "demos": 0}

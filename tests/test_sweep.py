@@ -77,6 +77,18 @@ BAD = {  # name: (config text or changes to TINY, what the one line must name)
                   "key 'seeds' is given twice (line 5)"),
     "bad yaml": ("out: a\nencoders: [state\n", "is not valid YAML at line"),
     "missing file": (None, "does not exist"),
+    "budget not a mapping": ({"pretrain_steps": 600}, "pretrain_steps must be a mapping of encoder id to steps"),
+    "budget of an unknown encoder": ({"encoders": ["state", "mae"], "pretrain_steps": {"mea": 600}},
+                                     "pretrain_steps: unknown encoder 'mea' (did you mean 'mae'?)"),
+    "budget of an encoder not swept": ({"encoders": ["mae"], "pretrain_steps": {"tcn": 600}},
+                                       "pretrain_steps: unknown encoder 'tcn'; valid choices: mae"),
+    "budget of nothing to pretrain": ({"encoders": ["state", "mae"], "pretrain_steps": {"state": 600}},
+                                      "pretrain_steps: encoder 'state' has nothing to pretrain"),
+    "zero budget": ({"encoders": ["mae"], "pretrain_steps": {"mae": 0}},
+                    "pretrain_steps.mae must be an integer >= 1 or a list of them, e.g. 600 or [300, 600]; got 0"),
+    "float budget": ({"encoders": ["mae"], "pretrain_steps": {"mae": [300, 2.5]}}, "pretrain_steps.mae must be an "
+                     "integer >= 1 or a list of them, e.g. 600 or [300, 600]; got 2.5"),
+    "repeated budget": ({"encoders": ["mae"], "pretrain_steps": {"mae": [300, 300]}}, "pretrain_steps.mae repeats 300"),
 }  # fmt: skip
 
 
@@ -130,6 +142,19 @@ def test_units_are_encoder_pretrain_seed_env_and_the_dry_run_writes_nothing(tmp_
     assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
 
 
+def test_each_pretraining_budget_is_a_unit(tmp_path, monkeypatch):
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    config = write_config(tmp_path / "sweep.yaml", encoders=["state", "tcn", "mae"], pretrain_seeds=[0, 1],
+                          pretrain_steps={"tcn": [300, 600], "mae": 50})  # fmt: skip
+    units = load_sweep(config).units
+    assert [(u.encoder, u.pretrain_seed, u.pretrain_steps) for u in units] == [
+        ("state", None, None), ("tcn", 0, 300), ("tcn", 0, 600), ("tcn", 1, 300), ("tcn", 1, 600), ("mae", 0, 50),
+        ("mae", 1, 50)]  # fmt: skip
+    assert units[2].name == f"tcn (pretrain seed 0, 600 steps) on {ENV}"
+    assert len({u.name for u in units}) == len(units)  # names are failure-log file names: one each
+    assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
+
+
 def test_the_documented_example_and_the_smoke_config_are_valid(tmp_path, monkeypatch):
     monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
     root = Path(__file__).resolve().parents[1]
@@ -137,7 +162,8 @@ def test_the_documented_example_and_the_smoke_config_are_valid(tmp_path, monkeyp
     config = tmp_path / "example.yaml"
     config.write_text(example.replace("out: runs/my-sweep", f"out: {tmp_path / 'out'}"))
     sweep = load_sweep(config)
-    assert (len(sweep.units), sweep.cells) == (8, 80)  # what docs/sweeps.md says it is
+    assert (len(sweep.units), sweep.cells) == (14, 140)  # what docs/sweeps.md says it is
+    assert {u.pretrain_steps for u in sweep.units if u.encoder == "vipila"} == {300, 600}
     smoke = load_sweep(root / "leaderboard" / "sweeps" / "smoke.yaml")
     assert [u.name for u in smoke.units] == [f"state on {ENV}", f"random-cnn on {ENV}"] and smoke.cells == 8
     assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
@@ -245,16 +271,17 @@ def test_a_pretrainable_unit_evaluates_the_default_checkpoint_of_its_seed(tmp_pa
 
     asked = []
 
-    def fake_default_checkpoint(encoder, env, width, quality, progress, seed):  # a tiny one, not the CPU defaults
-        asked.append((encoder, env, seed))
-        return pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / f"mae-s{seed}"), steps=2, batch_size=4,
-                                       seed=seed, threads=1), progress=False)  # fmt: skip
+    def fake_default_checkpoint(encoder, env, width, quality, progress, seed, steps):  # tiny, not the CPU defaults
+        asked.append((encoder, env, seed, steps))
+        return pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / f"mae-s{seed}"), steps=steps,
+                                       batch_size=4, seed=seed, threads=1), progress=False)  # fmt: skip
 
     monkeypatch.setattr("mvbench.quick.default_checkpoint", fake_default_checkpoint)
-    config = write_config(tmp_path / "sweep.yaml", encoders=["mae"], pretrain_seeds=[3])
+    config = write_config(tmp_path / "sweep.yaml", encoders=["mae"], pretrain_seeds=[3], pretrain_steps={"mae": 2})
     (unit,) = load_sweep(config).units
     result = run_unit(unit, str(mvbench_cache))  # in this process, so that the fake is the one called
     assert result.ok and result.cells == 1, result.error
-    assert asked == [("mae", ENV, 3)]
+    assert asked == [("mae", ENV, 3, 2)]
     (row,) = cells(tmp_path / "out").values()
     assert row["encoder"] == "mae" and row["pretrain_seed"] == 3 and row["checkpoint"] == str(tmp_path / "mae-s3")
+    assert row["pretrain_steps"] == 2  # the budget the unit asked for, as the checkpoint records it
