@@ -7,7 +7,7 @@
     mvbench leaderboard OUT --out OUT                              # the tables, derived as usual
 
 The config (docs/sweeps.md; :mod:`mvbench.sweep_config`) is validated, and every cell planned, before
-any work. The unit of work is one (encoder, pretraining seed, env): its worker pretrains (or finds
+any work. The unit of work is one (encoder, pretraining seed, pretraining budget, env): its worker pretrains (or finds
 cached) the default checkpoint of that seed, then runs :func:`mvbench.evaluate.evaluate` for every
 (evaluation, protocol), all writing into the sweep's one ``out``. Both backends run the same
 :func:`run_unit` and so write the same result files. A re-run skips finished cells (evaluate's
