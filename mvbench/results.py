@@ -144,12 +144,11 @@ def _unrecorded(row: Mapping[str, Any], field: str) -> bool:
 
 
 def write_row(root: str | os.PathLike, row: Mapping[str, Any]) -> Path:
-    """Write a complete row (one of an older ``schema`` may lack the columns added since) as its cell's file."""
-    missing = [k for k in ROW_FIELDS if k not in row and not _unrecorded(row, k)]
+    missing = [k for k in ROW_FIELDS if k not in row]
     if missing:
         raise ValueError(f"result row lacks {missing}")
     path = cell_path(root, row["cell_hash"])
-    write_atomic(path, json.dumps({k: row[k] for k in ROW_FIELDS if k in row} | dict(row), indent=2, default=float))
+    write_atomic(path, json.dumps({k: row[k] for k in ROW_FIELDS} | dict(row), indent=2, default=float))
     return path
 
 

@@ -43,8 +43,18 @@ def row(encoder, env, eval_view, successes, n=20, pretrain_seed=None, seed=0, ev
 
 
 def write(root, rows):
+    """The rows as cell files; a row of an older schema lacking newer columns is written as that version wrote it."""
+    import json
+
+    from mvbench.results import ROW_FIELDS, cell_path
+
     for r in rows:
-        write_row(root, r)
+        if all(k in r for k in ROW_FIELDS):
+            write_row(root, r)
+        else:
+            path = cell_path(root, r["cell_hash"])
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(r))
     return root
 
 

@@ -31,7 +31,7 @@ def make_row(encoder, seed, eval_view, successes, n=N, train_views="front", **ov
               "quality": "fast", "harness_version": 1, "encoder_version": f"{encoder}=1",
               "policy_version": "BCPolicy=1,Policy=1"} | over  # fmt: skip
     lo, hi = wilson(successes, n)
-    return {"in_distribution": None, "pretrain_seed": None} | config | {
+    return {"in_distribution": None, "pretrain_seed": None, "pretrain_steps": None} | config | {
         "env_version": "v0", "shift_deg": shift, "successes": successes, "success": successes / n, "ci_low": lo,
         "ci_high": hi, "auc": None, "max": None, "last4": None, "mean_length": 42.0, "mvbench_version": "0.1.0",
         "git_sha": "abc", "config_hash": stable_hash(config), "cell_hash": stable_hash(config),
