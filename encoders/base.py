@@ -69,6 +69,12 @@ class FrozenEncoder(nn.Module):
         """The constructor arguments that rebuild this encoder (stored next to its weights)."""
         return {}
 
+    @classmethod
+    def task_config(cls, task) -> dict[str, Any]:
+        """Constructor arguments an encoder without weights takes from the task it is used on (a
+        :class:`mvbench.envs.contract.TaskSpec`); e.g. the ``state`` oracle's input size. Default: none."""
+        return {}
+
     # ------------------------------------------------------------------ preprocessing
     def preprocess(self, images: np.ndarray | torch.Tensor) -> torch.Tensor:
         """uint8 ``(B, H, W, 3)`` -> float32 ``(B, 3, H, W)`` in [0, 1] on this encoder's device."""

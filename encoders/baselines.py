@@ -15,7 +15,7 @@ from mvbench.errors import MvbenchError
 
 
 class StateEncoder(FrozenEncoder):
-    """The upper bound: Meta-World's privileged 39-d state (object and goal positions). Sees no pixels."""
+    """The upper bound: the env's privileged state (object and goal positions; Meta-World's is 39-d). Sees no pixels."""
 
     id = "state"
     code_version = 1
@@ -27,6 +27,10 @@ class StateEncoder(FrozenEncoder):
 
     def config(self) -> dict[str, Any]:
         return {"state_dim": self.state_dim}
+
+    @classmethod
+    def task_config(cls, task) -> dict[str, Any]:
+        return {"state_dim": task.privileged_dim}
 
     def fused_dim(self, views: Sequence[str]) -> int:
         return self.state_dim

@@ -1,1 +1,5 @@
-"""The MultiView-* environments (installed as ``mvbench.envs``)."""
+"""The MultiView-* environments (installed as ``mvbench.envs``): one folder per backend, one contract.
+
+:mod:`mvbench.envs.contract` defines what every env is (:class:`TaskSpec`, :class:`MultiViewEnv`);
+:mod:`mvbench.envs.registry` holds every registered task. Backends: ``metaworld/``.
+"""

@@ -11,6 +11,6 @@ _choose_backend()
 
 __version__ = "0.1.0"
 
-from mvbench.envs.registration import register_all as _register_all  # noqa: E402
+from mvbench.envs.registry import load_backends as _load_backends  # noqa: E402
 
-_register_all()
+_load_backends()  # every backend folder under envs/ registers its ids

@@ -60,7 +60,7 @@ def _write_json(path: str | None, obj) -> None:
 
 
 def cmd_ls(args) -> int:
-    from mvbench.envs.tasks import METAWORLD_VIEWS, TASKS
+    from mvbench.envs.registry import TASKS, get_task
     from mvbench.jitter import PRESETS
     from mvbench.render import QUALITIES
 
@@ -72,9 +72,9 @@ def cmd_ls(args) -> int:
         return 0
     if args.what == "envs":
         for spec in TASKS.values():
-            print(f"{spec.env_id:28s} {spec.metaworld_name:18s} {spec.instruction}")
+            print(f"{spec.env_id:28s} {spec.backend:10s} {spec.task:18s} {spec.instruction}")
     elif args.what == "views":
-        for v in METAWORLD_VIEWS.values():
+        for v in get_task(args.env).views.values():
             print(f"{v.name:8s} {json.dumps(v.to_dict())}")
     elif args.what == "jitter":
         for name, j in PRESETS.items():
@@ -116,7 +116,7 @@ def cmd_bench(args) -> int:
           f"{res['render_threads']} render thread(s) on {res['cpu_count']} cores")  # fmt: skip
     print(f"  mvbench : {res['mvbench_steps_per_s']:8.1f} env steps/s  ({res['mvbench_steps']} steps)")
     print(f"  baseline: {res['baseline_steps_per_s']:8.2f} env steps/s  ({res['baseline_steps']} steps, "
-          "Meta-World + gymnasium MujocoRenderer, default quality)")  # fmt: skip
+          f"{res['baseline']})")  # fmt: skip
     print(f"  ratio   : {res['ratio']:.1f}x")
     _write_json(args.json, res)
     return 0
@@ -213,11 +213,10 @@ def _checkpoint(encoder: str, checkpoint: str | None, env: str, width: int, qual
 def cmd_evaluate(args) -> int:
     import dataclasses
 
+    from mvbench import timing
     from mvbench.evaluate import EvalConfig, evaluate, plan
     from mvbench.leaderboard import format_table, write_leaderboard
     from mvbench.quick import default_checkpoint
-
-    from mvbench import timing
 
     t0 = time.perf_counter()
     timing.reset()
@@ -291,7 +290,7 @@ def cmd_leaderboard(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from mvbench.envs.tasks import DEFAULT_ENV
+    from mvbench.envs.registry import DEFAULT_ENV
 
     p = _Parser(prog="mvbench", description="Does your encoder still work when the camera moves?")
     sub = p.add_subparsers(dest="command", required=True)
@@ -306,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("ls", help="list envs, views, jitter presets, render qualities or encoders")
     sp.add_argument("what", choices=["envs", "views", "jitter", "quality", "encoders"])
+    sp.add_argument("--env", default=DEFAULT_ENV, help=f"whose views `ls views` lists (default {DEFAULT_ENV})")
     sp.set_defaults(fn=cmd_ls)
 
     sp = sub.add_parser("render", help="write a labelled grid of an env's views and an expert rollout video")
@@ -316,7 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--steps", type=int, default=None, help="rollout length cap (default: the env's horizon)")
     sp.set_defaults(fn=cmd_render)
 
-    sp = sub.add_parser("bench", help="env steps/s against Meta-World's own render path, side by side")
+    sp = sub.add_parser("bench", help="env steps/s against the backend's own observation path, side by side")
     env_args(sp, "comma-separated orbit views (default front,left,right,top)")
     sp.add_argument("--steps", type=int, default=200, help="mvbench steps per round")
     sp.add_argument("--baseline-steps", type=int, default=20, help="baseline steps per round")
@@ -429,7 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sp.add_argument("--checkpoint", default=None, help="encoder checkpoint dir (default as for evaluate)")
     sp.add_argument("--env", default=pd_.env, help=f"env id (default {pd_.env})")
-    sp.add_argument("--views", default=None, help="comma-separated views (default front,left,right,top,wrist)")
+    sp.add_argument("--views", default=None, help="comma-separated views (default: all of the env's)")
     sp.add_argument("--episodes", type=int, default=pd_.episodes, help="paired expert episodes (cached)")
     sp.add_argument("--jitter", default=pd_.jitter)
     sp.add_argument("--seed", type=int, default=pd_.seed)

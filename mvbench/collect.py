@@ -21,8 +21,8 @@ from tqdm import tqdm
 from mvbench import checks
 from mvbench import dataset as ds
 from mvbench.cameras import PARAMS, ViewOffset
-from mvbench.envs.experts import expert_for
-from mvbench.envs.tasks import DEFAULT_ENV, TASKS
+from mvbench.envs.registry import DEFAULT_ENV, TASKS, get_task
+from mvbench.envs.spec import expert_for
 from mvbench.errors import MvbenchError, unknown
 
 MODES = ("paired", "unpaired")
@@ -63,8 +63,7 @@ def _env_kwargs(cfg: CollectConfig, views: list[str]) -> dict:
 
 
 def _validate(cfg: CollectConfig) -> list[str]:
-    if cfg.env not in TASKS:
-        raise unknown("env id", cfg.env, TASKS)
+    get_task(cfg.env)
     if cfg.mode not in MODES:
         raise unknown("mode", cfg.mode, MODES)
     if not checks.is_int(cfg.episodes) or cfg.episodes <= 0:
@@ -77,9 +76,10 @@ def _validate(cfg: CollectConfig) -> list[str]:
     return views
 
 
-def record_episode(env, expert, seed: int, views: list[str]) -> ds.Episode:
-    """Run the expert for one episode and return what it saw and did."""
+def record_episode(env, seed: int, views: list[str]) -> ds.Episode:
+    """Run the env's expert for one episode and return what it saw and did."""
     obs, info = env.reset(seed=seed)
+    expert = expert_for(env)  # made for this episode (an expert may keep state within it)
     specs = {v.name: v.to_dict() for v in env.unwrapped.views}
     rec = ds.EpisodeRecorder(views, seed, env.unwrapped.metadata["instruction"], specs)
     done = False
@@ -113,7 +113,7 @@ def collect(cfg: CollectConfig, progress: bool = True) -> Path:
             if g not in envs:
                 envs[g] = gym.make(cfg.env, **_env_kwargs(cfg, groups[g]))
             env = envs[g]
-            ep = record_episode(env, expert_for(env), cfg.seed + i, groups[g])
+            ep = record_episode(env, cfg.seed + i, groups[g])
             ds.write_episode(ds.episode_path(root, i), i, ep)
             ds.write_index(root, env_args)
             successes.append(bool(ep.success[-1]))

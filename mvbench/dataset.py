@@ -10,12 +10,13 @@ A dataset directory::
 
 Inside each demo group (robomimic's names where robomimic has them)::
 
-    actions (N, 4) float32        rewards (N,) float32        dones (N,) uint8
+    actions (N, A) float32        rewards (N,) float32        dones (N,) uint8
     states (N, S) float64         the simulator state before each action (MuJoCo integration
-                                  state + the body/site poses Meta-World moves at reset), so any
-                                  frame can be restored and re-rendered
-    obs/<view>_image (N, H, W, 3) uint8    obs/proprio (N, 4) float32
-    obs/privileged_state (N, 39) float64   Meta-World's full state (object and goal positions)
+                                  state + the model arrays the backend moves at reset, e.g. Meta-World's
+                                  body/site poses), so any frame can be restored and re-rendered
+    obs/<view>_image (N, H, W, 3) uint8    obs/proprio (N, P) float32 (Meta-World: A = P = 4)
+    obs/privileged_state (N, D) float64    the env's privileged state (object and goal positions;
+                                           Meta-World: D = 39)
     next_obs/<key>                robomimic's next observations: obs/<key> shifted by one row, the last
                                   row repeated; HDF5 virtual datasets into obs/ (no frame stored twice)
     success (N,) bool             success after each action
@@ -71,7 +72,7 @@ class Episode:
     seed: int
     instruction: str
     privileged: np.ndarray | None = None
-    """Meta-World's 39-d privileged state before each action (for the state oracle and probes)."""
+    """The env's privileged state before each action (for the state oracle and probes)."""
     view_specs: dict[str, dict] | None = None
     """Each view's nominal parameters (``View.to_dict()``), so absolute poses can be recovered."""
 

@@ -28,9 +28,9 @@ from mvbench import results as result_files  # result_files.HARNESS_VERSION, rea
 from mvbench.cameras import MAX_IMAGE_SIZE
 from mvbench.closed_loop import ViewSet, eval_seeds, make_eval_env, parse_view_sets, run_episodes, view_shift
 from mvbench.encoders.base import LatentActionEncoder
-from mvbench.envs.experts import expert_for
-from mvbench.envs.tasks import METAWORLD_VIEWS, TASKS
-from mvbench.errors import MvbenchError, unknown
+from mvbench.envs.registry import check_views, get_task
+from mvbench.envs.spec import expert_for
+from mvbench.errors import MvbenchError
 from mvbench.features import demo_set, episode_features, episode_latents, prompt_latents
 from mvbench.frozen import check_input, load_frozen
 from mvbench.jitter import parse_jitter
@@ -86,11 +86,9 @@ class Plan:
     budget: int
 
 
-def _check_views(sets: list[ViewSet], what: str) -> None:
+def _check_views(env_id: str, sets: list[ViewSet], what: str) -> None:
     for vs in sets:
-        for v in vs.views:
-            if v not in METAWORLD_VIEWS:
-                raise unknown(f"{what} view", v, METAWORLD_VIEWS)
+        check_views(env_id, vs.views, f"{what} view")
 
 
 def _check_unique(sets: list[ViewSet], what: str, text: str) -> None:
@@ -104,12 +102,11 @@ def _check_unique(sets: list[ViewSet], what: str, text: str) -> None:
 
 def plan(cfg: EvalConfig) -> Plan:
     """Validate the config (before any work is done: no pretraining, collection or file) and expand it."""
-    if cfg.env not in TASKS:
-        raise unknown("env id", cfg.env, TASKS)
+    get_task(cfg.env)  # unknown ids: one clear error
     cls = policy_class(cfg.protocol)
     train, evals = parse_view_sets(cfg.train_views), parse_view_sets(cfg.eval_views)
-    _check_views(train, "train")
-    _check_views(evals, "eval")
+    _check_views(cfg.env, train, "train")
+    _check_views(cfg.env, evals, "eval")
     _check_unique(train, "train", cfg.train_views)
     _check_unique(evals, "eval", cfg.eval_views)
     if any(vs.azimuth for vs in train):
@@ -126,9 +123,7 @@ def plan(cfg: EvalConfig) -> Plan:
     for vs in evals:  # the eval env turns the jitter by the set's azimuth: out of range only once it is built
         parse_jitter(cfg.eval_jitter).shifted(vs.azimuth)
     prompts = [v.strip() for v in cfg.prompt_views.split(",") if v.strip()] if cls.needs_prompts else []
-    for v in prompts:
-        if v not in METAWORLD_VIEWS:
-            raise unknown("prompt view", v, METAWORLD_VIEWS)
+    check_views(cfg.env, prompts, "prompt view")
     for name, value in (("demos", cfg.demos), ("episodes", cfg.episodes), ("threads", cfg.threads),
                         ("prompt-k", cfg.prompt_k)):  # fmt: skip
         checks.positive_int(f"--{name}", value)
@@ -186,7 +181,7 @@ def cells(p: Plan, encoder) -> list[Cell]:
         for vs in p.eval_sets:
             for pv in p.prompt_views or [None]:
                 ident = {**train, "eval_view": vs.label, "eval_jitter": p.cfg.eval_jitter, "episodes": p.cfg.episodes,
-                         "prompt_view": pv, "env_max_steps": TASKS[p.cfg.env].max_episode_steps}  # fmt: skip
+                         "prompt_view": pv, "env_max_steps": get_task(p.cfg.env).max_episode_steps}  # fmt: skip
                 out.append(Cell(vs, seed, pv, ident, stable_hash(ident, 20)))
     return out
 
@@ -272,11 +267,10 @@ def _prompt_fn(p: Plan, encoder, view: str):
     c = p.cfg
     env = gym.make(c.env, views=[view], jitter=c.eval_jitter, width=c.width, height=c.width, quality=c.quality,
                    render_threads=1)  # fmt: skip
-    expert = expert_for(env)
 
     def prompts(seed: int, _eval_env) -> np.ndarray:
         obs, info = env.reset(seed=seed)
-        frames, done = [obs["pixels"][view]], False
+        expert, frames, done = expert_for(env), [obs["pixels"][view]], False
         while not done:
             obs, _, term, trunc, info = env.step(expert(obs, info))
             frames.append(obs["pixels"][view])
@@ -364,7 +358,8 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
     p = plan(cfg)
     torch.set_num_threads(cfg.threads)
     all_views = [v for vs in p.train_sets + p.eval_sets for v in vs.views]
-    encoder = load_frozen(cfg.encoder, cfg.checkpoint, views=list(dict.fromkeys(all_views)), image_size=cfg.width)
+    encoder = load_frozen(cfg.encoder, cfg.checkpoint, views=list(dict.fromkeys(all_views)), image_size=cfg.width,
+                          task=get_task(cfg.env))  # fmt: skip
     if p.prompt_views and not isinstance(encoder, LatentActionEncoder):
         raise MvbenchError(f"protocol 'latent-prompt' needs a latent-action encoder; {cfg.encoder!r} is not one")
     out = Path(cfg.out)

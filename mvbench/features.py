@@ -27,6 +27,7 @@ from mvbench import results  # results.HARNESS_VERSION, read when used
 from mvbench.cache import cache_dir
 from mvbench.collect import CollectConfig, collect, rerender
 from mvbench.encoders.base import PRIVILEGED, FrozenEncoder, LatentActionEncoder
+from mvbench.envs.registry import get_task
 from mvbench.errors import MvbenchError
 from mvbench.locks import file_lock
 from mvbench.results import code_version, stable_hash, write_atomic
@@ -44,7 +45,8 @@ def demo_set(env: str, demos: int, views: Sequence[str], jitter: str = "none", w
     base = cache_dir("demos") / f"{env}-{demos}-{stable_hash(base_key, 10)}"
     with file_lock(base.with_suffix(".lock")):
         if len(ds.finished_episodes(base) if base.exists() else []) < demos:
-            collect(CollectConfig(env=env, episodes=demos, out=str(base), views=["front"], jitter="none",
+            first = next(iter(get_task(env).views))  # the states are what is kept; any view records them
+            collect(CollectConfig(env=env, episodes=demos, out=str(base), views=[first], jitter="none",
                                   seed=DEMO_SEED, width=width, height=width, quality=quality), progress=progress)  # fmt: skip
     key = {**base_key, "views": list(views), "jitter": jitter}
     root = cache_dir("demos") / f"{env}-{demos}-{'+'.join(views)}-{jitter}-{stable_hash(key, 10)}"

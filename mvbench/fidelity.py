@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from mvbench.envs.experts import expert_for
+from mvbench.envs.spec import expert_for
 from mvbench.render import MultiViewRenderer, RenderQuality, get_quality, with_quality
 
 REFERENCE = with_quality("full", name="reference", shadows=False, multisamples=0)
@@ -61,11 +61,10 @@ def measure(env_id: str, episodes: int = 2, every: int = 10, jitter: str = "smal
     ref = MultiViewRenderer(base.model, [(v.width, v.height) for v in base.views], reference)
     names = [v.name for v in base.views]
     stats: dict[str, list[tuple[float, float]]] = {v: [] for v in names}
-    expert = expert_for(env)
     try:
         for ep in range(episodes):
             obs, info = env.reset(seed=seed + ep)
-            t, done = 0, False
+            expert, t, done = expert_for(env), 0, False  # an expert is made for one episode
             while not done:
                 if t % every == 0:
                     poses = base.camera_poses()

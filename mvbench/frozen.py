@@ -101,8 +101,9 @@ def _pretrainable(cls: type) -> bool:
 
 
 def load_frozen(encoder: str, checkpoint: str | None = None, views: Sequence[str] | None = None,
-                image_size: int | None = None) -> FrozenEncoder:  # fmt: skip
-    """The frozen encoder ``encoder`` (an id, ``module:Class`` or ``file.py:Class``), ready for ``encode``."""
+                image_size: int | None = None, task=None) -> FrozenEncoder:  # fmt: skip
+    """The frozen encoder ``encoder`` (an id, ``module:Class`` or ``file.py:Class``), ready for ``encode``;
+    one without weights is built for ``task`` (a TaskSpec; :meth:`FrozenEncoder.task_config`) when given."""
     from mvbench.encoders.weights import load_encoder
     from mvbench.pretrain import Pretrainable
 
@@ -115,7 +116,7 @@ def load_frozen(encoder: str, checkpoint: str | None = None, views: Sequence[str
             f"{encoder} --dataset DATA --out DIR`)"
         )
     else:
-        enc = build_encoder(encoder)
+        enc = build_encoder(encoder, **(cls.task_config(task) if task is not None else {}))
         enc.weights_hash = state_hash(enc)
     if views is not None:
         enc.check_views(list(views))

@@ -74,7 +74,7 @@ def _heatmap(encoder: str, recs: list[dict[str, Any]], path: Path) -> Path:
     varying = _varying([dict(zip(("env", "protocol", *_PER_ENCODER, *_TABLE_EXTRAS), k)) for k in panels],
                        (*_PER_ENCODER, "width", "quality", "policy_version", "harness_version"))  # fmt: skip
     image = None
-    for ax, (key, rs) in zip(axes, panels.items()):
+    for ax, (_key, rs) in zip(axes, panels.items()):
         cols = _columns(rs)
         trains = sorted({_s(r["train_views"]) for r in rs})
         grid = [[math.nan] * len(cols) for _ in trains]

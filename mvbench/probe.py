@@ -42,11 +42,10 @@ from tqdm import tqdm
 
 from mvbench import dataset as ds
 from mvbench.encoders.base import PRIVILEGED, FrozenEncoder, LatentActionEncoder
-from mvbench.errors import MvbenchError, unknown
+from mvbench.errors import MvbenchError
 from mvbench.features import check_finite
 from mvbench.locks import file_lock
 
-DEFAULT_VIEWS = ["front", "left", "right", "top", "wrist"]
 PROBE_SEED = 10_000_000
 """Probe episode i of seed s is reset with env seed ``PROBE_SEED + s + i``: never a demo's (seeds from
 :data:`mvbench.features.DEMO_SEED`, which default checkpoints are pretrained on) nor an evaluation
@@ -95,18 +94,15 @@ class ProbeConfig:
 # ---------------------------------------------------------------------------- validation
 def _validate(cfg: ProbeConfig) -> list[str]:
     """Check ids and sizes before any work is done; the views to probe."""
-    from mvbench.envs.tasks import METAWORLD_VIEWS, TASKS
+    from mvbench.envs.registry import check_views, get_task
     from mvbench.jitter import parse_jitter
 
-    if cfg.env not in TASKS:
-        raise unknown("env id", cfg.env, TASKS)
-    views = cfg.views if cfg.views is not None else DEFAULT_VIEWS
+    table = get_task(cfg.env).views  # unknown ids: one clear error
+    views = cfg.views if cfg.views is not None else list(table)  # default: all of the env's views
     views = [v.strip() for v in views.split(",") if v.strip()] if isinstance(views, str) else list(views)
     if not views:
-        raise MvbenchError(f"probe needs at least one view; valid choices: {', '.join(METAWORLD_VIEWS)}")
-    for v in views:
-        if v not in METAWORLD_VIEWS:
-            raise unknown("view", v, METAWORLD_VIEWS)
+        raise MvbenchError(f"probe needs at least one view; valid choices: {', '.join(table)}")
+    check_views(cfg.env, views)
     if len(set(views)) != len(views):
         raise MvbenchError(f"views must be unique, got {','.join(views)}")
     if cfg.episodes < 3:
@@ -398,7 +394,9 @@ def run_probe(cfg: ProbeConfig, progress: bool = True) -> dict[str, Any]:
 
     start = time.perf_counter()
     views = _validate(cfg)
-    enc = load_frozen(cfg.encoder, cfg.checkpoint, views=views)
+    from mvbench.envs.registry import get_task
+
+    enc = load_frozen(cfg.encoder, cfg.checkpoint, views=views, task=get_task(cfg.env))
     episodes = _collect(cfg, views, enc.image_size, progress)
 
     rng = np.random.default_rng(cfg.seed)

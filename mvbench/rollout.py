@@ -7,9 +7,9 @@ from pathlib import Path
 
 import gymnasium as gym
 
-from mvbench.envs.experts import expert_for
-from mvbench.envs.tasks import DEFAULT_ENV, TASKS
-from mvbench.errors import MvbenchError, unknown
+from mvbench.envs.registry import DEFAULT_ENV, get_task
+from mvbench.envs.spec import expert_for
+from mvbench.errors import MvbenchError
 from mvbench.grid import labelled_grid, write_image, write_video
 
 
@@ -29,8 +29,7 @@ class RenderConfig:
 
 def render_views_and_rollout(cfg: RenderConfig) -> list[Path]:
     """Write the grid (and the video); returns the paths written."""
-    if cfg.env not in TASKS:
-        raise unknown("env id", cfg.env, TASKS)
+    get_task(cfg.env)  # unknown ids: one clear error
     if Path(cfg.out).suffix.lower() not in (".png", ".jpg", ".jpeg"):
         raise MvbenchError(f"--out {cfg.out!r} must end in .png or .jpg")
     if cfg.video and Path(cfg.video).suffix.lower() not in (".mp4", ".gif"):

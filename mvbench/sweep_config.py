@@ -231,7 +231,7 @@ def _unit(encoder: str, pretrain_seed: int | None, pretrain_steps: int | None, e
 
 def _parse(path: str, data: dict) -> Sweep:
     from mvbench.encoders.registry import encoder_class
-    from mvbench.envs.tasks import TASKS
+    from mvbench.envs.registry import TASKS
     from mvbench.policies import DEFAULT_PROTOCOL, policy_class
     from mvbench.quick import needs_checkpoint
 

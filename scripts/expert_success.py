@@ -17,18 +17,17 @@ import gymnasium as gym
 import numpy as np
 
 import mvbench  # noqa: F401 - registers the envs
-from mvbench.envs.experts import expert_for
-from mvbench.envs.tasks import TASKS
+from mvbench.envs.registry import TASKS
+from mvbench.envs.spec import expert_for
 from mvbench.jitter import TRAIN_PRESETS
 
 
 def run(env_id: str, jitter: str, episodes: int, views: list[str]) -> tuple[float, float]:
     env = gym.make(env_id, views=views, jitter=jitter)
-    expert = expert_for(env)
     successes, lengths = [], []
     for ep in range(episodes):
         obs, info = env.reset(seed=ep)
-        done, t = False, 0
+        expert, done, t = expert_for(env), False, 0  # an expert is made for one episode
         while not done:
             obs, _, term, trunc, info = env.step(expert(obs, info))
             done, t = term or trunc, t + 1

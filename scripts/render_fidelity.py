@@ -17,7 +17,7 @@ import sys
 
 import mvbench  # noqa: F401
 from mvbench import render
-from mvbench.envs.tasks import TASKS
+from mvbench.envs.registry import TASKS
 from mvbench.fidelity import REFERENCE, REFERENCE_MSAA, measure
 
 

@@ -2,7 +2,7 @@ import gymnasium as gym
 import pytest
 
 import mvbench  # noqa: F401 - registers the envs
-from mvbench.envs.tasks import TASKS
+from mvbench.envs.registry import TASKS
 
 ENV_IDS = list(TASKS)
 

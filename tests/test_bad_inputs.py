@@ -324,7 +324,7 @@ def test_bad_make_kwargs_are_one_clear_error(kwargs, words):
 
 
 def test_zero_horizon_is_refused_not_replaced_by_the_default():
-    from mvbench.envs.metaworld_env import MultiViewMetaWorldEnv
+    from mvbench.envs.metaworld.env import MultiViewMetaWorldEnv
 
     with pytest.raises(MvbenchError, match="max_episode_steps must be a positive integer or None, got 0"):
         MultiViewMetaWorldEnv("reach-v3", views=["front"], max_episode_steps=0)

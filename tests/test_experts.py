@@ -4,16 +4,16 @@ import gymnasium as gym
 import pytest
 from conftest import ENV_IDS
 
-from mvbench.envs.experts import expert_for
+from mvbench.envs.spec import expert_for
 from mvbench.jitter import TRAIN_PRESETS
 
 
 def _success_rate(env_id, episodes, jitter="none"):
     env = gym.make(env_id, views=["front"], jitter=jitter)
-    expert, wins = expert_for(env), 0
+    wins = 0
     for seed in range(episodes):
         obs, info = env.reset(seed=seed)
-        done = False
+        expert, done = expert_for(env), False  # an expert is made for one episode
         while not done:
             obs, _, term, trunc, info = env.step(expert(obs, info))
             done = term or trunc

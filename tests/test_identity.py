@@ -312,8 +312,8 @@ _NOT_NUMBERS = {"encoders/__init__.py", "encoders/registry.py", "encoders/check.
                 "mvbench/policies/__init__.py"}  # fmt: skip
 _HARNESS = ["mvbench/" + m + ".py" for m in ("cameras", "closed_loop", "collect", "dataset", "demos", "evaluate",
                                              "features", "frozen", "jitter", "pretrain", "quick", "render",
-                                             "render_model")] + ["envs/experts.py", "envs/metaworld_env.py",
-                                                                 "envs/registration.py", "envs/tasks.py"]  # fmt: skip
+                                             "render_model")] + sorted(  # every env's code, whatever the backend
+    p.relative_to(REPO).as_posix() for p in (REPO / "envs").rglob("*.py") if p.name not in ("__init__.py", "registry.py"))
 MANIFEST = Path(__file__).parent / "golden" / "code_versions.json"
 RECORD = "MVBENCH_RECORD_CODE_VERSIONS"
 

@@ -114,7 +114,7 @@ def test_truncation_and_termination(make_env):
 
 
 def test_docstring_sections():
-    from mvbench.envs.metaworld_env import MultiViewMetaWorldEnv
+    from mvbench.envs.metaworld.env import MultiViewMetaWorldEnv
 
     doc = MultiViewMetaWorldEnv.__doc__
     for section in ("Views", "Observation", "Action", "Success", "Episode end", "Arguments", "Version history"):

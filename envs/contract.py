@@ -1,12 +1,38 @@
-"""MultiView Meta-World environments: one Meta-World v3 task, several jittered cameras per step."""
+"""The env contract: what every ``MultiView-*`` environment is and does, whatever simulator is behind it.
+
+A backend (``envs/<backend>/``) supplies two things and nothing else; the harness (collect, rerender,
+evaluate, probe, bench, check_encoder) reads everything it needs from them:
+
+* :class:`~mvbench.envs.spec.TaskSpec` rows, one per registered id, given to :func:`mvbench.envs.registry.register_task`:
+  the id, the backend's name, the instruction, the horizon, the nominal views, the size of the
+  privileged state, the entry point that builds the env and the one that builds its scripted expert.
+  The harness validates ids and view names against these rows without building an env.
+* a subclass of :class:`MultiViewEnv` (a :class:`gymnasium.Env`). The base class owns everything about
+  cameras: views and their jitter, per-episode offsets, camera poses, matrices and ``info["cameras"]``,
+  rendering any pose of the current state, the reset option that fixes offsets, exact simulator state
+  for re-rendering, and pickling. The subclass owns the simulator, through six hooks:
+
+  ========================  ===================================================================
+  ``_make_sim()``           build the simulator; return MuJoCo's ``(MjModel, MjData)``
+  ``_reset_sim(seed)``      a new episode, its layout drawn from ``seed`` (an int)
+  ``_step_sim(action)``     one control step; return ``(reward, success, extra_info)``
+  ``_proprio()``            the robot's proprioception: ``obs["state"]``
+  ``_privileged()``         object and goal positions etc.: ``info["privileged_state"]`` (experts, oracle)
+  ``_backend_state()``      the Python-side state a pickle must carry (``_restore_backend_state``)
+  ========================  ===================================================================
+
+  plus ``self.action_space`` (a ``Box``, set in ``_make_sim``), ``STATE_DIM`` (the length of ``obs["state"]``) and
+  ``SIM_MODEL_FIELDS``, the MjModel arrays the backend changes at reset (they are part of the
+  simulator state a dataset stores).
+
+docs/environments.md is the page a backend author reads; tests/toy_backend/ is the smallest backend.
+"""
 
 from __future__ import annotations
 
 import functools
-import pickle
-import warnings
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -24,74 +50,73 @@ from mvbench.cameras import (
     orbit_pose,
     view_from_dict,
 )
-from mvbench.envs.tasks import BY_METAWORLD_NAME, METAWORLD_VIEWS
+from mvbench.envs.spec import TaskSpec
 from mvbench.errors import MvbenchError, unknown
 from mvbench.jitter import Jitter, Shake, for_view_kind, parse_jitter
 from mvbench.render import MultiViewRenderer, get_quality
 from mvbench.timing import timed
 
-# Meta-World mutates these model arrays at every reset to place objects and goals; a stored
-# simulator state must carry them to be restored (and re-rendered) exactly.
-_MODEL_FIELDS = ("body_pos", "body_quat", "site_pos", "site_quat")
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
-class MultiViewMetaWorldEnv(gym.Env):
-    """A Meta-World v3 task seen through several cameras at once.
+class MultiViewEnv(gym.Env):
+    """A simulated task seen through several cameras at once (the contract; see the module docstring).
 
-    **Views**
-        ``front``, ``left``, ``right`` and ``top`` orbit the table (nominal poses in
-        :data:`mvbench.envs.tasks.METAWORLD_VIEWS`; front faces the robot across the table, left and
-        right are 60 degrees of azimuth to either side, top looks almost straight down), ``wrist``
-        is mounted on the gripper. Each view's offset is drawn once per episode from its jitter.
+    **Observation** ``{"pixels": {view: uint8 (H, W, 3)}, "state": float32 proprioception}``.
+    **Info** ``success`` (bool), ``privileged_state``, ``cameras[view]`` (``intrinsics`` 3x3,
+    ``extrinsics`` 4x4 world-to-camera in the OpenCV convention, ``params`` the parameters used,
+    ``offset`` the sampled offset, ``angular_distance`` degrees from the nominal pose), ``sim_state``
+    (see :meth:`get_sim_state`) and the backend's own terms under ``info[backend]``.
 
-    **Observation**
-        ``{"pixels": {view: uint8 (H, W, 3)}, "state": float32 (4,)}``; ``state`` is the robot's
-        proprioception only: end-effector position (x, y, z, metres) and gripper opening in [0, 1].
-        Objects and goals (drawn as small coloured markers) must be read from the pixels. The
-        privileged 39-d Meta-World observation (goal visible) is ``info["privileged_state"]``.
-
-    **Action**
-        ``Box(-1, 1, (4,), float32)``: end-effector displacement (x, y, z; 1 = 1 cm per step) and
-        gripper effort (1 closes).
-
-    **Success**
-        Meta-World's own criterion, ``info["success"]`` (bool).
-
-    **Episode end**
-        ``terminated`` when the task succeeds (if ``terminate_on_success``), ``truncated`` after
-        ``max_episode_steps`` steps.
-
-    **Arguments** (plain JSON values, so a config file can hold them)
-        task: Meta-World v3 task name (the registered ids fix it).
-        views: names from the table above and/or view dicts (see :func:`mvbench.cameras.view_from_dict`).
+    **Arguments** common to every backend (plain JSON values, so a config file can hold them)
+        views: names from the task's view table and/or view dicts (see :func:`mvbench.cameras.view_from_dict`).
         width, height: image size of every view (default 64x64).
         jitter: a preset name, ``"param=lo:hi"`` string or dict of ranges for all views, or a dict
             ``{view: spec}`` for per-view jitter (views not listed get none).
         shake: std (degrees) of a per-step random walk of mounted cameras' angles; 0 turns it off.
         quality: ``"fast"`` (default) or ``"full"`` (see :mod:`mvbench.render`).
-        max_episode_steps: truncation horizon (default from the task table).
+        max_episode_steps: truncation horizon (default from the task spec).
         terminate_on_success: end the episode at the first success (default True).
         render_mode: ``"rgb_array"`` or None; ``render()`` returns the views side by side.
         render_threads: threads that render the views in parallel, each with its own GL context
             (default: one per view, at most one per CPU core and at most 4; use 1 when many envs
             already share the cores, e.g. in an async vector env). Images do not depend on it.
-
-    **Info**
-        ``success``, ``privileged_state``, ``cameras[view]`` (``intrinsics`` 3x3, ``extrinsics``
-        4x4 world-to-camera in the OpenCV convention, ``params`` the parameters used, ``offset`` the
-        sampled offset, ``angular_distance`` degrees from the nominal pose), ``sim_state`` (see
-        :meth:`get_sim_state`), and Meta-World's reward terms under ``metaworld``.
-
-    **Version history**
-        v0: first release (Meta-World 3.1.1, MuJoCo 3.3.0).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 80}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
+    action_space: spaces.Box
+    #: Length of ``obs["state"]`` (the proprioception).
+    STATE_DIM: ClassVar[int]
+    #: MjModel arrays the backend changes at reset; stored with the integration state (see :meth:`get_sim_state`).
+    SIM_MODEL_FIELDS: ClassVar[tuple[str, ...]] = ()
+    RESET_OPTIONS = ("offsets",)
 
+    # ------------------------------------------------------------------ the backend's hooks
+    def _make_sim(self) -> tuple[Any, Any]:
+        raise NotImplementedError
+
+    def _reset_sim(self, seed: int) -> None:
+        raise NotImplementedError
+
+    def _step_sim(self, action: np.ndarray) -> tuple[float, bool, dict[str, float]]:
+        raise NotImplementedError
+
+    def _proprio(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _privileged(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _backend_state(self) -> dict[str, Any]:
+        return {}
+
+    def _restore_backend_state(self, state: dict[str, Any]) -> None:
+        pass
+
+    # ------------------------------------------------------------------ construction
     def __init__(
         self,
-        task: str = "pick-place-v3",
+        spec: TaskSpec,
         views: Sequence[str | Mapping[str, Any]] | None = None,
         width: int = 64,
         height: int = 64,
@@ -103,18 +128,16 @@ class MultiViewMetaWorldEnv(gym.Env):
         render_mode: str | None = None,
         render_threads: int | None = None,
     ) -> None:
-        if task not in BY_METAWORLD_NAME:
-            raise unknown("task", task, BY_METAWORLD_NAME)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise unknown("render_mode", render_mode, self.metadata["render_modes"])
-        self._kwargs = dict(
-            task=task, views=list(views) if views is not None else None, width=width, height=height,
+        self.task_spec = spec
+        self._common_kwargs = dict(
+            views=list(views) if views is not None else None, width=width, height=height,
             jitter=jitter, shake=shake, quality=quality, max_episode_steps=max_episode_steps,
             terminate_on_success=terminate_on_success, render_mode=render_mode, render_threads=render_threads,
         )  # fmt: skip
-        self.task_spec = BY_METAWORLD_NAME[task]
-        self.views: list[View] = _resolve_views(views, width, height)
-        self.jitters: dict[str, Jitter] = _resolve_jitter(jitter, self.views)
+        self.views: list[View] = _resolve_views(spec.views, views, width, height)
+        self.jitters: dict[str, Jitter] = _resolve_jitter(jitter, spec.views, self.views)
         if isinstance(shake, bool) or not isinstance(shake, (int, float)) or not 0 <= shake < float("inf"):
             raise MvbenchError(f"shake must be a finite number >= 0 (degrees), got {shake!r}")
         self.shake = float(shake)
@@ -123,23 +146,22 @@ class MultiViewMetaWorldEnv(gym.Env):
             isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int) or max_episode_steps <= 0
         ):  # 0 would otherwise fall back to the default horizon silently
             raise MvbenchError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
-        self.max_episode_steps = int(max_episode_steps or self.task_spec.max_episode_steps)
+        self.max_episode_steps = int(max_episode_steps or spec.max_episode_steps)
         self.terminate_on_success = bool(terminate_on_success)
         self.render_mode = render_mode
         if render_threads is not None and (not isinstance(render_threads, int) or render_threads < 1):
             raise MvbenchError(f"render_threads must be a positive integer or None, got {render_threads!r}")
         self.render_threads = render_threads
-        self.metadata = {**type(self).metadata, "instruction": self.task_spec.instruction, "task": task}
+        self.metadata = {**type(self).metadata, "instruction": spec.instruction, "task": spec.task,
+                         "env_id": spec.env_id, "backend": spec.backend}  # fmt: skip
 
-        self._mw = _make_metaworld(task)
-        self.model, self.data = self._mw.model, self._mw.data
-        self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+        self.model, self.data = self._make_sim()
         self.observation_space = spaces.Dict(
             {
                 "pixels": spaces.Dict(
                     {v.name: spaces.Box(0, 255, (v.height, v.width, 3), dtype=np.uint8) for v in self.views}
                 ),
-                "state": spaces.Box(-np.inf, np.inf, (4,), dtype=np.float32),
+                "state": spaces.Box(-np.inf, np.inf, (self.STATE_DIM,), dtype=np.float32),
             }
         )
         self._renderer: MultiViewRenderer | None = None
@@ -147,8 +169,8 @@ class MultiViewMetaWorldEnv(gym.Env):
         self._offsets: dict[str, ViewOffset] = {v.name: ViewOffset() for v in self.views}
         self._shakes = {v.name: Shake(self.shake) for v in self.views if isinstance(v, MountView)}
         self._t = 0
+        self._started = False
         self._last_pixels: dict[str, np.ndarray] | None = None
-        self._mw_obs: np.ndarray | None = None
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -157,21 +179,47 @@ class MultiViewMetaWorldEnv(gym.Env):
         super().reset(seed=seed)
         # two independent streams from the master RNG: the task layout does not depend on the cameras
         task_seed, cam_seed = (int(x) for x in self.np_random.integers(0, 2**63 - 1, size=2))
-        self._mw.np_random = np.random.default_rng(task_seed)
         self._cam_rng = np.random.default_rng(cam_seed)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            self._mw_obs, _ = self._mw.reset()
-        self._sync_target_sites()
-        mujoco.mj_kinematics(self.model, self.data)
+        self._reset_sim(task_seed)
+        self._started = True
         self._offsets = {v.name: self.jitters[v.name].sample(self._cam_rng) for v in self.views}
         self._offsets.update(fixed)
         for shake in self._shakes.values():
             shake.reset()
         self._t = 0
-        return self._observe({"success": 0.0})
+        return self._observe(False, {})
 
-    RESET_OPTIONS = ("offsets",)
+    def step(self, action):
+        """One control step. Actions outside the action space are clipped by the backend; an action of
+        another shape, or with NaN or inf in it, is refused (it would make the simulation unstable)."""
+        shape = self.action_space.shape
+        try:
+            action = np.asarray(action, dtype=np.float32)
+        except (TypeError, ValueError):
+            raise MvbenchError(f"action must be {shape[0]} numbers (shape {shape}), got {action!r}") from None
+        if action.shape != shape:
+            raise MvbenchError(f"action must have shape {shape}, got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise MvbenchError(f"action must be finite, got {action.tolist()}")
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        with timed("physics"):
+            reward, success, extra = self._step_sim(action)
+        self._t += 1
+        obs, info = self._observe(success, extra)
+        terminated = bool(info["success"]) and self.terminate_on_success
+        truncated = self._t >= self.max_episode_steps
+        return obs, float(reward), terminated, truncated, info
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self._last_pixels is None:
+            return None
+        return np.concatenate([self._last_pixels[v.name] for v in self.views], axis=1)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
     def _fixed_offsets(self, options: Any) -> dict[str, ViewOffset]:
         """The ``offsets`` reset option, checked: known option names, views and parameters, finite numbers,
@@ -203,39 +251,6 @@ class MultiViewMetaWorldEnv(gym.Env):
             _check_reachable(views[name], Jitter({p: ((x, x),) for p, x in off.as_dict().items() if x}))
             out[name] = off
         return out
-
-    def step(self, action):
-        """One control step. Actions outside [-1, 1] are clipped (Meta-World's convention); an action of
-        another shape, or with NaN or inf in it, is refused (it would make the simulation unstable)."""
-        try:
-            action = np.asarray(action, dtype=np.float32)
-        except (TypeError, ValueError):
-            raise MvbenchError(f"action must be 4 numbers (shape (4,)), got {action!r}") from None
-        if action.shape != (4,):
-            raise MvbenchError(f"action must have shape (4,), got {action.shape}")
-        if not np.all(np.isfinite(action)):
-            raise MvbenchError(f"action must be finite, got {action.tolist()}")
-        if self._mw_obs is None:
-            raise RuntimeError("call reset() before step()")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            with timed("physics"):
-                self._mw_obs, reward, _, _, mw_info = self._mw.step(action)
-        self._t += 1
-        obs, info = self._observe(mw_info)
-        terminated = bool(info["success"]) and self.terminate_on_success
-        truncated = self._t >= self.max_episode_steps
-        return obs, float(reward), terminated, truncated, info
-
-    def render(self):
-        if self.render_mode != "rgb_array" or self._last_pixels is None:
-            return None
-        return np.concatenate([self._last_pixels[v.name] for v in self.views], axis=1)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
 
     # ------------------------------------------------------------------ cameras and rendering
     def camera_poses(self, offsets: Mapping[str, ViewOffset] | None = None) -> dict:
@@ -273,7 +288,6 @@ class MultiViewMetaWorldEnv(gym.Env):
         out = {}
         for v in self.views:
             pose, off = poses[v.name], offsets[v.name]
-            extr = pose.extrinsics()
             params = {"fovy": pose.fovy}
             if not isinstance(v, MountView):
                 params.update(
@@ -282,14 +296,14 @@ class MultiViewMetaWorldEnv(gym.Env):
                 )  # fmt: skip
             out[v.name] = {
                 "intrinsics": intrinsics(v.width, v.height, pose.fovy),
-                "extrinsics": extr,
+                "extrinsics": pose.extrinsics(),
                 "params": params,
                 "offset": off.as_dict(),
                 "angular_distance": _offset_angle(v, off),
             }
         return out
 
-    def _observe(self, mw_info: Mapping[str, Any]):
+    def _observe(self, success: bool, extra: Mapping[str, float]):
         for shake in self._shakes.values():
             if self._t > 0:
                 shake.step(self._cam_rng)
@@ -297,60 +311,40 @@ class MultiViewMetaWorldEnv(gym.Env):
         poses = self.camera_poses(offsets)
         pixels = self.render_views(poses)
         self._last_pixels = pixels
-        mw_obs = self._mw_obs
-        state = np.concatenate([mw_obs[:3], mw_obs[3:4]]).astype(np.float32)
         info = {
-            "success": bool(mw_info.get("success", 0.0)),
-            "privileged_state": np.asarray(mw_obs, dtype=np.float64).copy(),
+            "success": bool(success),
+            "privileged_state": np.asarray(self._privileged(), dtype=np.float64).copy(),
             "cameras": self.camera_info(poses, offsets),
             "sim_state": self.get_sim_state(),
-            "metaworld": {k: float(v) for k, v in mw_info.items() if k != "success"},
+            self.task_spec.backend: dict(extra),
         }
-        return {"pixels": pixels, "state": state}, info
+        return {"pixels": pixels, "state": np.asarray(self._proprio(), dtype=np.float32)}, info
 
     # ------------------------------------------------------------------ simulator state
     def get_sim_state(self) -> np.ndarray:
         """Flat float64 vector restoring everything that is rendered (see :func:`get_sim_state`)."""
-        return get_sim_state(self.model, self.data)
+        return get_sim_state(self.model, self.data, self.SIM_MODEL_FIELDS)
 
     def set_sim_state(self, flat: np.ndarray) -> None:
         """Restore a vector from :meth:`get_sim_state` (for re-rendering; the episode's Python-side
         bookkeeping, such as the step counter, is not changed)."""
-        set_sim_state(self.model, self.data, flat)
-
-    def _sync_target_sites(self) -> None:
-        """Meta-World writes goal markers straight into ``data.site_xpos``; put world-attached ones
-        into the model too, so that the simulator state alone reproduces them."""
-        for name, pos in self._mw._target_site_config:
-            site = self.model.site(name)
-            if self.model.site_bodyid[site.id] == 0:
-                site.pos[:] = pos
+        set_sim_state(self.model, self.data, flat, self.SIM_MODEL_FIELDS)
 
     # ------------------------------------------------------------------ pickling
+    def _init_kwargs(self) -> dict[str, Any]:
+        """The constructor arguments that rebuild this env (the backend's own ones plus the common ones)."""
+        return dict(self._common_kwargs)
+
     def __getstate__(self):
-        mw_attrs, mw_views = {}, {}
-        for key, value in self._mw.__dict__.items():
-            if key in ("model", "data", "mujoco_renderer", "_ezpickle_args", "_ezpickle_kwargs"):
-                continue
-            view = _data_view(self.data, value)
-            if view is not None:  # Meta-World keeps some live views into MjData (e.g. init_left_pad)
-                mw_views[key] = view
-                continue
-            try:
-                pickle.dumps(value)
-            except Exception:  # noqa: BLE001 - skip whatever cannot travel (GL handles, ...)
-                continue
-            mw_attrs[key] = value
         return {
-            "kwargs": self._kwargs,
+            "kwargs": self._init_kwargs(),
             "np_random": self._np_random,
             "cam_rng": self._cam_rng,
             "offsets": self._offsets,
             "shakes": self._shakes,
             "t": self._t,
-            "mw_obs": self._mw_obs,
-            "mw_attrs": mw_attrs,
-            "mw_views": mw_views,
+            "started": self._started,
+            "backend": self._backend_state(),
             "sim_state": self.get_sim_state(),
         }
 
@@ -358,10 +352,8 @@ class MultiViewMetaWorldEnv(gym.Env):
         self.__init__(**state["kwargs"])
         self._np_random = state["np_random"]
         self._cam_rng, self._offsets, self._shakes = state["cam_rng"], state["offsets"], state["shakes"]
-        self._t, self._mw_obs = state["t"], state["mw_obs"]
-        self._mw.__dict__.update(state["mw_attrs"])
-        for key, (field_name, row) in state["mw_views"].items():
-            setattr(self._mw, key, getattr(self.data, field_name)[row])
+        self._t, self._started = state["t"], state["started"]
+        self._restore_backend_state(state["backend"])
         self.set_sim_state(state["sim_state"])
 
 
@@ -375,23 +367,23 @@ def _offset_angle(view: View, off: ViewOffset) -> float:
     return angular_distance(orbit_pose(view, off).extrinsics(), orbit_pose(view).extrinsics())
 
 
-def get_sim_state(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
-    """MuJoCo's integration state plus the model arrays Meta-World moves at reset (body/site poses)."""
+def get_sim_state(model, data, model_fields: Sequence[str] = ()) -> np.ndarray:
+    """MuJoCo's integration state plus the model arrays ``model_fields`` (those a backend moves at reset)."""
     state = np.empty(mujoco.mj_stateSize(model, _STATE_SPEC))
     mujoco.mj_getState(model, data, state, _STATE_SPEC)
-    return np.concatenate([state] + [getattr(model, f).ravel() for f in _MODEL_FIELDS])
+    return np.concatenate([state] + [getattr(model, f).ravel() for f in model_fields])
 
 
-def set_sim_state(model: mujoco.MjModel, data: mujoco.MjData, flat: np.ndarray) -> None:
+def set_sim_state(model, data, flat: np.ndarray, model_fields: Sequence[str] = ()) -> None:
     """Restore a :func:`get_sim_state` vector into ``model``/``data`` and recompute positions."""
     flat = np.asarray(flat, dtype=np.float64)
     n = mujoco.mj_stateSize(model, _STATE_SPEC)
-    sizes = [getattr(model, f).size for f in _MODEL_FIELDS]
+    sizes = [getattr(model, f).size for f in model_fields]
     if flat.shape != (n + sum(sizes),):
         raise MvbenchError(f"sim state has {flat.size} values, this env needs {n + sum(sizes)}")
     mujoco.mj_setState(model, data, flat[:n], _STATE_SPEC)
     start = n
-    for f, size in zip(_MODEL_FIELDS, sizes):
+    for f, size in zip(model_fields, sizes):
         arr = getattr(model, f)
         arr[:] = flat[start : start + size].reshape(arr.shape)
         start += size
@@ -401,49 +393,19 @@ def set_sim_state(model: mujoco.MjModel, data: mujoco.MjData, flat: np.ndarray) 
     mujoco.mj_setState(model, data, flat[:n], _STATE_SPEC)
 
 
-_VIEW_FIELDS = ("xipos", "xpos", "site_xpos", "geom_xpos")
-
-
-def _data_view(data: mujoco.MjData, value: Any) -> tuple[str, int] | None:
-    """``(field, row)`` if ``value`` is a row view into one of MjData's position arrays."""
-    if not isinstance(value, np.ndarray) or value.base is None:
-        return None
-    for name in _VIEW_FIELDS:
-        arr = getattr(data, name)
-        if np.shares_memory(value, arr):
-            offset = value.__array_interface__["data"][0] - arr.__array_interface__["data"][0]
-            return name, offset // arr.strides[0]
-    return None
-
-
-def _make_metaworld(task: str):
-    from metaworld.env_dict import ALL_V3_ENVIRONMENTS
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        mw = ALL_V3_ENVIRONMENTS[task]()
-    mw._partially_observable = False  # goal position in the privileged state, as the experts need
-    mw.__dict__.pop("sawyer_observation_space", None)  # cached property: recompute with the goal
-    mw._set_task_called = True
-    mw._freeze_rand_vec = False  # a fresh object/goal layout every episode ...
-    mw.seeded_rand_vec = True  # ... drawn from the env's own seeded RNG
-    mw.max_path_length = 10**9  # mvbench truncates; Meta-World must never raise
-    return mw
-
-
-def _resolve_views(views, width: int, height: int) -> list[View]:
+def _resolve_views(table: Mapping[str, View], views, width: int, height: int) -> list[View]:
     if views is None:
-        views = list(METAWORLD_VIEWS)
+        views = list(table)
     if isinstance(views, str):
         views = [v.strip() for v in views.split(",") if v.strip()]
     if not views:
-        raise MvbenchError(f"at least one view is needed; valid choices: {', '.join(METAWORLD_VIEWS)}")
+        raise MvbenchError(f"at least one view is needed; valid choices: {', '.join(table)}")
     out: list[View] = []
     for v in views:
         if isinstance(v, str):
-            if v not in METAWORLD_VIEWS:
-                raise unknown("view", v, METAWORLD_VIEWS)
-            out.append(METAWORLD_VIEWS[v].resized(width, height))
+            if v not in table:
+                raise unknown("view", v, table)
+            out.append(table[v].resized(width, height))
         elif isinstance(v, Mapping):
             d = {"width": width, "height": height, **v}
             out.append(view_from_dict(d))
@@ -455,9 +417,9 @@ def _resolve_views(views, width: int, height: int) -> list[View]:
     return out
 
 
-def _resolve_jitter(jitter, views: list[View]) -> dict[str, Jitter]:
+def _resolve_jitter(jitter, table: Mapping[str, View], views: list[View]) -> dict[str, Jitter]:
     names = [v.name for v in views]
-    if isinstance(jitter, Mapping) and jitter and set(jitter) <= set(METAWORLD_VIEWS) | set(names):
+    if isinstance(jitter, Mapping) and jitter and set(jitter) <= set(table) | set(names):
         per_view = {name: parse_jitter(spec) for name, spec in jitter.items()}
         bad = sorted(set(per_view) - set(names))
         if bad:

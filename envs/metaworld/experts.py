@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from mvbench.envs.tasks import BY_METAWORLD_NAME
+from mvbench.envs.metaworld.tasks import EXPERT_POLICIES
 from mvbench.errors import unknown
 
 
@@ -21,10 +21,10 @@ class ScriptedExpert:
     def __init__(self, task: str):
         import metaworld.policies as policies
 
-        if task not in BY_METAWORLD_NAME:
-            raise unknown("task", task, BY_METAWORLD_NAME)
+        if task not in EXPERT_POLICIES:
+            raise unknown("task", task, EXPERT_POLICIES)
         self.task = task
-        self._policy = getattr(policies, BY_METAWORLD_NAME[task].expert)()
+        self._policy = getattr(policies, EXPERT_POLICIES[task])()
 
     def __call__(self, obs: Any, info: dict[str, Any]) -> np.ndarray:
         with warnings.catch_warnings():
@@ -33,6 +33,6 @@ class ScriptedExpert:
         return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0)
 
 
-def expert_for(env) -> ScriptedExpert:
-    """The expert of a (possibly wrapped) MultiView env."""
-    return ScriptedExpert(env.unwrapped.metadata["task"])
+def expert_for_env(env) -> ScriptedExpert:
+    """The expert of an unwrapped MultiView Meta-World env (the task spec's ``expert`` entry point)."""
+    return ScriptedExpert(env.task_spec.task)

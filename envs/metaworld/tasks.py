@@ -1,0 +1,55 @@
+"""The Meta-World task table: which Meta-World v3 task each MultiView id wraps, its language, views and expert.
+
+Adding a task is one row of :data:`ROWS` (the expert is Meta-World's own scripted policy for it).
+"""
+
+from __future__ import annotations
+
+from mvbench.cameras import MountView, OrbitView, View
+from mvbench.envs.spec import TaskSpec
+
+BACKEND = "metaworld"
+
+#: Nominal views shared by every Meta-World task (the table's centre is at (0, 0.6, 0); the robot's
+#: base is at the origin and it reaches along +y). Azimuths follow MuJoCo's free camera: -90 puts
+#: the camera across the table facing the robot.
+METAWORLD_VIEWS: dict[str, View] = {
+    "front": OrbitView("front", lookat=(0.0, 0.6, 0.15), azimuth=-90.0, elevation=-30.0, distance=1.35, fovy=45.0),
+    "left": OrbitView("left", lookat=(0.0, 0.6, 0.15), azimuth=-30.0, elevation=-30.0, distance=1.35, fovy=45.0),
+    "right": OrbitView("right", lookat=(0.0, 0.6, 0.15), azimuth=-150.0, elevation=-30.0, distance=1.35, fovy=45.0),
+    "top": OrbitView("top", lookat=(0.0, 0.65, 0.0), azimuth=-90.0, elevation=-85.0, distance=1.3, fovy=45.0),
+    # Above, behind and to the side of the gripper, looking down at both fingers and what lies
+    # between them. Meta-World's hand frame: x points down (towards the fingers), y forward
+    # (world +y), z sideways.
+    "wrist": MountView(
+        "wrist", body="hand", offset=(-0.05, -0.10, 0.08), forward=(0.6092, 0.6092, -0.5077),
+        up=(-0.793, 0.468, -0.39), fovy=75.0,
+    ),  # fmt: skip
+}
+
+#: (id, Meta-World v3 task, instruction, class name in ``metaworld.policies`` of the scripted expert)
+ROWS = [
+    ("MultiView-PickPlace-v0", "pick-place-v3", "pick up the red puck and place it at the blue goal",
+     "SawyerPickPlaceV3Policy"),
+    ("MultiView-Reach-v0", "reach-v3", "move the gripper to the red goal", "SawyerReachV3Policy"),
+    ("MultiView-Push-v0", "push-v3", "push the red puck to the green goal", "SawyerPushV3Policy"),
+    ("MultiView-DrawerOpen-v0", "drawer-open-v3", "pull the drawer open", "SawyerDrawerOpenV3Policy"),
+    ("MultiView-ButtonPress-v0", "button-press-v3", "press the button", "SawyerButtonPressV3Policy"),
+    ("MultiView-DoorOpen-v0", "door-open-v3", "pull the door open", "SawyerDoorOpenV3Policy"),
+]  # fmt: skip
+
+#: Meta-World's full observation: hand, gripper, two objects (position + quaternion), previous frame, goal.
+PRIVILEGED_DIM = 39
+
+TASKS: dict[str, TaskSpec] = {
+    env_id: TaskSpec(
+        env_id=env_id, backend=BACKEND, instruction=instruction, views=METAWORLD_VIEWS,
+        entry_point="mvbench.envs.metaworld.env:MultiViewMetaWorldEnv", kwargs={"task": task},
+        expert="mvbench.envs.metaworld.experts:expert_for_env", privileged_dim=PRIVILEGED_DIM,
+        # Meta-World's own horizon is 500; the scripted experts finish in well under 200
+        max_episode_steps=200, task=task, bench_baseline="mvbench.envs.metaworld.bench:MetaWorldBaseline",
+    )  # fmt: skip
+    for env_id, task, instruction, _ in ROWS
+}
+BY_METAWORLD_NAME: dict[str, TaskSpec] = {spec.task: spec for spec in TASKS.values()}
+EXPERT_POLICIES: dict[str, str] = {task: policy for _, task, _, policy in ROWS}
