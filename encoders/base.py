@@ -16,13 +16,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import torch
 from torch import nn
 
 from mvbench.errors import MvbenchError
+
+if TYPE_CHECKING:
+    from mvbench.data.demos import DemoData
 
 PRIVILEGED = "privileged_state"
 
@@ -56,7 +59,7 @@ class FrozenEncoder(nn.Module):
     """Version of this class's code. Bump it in the same change whenever an edit can move a number: the
     features it computes from given weights, or the weights ``mvbench pretrain`` trains. Cells, cached
     features and default checkpoints are keyed by it (with the versions of the classes it builds on,
-    :func:`mvbench.results.code_version`), so nothing the old code computed is reused. This one covers the
+    :func:`mvbench.versions.code_version`), so nothing the old code computed is reused. This one covers the
     shared preprocessing, encoding and fusion below; every registered encoder sets its own."""
     views: tuple[str, ...] | None = None
     """Views it expects (None: any view)."""
@@ -141,3 +144,31 @@ class LatentActionEncoder(FrozenEncoder):
     def latent_action(self, o_t: np.ndarray, o_t_plus_k: np.ndarray, view: str) -> torch.Tensor:
         """uint8 frames ``(B, H, W, 3)`` at t and t+k of ``view`` -> ``(B, latent_dim)``."""
         raise NotImplementedError
+
+
+class Pretrainable:
+    """Mixin for encoders that ``mvbench pretrain`` (:mod:`mvbench.train.pretrain`) can train: how to build one
+    for a dataset, sample a training batch from its demos, and what the loss is."""
+
+    #: Small defaults that train in minutes on a 2-core CPU (override per method).
+    defaults: ClassVar[dict[str, Any]] = {"steps": 1000, "batch_size": 32, "lr": 3e-4, "weight_decay": 0.0}
+    #: ``--preset gpu``: settings closer to the paper's, for a GPU. Training keys as in ``defaults``
+    #: plus ``config``, constructor arguments (e.g. sizes). Empty: no GPU preset.
+    gpu_settings: ClassVar[dict[str, Any]] = {}
+
+    @classmethod
+    def from_demos(cls, demos: DemoData, **config: Any):
+        """Build the encoder for a dataset (e.g. read its views or action dimension)."""
+        return cls(**config)
+
+    def sample_batch(self, demos: DemoData, rng: np.random.Generator, batch_size: int) -> dict[str, torch.Tensor]:
+        raise NotImplementedError
+
+    def training_loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        """(scalar loss to minimise, metrics to log)."""
+        raise NotImplementedError
+
+    def finish_training(self, demos: DemoData, rng: np.random.Generator, batch_size: int) -> dict[str, Any]:
+        """After the last step, before the weights are saved: e.g. recompute normalisation statistics
+        with the final weights. Returns what to record in the checkpoint's config (default: nothing)."""
+        return {}

@@ -16,9 +16,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from mvbench.encoders.base import FrozenEncoder, to_unit_float
+from mvbench.encoders.base import FrozenEncoder, Pretrainable, to_unit_float
 from mvbench.encoders.vit import ConvStem, keep_count, patchify, random_keep, sincos_2d, transformer
-from mvbench.pretrain import Pretrainable
 
 
 class MAEEncoder(Pretrainable, FrozenEncoder):

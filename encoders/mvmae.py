@@ -55,11 +55,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from mvbench.demos import DemoData
-from mvbench.encoders.base import PRIVILEGED, EncoderOutput, FrozenEncoder, to_unit_float
+from mvbench.data.demos import DemoData
+from mvbench.encoders.base import PRIVILEGED, EncoderOutput, FrozenEncoder, Pretrainable, to_unit_float
 from mvbench.encoders.vit import ConvStem, keep_count, patchify, sincos_2d, transformer
 from mvbench.errors import MvbenchError, unknown
-from mvbench.pretrain import Pretrainable
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)

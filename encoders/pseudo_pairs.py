@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from mvbench.demos import DemoData
+from mvbench.data.demos import DemoData
 
 
 @dataclass(frozen=True)

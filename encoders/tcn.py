@@ -28,9 +28,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from mvbench.encoders.base import FrozenEncoder, to_unit_float
+from mvbench.encoders.base import FrozenEncoder, Pretrainable, to_unit_float
 from mvbench.errors import MvbenchError
-from mvbench.pretrain import Pretrainable
 
 
 def random_shift(x: torch.Tensor, pad: int) -> torch.Tensor:

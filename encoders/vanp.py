@@ -40,12 +40,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from mvbench.encoders.base import FrozenEncoder, to_unit_float
+from mvbench.encoders.base import FrozenEncoder, Pretrainable, to_unit_float
 from mvbench.encoders.resnet import ResNet18
 from mvbench.encoders.ssl_losses import barlow_twins, cross_correlation, vicreg
 from mvbench.encoders.vit import transformer
 from mvbench.errors import MvbenchError
-from mvbench.pretrain import Pretrainable
 
 LOSSES = ("barlow", "vicreg")
 GOAL_WEIGHT = 0.7  # the official code's mix: 0.7 history-goal + 0.3 history-actions

@@ -43,11 +43,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from mvbench.encoders.base import LatentActionEncoder
+from mvbench.encoders.base import LatentActionEncoder, Pretrainable
 from mvbench.encoders.pseudo_pairs import PairSource, align, pair_sources, split_episodes
 from mvbench.encoders.vipila_nets import ForwardDynamics, InverseDynamics
 from mvbench.errors import MvbenchError
-from mvbench.pretrain import Pretrainable
 
 
 def to_unit(images: torch.Tensor) -> torch.Tensor:

@@ -38,8 +38,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from mvbench._mujoco import mujoco
-from mvbench.cameras import (
+from mvbench.envs.spec import TaskSpec
+from mvbench.errors import MvbenchError, unknown
+from mvbench.sim._mujoco import mujoco
+from mvbench.sim.cameras import (
     PARAMS,
     MountView,
     View,
@@ -50,10 +52,8 @@ from mvbench.cameras import (
     orbit_pose,
     view_from_dict,
 )
-from mvbench.envs.spec import TaskSpec
-from mvbench.errors import MvbenchError, unknown
-from mvbench.jitter import Jitter, Shake, for_view_kind, parse_jitter
-from mvbench.render import MultiViewRenderer, get_quality
+from mvbench.sim.jitter import Jitter, Shake, for_view_kind, parse_jitter
+from mvbench.sim.render import MultiViewRenderer, get_quality
 from mvbench.timing import timed
 
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -69,12 +69,12 @@ class MultiViewEnv(gym.Env):
     (see :meth:`get_sim_state`) and the backend's own terms under ``info[backend]``.
 
     **Arguments** common to every backend (plain JSON values, so a config file can hold them)
-        views: names from the task's view table and/or view dicts (see :func:`mvbench.cameras.view_from_dict`).
+        views: names from the task's view table and/or view dicts (see :func:`mvbench.sim.cameras.view_from_dict`).
         width, height: image size of every view (default 64x64).
         jitter: a preset name, ``"param=lo:hi"`` string or dict of ranges for all views, or a dict
             ``{view: spec}`` for per-view jitter (views not listed get none).
         shake: std (degrees) of a per-step random walk of mounted cameras' angles; 0 turns it off.
-        quality: ``"fast"`` (default) or ``"full"`` (see :mod:`mvbench.render`).
+        quality: ``"fast"`` (default) or ``"full"`` (see :mod:`mvbench.sim.render`).
         max_episode_steps: truncation horizon (default from the task spec).
         terminate_on_success: end the episode at the first success (default True).
         render_mode: ``"rgb_array"`` or None; ``render()`` returns the views side by side.

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from mvbench.cameras import View
 from mvbench.errors import MvbenchError
+from mvbench.sim.cameras import View
 
 #: ``expert(obs, info) -> action``: a scripted expert reads ``info["privileged_state"]``, never pixels.
 Expert = Callable[[Any, Mapping[str, Any]], np.ndarray]

@@ -5,7 +5,7 @@ Importing the package picks a headless GL backend (before MuJoCo is imported) an
 after ``import mvbench`` and ``gymnasium.make("mvbench:MultiView-PickPlace-v0")`` works without it.
 """
 
-from mvbench.gl import choose_backend as _choose_backend
+from mvbench.sim.gl import choose_backend as _choose_backend
 
 _choose_backend()
 

@@ -61,8 +61,8 @@ def _write_json(path: str | None, obj) -> None:
 
 def cmd_ls(args) -> int:
     from mvbench.envs.registry import TASKS, get_task
-    from mvbench.jitter import PRESETS
-    from mvbench.render import QUALITIES
+    from mvbench.sim.jitter import PRESETS
+    from mvbench.sim.render import QUALITIES
 
     if args.what == "encoders":
         from mvbench.encoders.registry import BUILTIN, known_encoders
@@ -86,7 +86,7 @@ def cmd_ls(args) -> int:
 
 
 def cmd_render(args) -> int:
-    from mvbench.rollout import RenderConfig, render_views_and_rollout
+    from mvbench.diagnostics.rollout import RenderConfig, render_views_and_rollout
 
     # what rollout.py does not check itself: a video of -1 steps, a negative seed, an unwritable path
     if args.steps is not None:
@@ -104,7 +104,7 @@ def cmd_render(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from mvbench.bench import BenchConfig, run_bench
+    from mvbench.diagnostics.bench import BenchConfig, run_bench
 
     cfg = BenchConfig(env=args.env, views=_views(args.views), width=args.width, height=args.height,
                       steps=args.steps, baseline_steps=args.baseline_steps, rounds=args.rounds,
@@ -123,7 +123,7 @@ def cmd_bench(args) -> int:
 
 
 def cmd_bench_encoders(args) -> int:
-    from mvbench.encoder_bench import run
+    from mvbench.diagnostics.encoder_bench import run
 
     _json_path(args.json)
     rows = run(_views(args.encoders), batch=args.batch, repeats=args.repeats, device=args.device)
@@ -136,7 +136,7 @@ def cmd_bench_encoders(args) -> int:
 
 
 def cmd_collect(args) -> int:
-    from mvbench.collect import CollectConfig, collect
+    from mvbench.data.collect import CollectConfig, collect
 
     cfg = CollectConfig(env=args.env, episodes=args.episodes, out=args.out, views=_views(args.views),
                         jitter=args.jitter, mode=args.mode, seed=args.seed, width=args.width,
@@ -161,7 +161,7 @@ def parse_settings(items: list[str]) -> dict:
 
 
 def cmd_pretrain(args) -> int:
-    from mvbench.pretrain import PretrainConfig, pretrain
+    from mvbench.train.pretrain import PretrainConfig, pretrain
 
     cfg = PretrainConfig(encoder=args.encoder, dataset=args.dataset, out=args.out, steps=args.steps, seed=args.seed,
                          device=args.device, batch_size=args.batch_size, lr=args.lr,
@@ -174,7 +174,7 @@ def cmd_pretrain(args) -> int:
 
 
 def cmd_rerender(args) -> int:
-    from mvbench.collect import rerender
+    from mvbench.data.collect import rerender
 
     root = rerender(args.dataset, args.out, views=_views(args.views), jitter=args.jitter, seed=args.seed)
     print(f"wrote {root / 'demos.hdf5'}")
@@ -190,7 +190,7 @@ def _seeds(text: str, flag: str = "--seeds") -> list[int]:
 
 def _pretrain_seeds(encoder: str, checkpoints: list[str] | None, text: str | None) -> list[int] | None:
     """The pretraining seeds of default checkpoints to evaluate, or None (given checkpoints, or nothing to pretrain)."""
-    from mvbench.quick import needs_checkpoint
+    from mvbench.train.quick import needs_checkpoint
 
     if text is None:
         return None if checkpoints or not needs_checkpoint(encoder) else [0]
@@ -203,7 +203,7 @@ def _pretrain_seeds(encoder: str, checkpoints: list[str] | None, text: str | Non
 
 def _checkpoint(encoder: str, checkpoint: str | None, env: str, width: int, quality: str) -> str | None:
     """The given checkpoint, or for a pretrainable encoder without one, its cached default."""
-    from mvbench.quick import default_checkpoint, needs_checkpoint
+    from mvbench.train.quick import default_checkpoint, needs_checkpoint
 
     if checkpoint or not needs_checkpoint(encoder):
         return checkpoint
@@ -214,9 +214,9 @@ def cmd_evaluate(args) -> int:
     import dataclasses
 
     from mvbench import timing
-    from mvbench.evaluate import EvalConfig, evaluate, plan
-    from mvbench.leaderboard import format_table, write_leaderboard
-    from mvbench.quick import default_checkpoint
+    from mvbench.evaluation.evaluate import EvalConfig, evaluate, plan
+    from mvbench.reports.leaderboard import format_table, write_leaderboard
+    from mvbench.train.quick import default_checkpoint
 
     t0 = time.perf_counter()
     timing.reset()
@@ -257,8 +257,8 @@ def cmd_evaluate(args) -> int:
 def _check_probe(cfg) -> None:
     """Everything the probe will refuse, and what it does not check itself (seed, --json, the encoder's
     views and image size), before any pretraining or collection."""
-    from mvbench.frozen import check_input
-    from mvbench.probe import _validate
+    from mvbench.diagnostics.probe import _validate
+    from mvbench.evaluation.frozen import check_input
 
     views = _validate(cfg)
     checks.seed("--seed", cfg.seed)
@@ -267,7 +267,7 @@ def _check_probe(cfg) -> None:
 
 
 def cmd_probe(args) -> int:
-    from mvbench.probe import ProbeConfig, format_probe, run_probe
+    from mvbench.diagnostics.probe import ProbeConfig, format_probe, run_probe
 
     cfg = ProbeConfig(encoder=args.encoder, checkpoint=args.checkpoint, env=args.env, views=_views(args.views),
                       episodes=args.episodes, jitter=args.jitter, seed=args.seed, frames=args.frames, out=args.json)  # fmt: skip
@@ -280,7 +280,7 @@ def cmd_probe(args) -> int:
 
 
 def cmd_leaderboard(args) -> int:
-    from mvbench.leaderboard import format_table, load_rows, write_leaderboard
+    from mvbench.reports.leaderboard import format_table, load_rows, write_leaderboard
 
     paths = write_leaderboard(args.dirs, args.out, name=args.name)
     print(format_table(load_rows(args.dirs)))
@@ -372,8 +372,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0)
     sp.set_defaults(fn=cmd_rerender)
 
-    from mvbench.evaluate import EvalConfig
-    from mvbench.policies import PROTOCOLS
+    from mvbench.evaluation.evaluate import EvalConfig
+    from mvbench.evaluation.policies import PROTOCOLS
 
     d = EvalConfig(encoder="")
     sp = sub.add_parser("evaluate", help="train policies on frozen features from some views, test them on others")
@@ -420,7 +420,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", default=d.out, help=f"results directory (default {d.out})")
     sp.set_defaults(fn=cmd_evaluate)
 
-    from mvbench.probe import ProbeConfig
+    from mvbench.diagnostics.probe import ProbeConfig
 
     pd_ = ProbeConfig(encoder="")
     sp = sub.add_parser("probe", help="policy-free cross-view diagnostics of a frozen encoder (seconds to minutes)")
@@ -443,7 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--name", default="results", help="file name stem (default results)")
     sp.set_defaults(fn=cmd_leaderboard)
 
-    from mvbench.sweep import add_parser as add_sweep_parser
+    from mvbench.evaluation.sweep import add_parser as add_sweep_parser
 
     add_sweep_parser(sub)
     return p

@@ -4,7 +4,7 @@
     python scripts/budget_study.py --out ../mvbench-budget --report docs/evidence/budget
 
 Each (encoder, pretraining seed) is pretrained once, on the default checkpoint's data and settings
-(:mod:`mvbench.quick`: 20 paired front+wrist demos of the env, ``small`` jitter, one torch thread),
+(:mod:`mvbench.train.quick`: 20 paired front+wrist demos of the env, ``small`` jitter, one torch thread),
 for the largest budget, with snapshots at the smaller ones (``PretrainConfig.snapshots``: the
 checkpoint a shorter run ends with, bit for bit; so the 1x snapshot *is* the default checkpoint of
 that seed). Every budget's checkpoint is then evaluated in view (the quick preset's BC policy, train
@@ -32,10 +32,10 @@ def budgets(encoder: str, fractions) -> list[int]:
 
 
 def run(args) -> None:
-    from mvbench.evaluate import EvalConfig, evaluate, plan
-    from mvbench.features import demo_set
-    from mvbench.pretrain import PretrainConfig, pretrain
-    from mvbench.quick import PRETRAIN_DEMOS, PRETRAIN_JITTER, PRETRAIN_THREADS, PRETRAIN_VIEWS
+    from mvbench.data.demo_sets import demo_set
+    from mvbench.evaluation.evaluate import EvalConfig, evaluate, plan
+    from mvbench.train.pretrain import PretrainConfig, pretrain
+    from mvbench.train.quick import PRETRAIN_DEMOS, PRETRAIN_JITTER, PRETRAIN_THREADS, PRETRAIN_VIEWS
 
     out = Path(args.out)
     for enc in args.encoders:  # everything checked before any work
@@ -59,7 +59,7 @@ def table(out: Path):
     import pandas as pd
 
     from mvbench.encoders.registry import encoder_class
-    from mvbench.leaderboard import load_rows
+    from mvbench.reports.leaderboard import load_rows
 
     rows = []
     for _, r in load_rows([out / "cells"]).iterrows():

@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 from evidence_vipila import TARGETS, load_trained
 
-from mvbench.demos import DemoData
+from mvbench.data.demos import DemoData
 from mvbench.encoders.vipila_eval import _psnr_mse, heldout_transitions, latents
 
 

@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from mvbench.demos import DemoData
+from mvbench.data.demos import DemoData
+from mvbench.diagnostics.grid import labelled_grid, write_image
 from mvbench.encoders.mvmae import MASKINGS, MVMAEEncoder, hidden_view_reconstructions, masked_view_errors, mean_image
 from mvbench.encoders.vit import unpatchify
-from mvbench.grid import labelled_grid, write_image
-from mvbench.pretrain import PretrainConfig, pretrain
+from mvbench.train.pretrain import PretrainConfig, pretrain
 
 TARGET = "mvbench.encoders.mvmae:MVMAEEncoder"
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import torch
 
 from mvbench.encoders.vanp import VANPEncoder
-from mvbench.pretrain import PretrainConfig, pretrain
+from mvbench.train.pretrain import PretrainConfig, pretrain
 
 TARGET = "mvbench.encoders.vanp:VANPEncoder"
 

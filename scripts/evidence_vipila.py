@@ -22,11 +22,11 @@ from pathlib import Path
 import torch
 from safetensors.torch import load_file
 
-from mvbench import dataset as ds
 from mvbench.cli import parse_settings
-from mvbench.demos import DemoData, require_disjoint
+from mvbench.data import dataset as ds
+from mvbench.data.demos import DemoData, require_disjoint
 from mvbench.encoders.vipila_eval import TABLE2, cross_view_cosine, heldout_transitions, next_frame_table, z_gain
-from mvbench.pretrain import PretrainConfig, pretrain
+from mvbench.train.pretrain import PretrainConfig, pretrain
 
 TARGETS = {"vipila": "mvbench.encoders.vipila:ViPILAEncoder",
            "vipila-self-view": "mvbench.encoders.vipila:ViPILASelfViewEncoder",

@@ -19,7 +19,7 @@ import numpy as np
 import mvbench  # noqa: F401 - registers the envs
 from mvbench.envs.registry import TASKS
 from mvbench.envs.spec import expert_for
-from mvbench.jitter import TRAIN_PRESETS
+from mvbench.sim.jitter import TRAIN_PRESETS
 
 
 def run(env_id: str, jitter: str, episodes: int, views: list[str]) -> tuple[float, float]:

@@ -11,9 +11,9 @@ import gymnasium as gym
 import numpy as np
 
 import mvbench  # noqa: F401
+from mvbench.diagnostics.grid import labelled_grid, write_image, write_video
 from mvbench.envs.registry import DEFAULT_ENV, TASKS
 from mvbench.envs.spec import expert_for
-from mvbench.grid import labelled_grid, write_image, write_video
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "img"
 

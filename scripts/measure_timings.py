@@ -1,8 +1,8 @@
 """Measure the timings that README.md and docs/ state, and write each to the JSON file the docs point at.
 
     python scripts/measure_timings.py mlp-threads      # docs/evaluation.md, "Torch threads"
-    python scripts/measure_timings.py blas-threads     # mvbench/probe.py, _one_blas_thread
-    python scripts/measure_timings.py diffusion-fit    # mvbench/policies/diffusion.py, "Sizes"
+    python scripts/measure_timings.py blas-threads     # mvbench/diagnostics/probe.py, _one_blas_thread
+    python scripts/measure_timings.py diffusion-fit    # mvbench/evaluation/policies/diffusion.py, "Sizes"
     python scripts/measure_timings.py quickstart       # README.md and docs/evaluation.md, the main job's time
 
 Each writes ``docs/evidence/timing-<name>.json`` (``--out`` to change the folder) with the machine, the load
@@ -66,7 +66,7 @@ def mlp_threads(args) -> dict:
     """One BC gradient step (the 768-256-256-4 MLP, batch 256) with 1 and 2 torch threads."""
     import torch
 
-    from mvbench.policies.bc import mlp
+    from mvbench.evaluation.policies.bc import mlp
 
     net = mlp(768, (256, 256), 4)
     opt = torch.optim.AdamW(net.parameters(), 1e-3)
@@ -104,8 +104,8 @@ def diffusion_fit(args) -> dict:
     """The diffusion policy's default fit (1500 steps) on 50 synthetic demos x 100 steps, features 128."""
     import torch
 
-    from mvbench.policies.base import EpisodeFeatures
-    from mvbench.policies.diffusion import DiffusionPolicy
+    from mvbench.evaluation.policies.base import EpisodeFeatures
+    from mvbench.evaluation.policies.diffusion import DiffusionPolicy
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)
@@ -129,7 +129,7 @@ def quickstart(args) -> dict:
         wall = time.perf_counter() - t0
         if res.returncode:
             raise SystemExit(f"{' '.join(cmd)} failed:\n{res.stderr[-2000:]}")
-        from mvbench.results import read_rows
+        from mvbench.evaluation.results import read_rows
 
         rows = read_rows([str(Path(tmp) / "eval")])
     stages = res.stdout.split("where the time went", 1)[-1].splitlines()[1:] if "where the time went" in res.stdout else []

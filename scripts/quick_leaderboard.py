@@ -13,9 +13,9 @@ import argparse
 import time
 
 from mvbench.cli import _checkpoint
-from mvbench.evaluate import EvalConfig, evaluate
-from mvbench.leaderboard import format_table, write_leaderboard
-from mvbench.results import read_rows
+from mvbench.evaluation.evaluate import EvalConfig, evaluate
+from mvbench.evaluation.results import read_rows
+from mvbench.reports.leaderboard import format_table, write_leaderboard
 
 
 def main() -> None:

@@ -16,9 +16,9 @@ import dataclasses
 import sys
 
 import mvbench  # noqa: F401
-from mvbench import render
+from mvbench.diagnostics.fidelity import REFERENCE, REFERENCE_MSAA, measure
 from mvbench.envs.registry import TASKS
-from mvbench.fidelity import REFERENCE, REFERENCE_MSAA, measure
+from mvbench.sim import render
 
 
 def main(argv=None) -> int:

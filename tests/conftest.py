@@ -5,6 +5,8 @@ import mvbench  # noqa: F401 - registers the envs
 from mvbench.envs.registry import TASKS
 
 ENV_IDS = list(TASKS)
+#: One id per backend (its first), for the checks every backend must pass but that cost too much per id.
+BACKEND_IDS = list({spec.backend: spec.env_id for spec in reversed(TASKS.values())}.values())[::-1]
 
 
 @pytest.fixture
@@ -25,7 +27,7 @@ def make_env():
 @pytest.fixture(scope="session")
 def tiny_demos(tmp_path_factory):
     """Four paired expert episodes of Reach (front + wrist), shared by the pretraining tests."""
-    from mvbench.collect import CollectConfig, collect
+    from mvbench.data.collect import CollectConfig, collect
 
     root = tmp_path_factory.mktemp("demos") / "reach"
     collect(CollectConfig(env="MultiView-Reach-v0", episodes=4, out=str(root), views=["front", "wrist"],

@@ -11,9 +11,10 @@ import pytest
 import scipy.stats
 from rliable import metrics
 
-from mvbench import aggregate as agg
-from mvbench.leaderboard import load_rows, summarise, write_leaderboard
-from mvbench.results import ROW_FIELDS, stable_hash, wilson, write_row
+from mvbench.evaluation.results import ROW_FIELDS, wilson, write_row
+from mvbench.reports import aggregate as agg
+from mvbench.reports.leaderboard import load_rows, summarise, write_leaderboard
+from mvbench.storage import stable_hash
 
 A, B, C = "MultiView-ButtonPress-v0", "MultiView-PickPlace-v0", "MultiView-Reach-v0"
 #: eval view -> (azimuth offset, shift_deg); `left` is not an azimuth offset of the train view.
@@ -46,7 +47,7 @@ def write(root, rows):
     """The rows as cell files; a row of an older schema lacking newer columns is written as that version wrote it."""
     import json
 
-    from mvbench.results import ROW_FIELDS, cell_path
+    from mvbench.evaluation.results import ROW_FIELDS, cell_path
 
     for r in rows:
         if all(k in r for k in ROW_FIELDS):

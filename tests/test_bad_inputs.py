@@ -29,7 +29,7 @@ ENV = "MultiView-Reach-v0"
 # ------------------------------------------------------------------------------------ fixtures
 def _fake_dataset(root: Path, steps: int = 3) -> Path:
     """A tiny dataset in mvbench's layout, written directly (no env, no rendering)."""
-    from mvbench import dataset as ds
+    from mvbench.data import dataset as ds
 
     config = {"env": ENV, "views": ["front"], "jitter": "none", "mode": "paired", "seed": 0, "width": 64,
               "height": 64, "quality": "fast", "shake": 0.0, "env_kwargs": {}}  # fmt: skip
@@ -48,7 +48,7 @@ def _fake_dataset(root: Path, steps: int = 3) -> Path:
 @pytest.fixture(scope="module")
 def fx(tmp_path_factory) -> Path:
     """Inputs the battery points at (read-only: each test checks that nothing under it changed)."""
-    from mvbench import dataset as ds
+    from mvbench.data import dataset as ds
 
     fx = tmp_path_factory.mktemp("fx")
     (fx / "afile").write_text("not a directory")
@@ -396,7 +396,7 @@ def test_out_of_range_actions_are_clipped_not_refused(env):
 
 # ------------------------------------------------------------------------------------ library configs
 def test_pretrain_config_is_checked_before_the_dataset_is_read(fx, tmp_path):
-    from mvbench.pretrain import PretrainConfig, pretrain
+    from mvbench.train.pretrain import PretrainConfig, pretrain
 
     for change, message in [({"checkpoint_every": 0}, "--checkpoint-every"), ({"steps": 2.5}, "--steps"),
                             ({"batch_size": True}, "--batch-size"), ({"lr": float("inf")}, "--lr")]:  # fmt: skip
@@ -410,8 +410,8 @@ def test_default_checkpoint_views_are_what_the_plan_checks():
     """plan() checks MV-MAE's views against its constructor's default; the default checkpoint is
     pretrained on PRETRAIN_VIEWS, so the two must stay the same set."""
     from mvbench.encoders.registry import encoder_class
-    from mvbench.frozen import declared_input
-    from mvbench.quick import PRETRAIN_VIEWS
+    from mvbench.evaluation.frozen import declared_input
+    from mvbench.train.quick import PRETRAIN_VIEWS
 
     views, size = declared_input(encoder_class("mv-mae"))
     assert set(views) == set(PRETRAIN_VIEWS) and size is None  # its own from_demos: size known after pretraining
@@ -420,7 +420,7 @@ def test_default_checkpoint_views_are_what_the_plan_checks():
 
 
 def test_bench_config_is_checked_before_an_env_is_made():
-    from mvbench.bench import BenchConfig, run_bench
+    from mvbench.diagnostics.bench import BenchConfig, run_bench
 
     for change in ({"steps": 0}, {"rounds": 0}, {"baseline_steps": -1}, {"seed": -3}):
         with pytest.raises(MvbenchError, match="must be"):

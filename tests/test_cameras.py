@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from mvbench.cameras import OrbitView, ViewOffset, angular_distance, intrinsics, orbit_pose, project
 from mvbench.errors import MvbenchError
+from mvbench.sim.cameras import OrbitView, ViewOffset, angular_distance, intrinsics, orbit_pose, project
 
 GOAL_RADIUS = 0.02  # pick-place's goal site, metres
 

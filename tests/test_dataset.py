@@ -6,8 +6,8 @@ import h5py
 import numpy as np
 import pytest
 
-from mvbench import dataset as ds
-from mvbench.collect import CollectConfig, collect, rerender
+from mvbench.data import dataset as ds
+from mvbench.data.collect import CollectConfig, collect, rerender
 from mvbench.errors import MvbenchError
 
 
@@ -96,7 +96,7 @@ def test_rerender_from_new_viewpoints(tmp_path):
 
 def test_require_disjoint_refuses_shared_env_seeds(tmp_path):
     """A held-out set whose env seeds a training set also has is refused (the ViPILA evidence leaked this way)."""
-    from mvbench.demos import DemoData, require_disjoint
+    from mvbench.data.demos import DemoData, require_disjoint
     from mvbench.errors import MvbenchError
 
     def data(seeds):

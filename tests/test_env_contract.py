@@ -76,8 +76,8 @@ def test_the_toy_env_pickles_mid_episode():
 
 
 def test_collect_then_evaluate_on_the_toy_backend(tmp_path, monkeypatch):
-    from mvbench.collect import CollectConfig, collect
-    from mvbench.evaluate import EvalConfig, evaluate
+    from mvbench.data.collect import CollectConfig, collect
+    from mvbench.evaluation.evaluate import EvalConfig, evaluate
 
     monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
     root = collect(CollectConfig(env=TOY, episodes=3, out=str(tmp_path / "demos"), views=["cam"]), progress=False)
@@ -92,7 +92,7 @@ def test_collect_then_evaluate_on_the_toy_backend(tmp_path, monkeypatch):
 
 
 def test_views_are_validated_against_the_task_not_a_backend():
-    from mvbench.evaluate import EvalConfig, plan
+    from mvbench.evaluation.evaluate import EvalConfig, plan
 
     with pytest.raises(MvbenchError, match="unknown train view 'front'; valid choices: cam"):
         plan(EvalConfig(encoder="state", env=TOY, train_views="front", eval_views="cam"))

@@ -11,8 +11,9 @@ from pathlib import Path
 import pytest
 
 from mvbench.errors import MvbenchError
-from mvbench.evaluate import EvalConfig, evaluate, plan
-from mvbench.results import CELLS, HARNESS_VERSION, ROW_FIELDS, read_rows
+from mvbench.evaluation.evaluate import EvalConfig, evaluate, plan
+from mvbench.evaluation.results import CELLS, ROW_FIELDS, read_rows
+from mvbench.versions import HARNESS_VERSION
 
 ENV = "MultiView-Reach-v0"
 FAKES = Path(__file__).parent / "fakes"
@@ -39,8 +40,8 @@ def stable(row):
 
 def test_rows_have_every_field_and_an_honest_interval(tmp_path):
     from mvbench.encoders.baselines import StateEncoder
-    from mvbench.policies.bc import BCPolicy
-    from mvbench.results import code_version
+    from mvbench.evaluation.policies.bc import BCPolicy
+    from mvbench.versions import code_version
 
     rows = evaluate(tiny(tmp_path), progress=False)
     assert [r["eval_view"] for r in rows] == ["front", "front@+30"]
@@ -68,7 +69,7 @@ def test_same_seed_same_rows_and_rerun_skips_finished_cells(tmp_path, monkeypatc
         raise AssertionError("a finished cell was recomputed")
 
     for name in ("demo_set", "run_episodes", "trained_policy"):  # nothing recomputed: no demos, training, rollouts
-        monkeypatch.setattr(f"mvbench.evaluate.{name}", recomputed)
+        monkeypatch.setattr(f"mvbench.evaluation.evaluate.{name}", recomputed)
     again = evaluate(tiny(tmp_path / "a", encoder="pixels"), progress=False)
     assert {f: f.stat().st_mtime_ns for f in files} == before and again == a
 
@@ -192,7 +193,7 @@ def test_result_files_are_plain_json_with_provenance(tmp_path):
 
 @pytest.fixture(scope="module")
 def tiny_vipila(tiny_demos, tmp_path_factory):
-    from mvbench.pretrain import PretrainConfig, pretrain
+    from mvbench.train.pretrain import PretrainConfig, pretrain
 
     out = tmp_path_factory.mktemp("vipila") / "ckpt"
     return pretrain(PretrainConfig(encoder="vipila", dataset=str(tiny_demos), out=str(out), steps=2, device="cpu"),
@@ -213,10 +214,11 @@ def test_diffusion_protocol_runs_a_cell(tmp_path):
 
 
 def test_features_are_cached_per_encoder_dataset_and_views(tmp_path, monkeypatch):
-    import mvbench.features as features
-    from mvbench.frozen import load_frozen
+    import mvbench.evaluation.features as features
+    from mvbench.data.demo_sets import demo_set
+    from mvbench.evaluation.frozen import load_frozen
 
-    root = features.demo_set(ENV, 3, ["front"], "none", progress=False)
+    root = demo_set(ENV, 3, ["front"], "none", progress=False)
     enc = load_frozen("random-cnn")
     first = features.episode_features(enc, root, ("front",), progress=False)
 

@@ -5,7 +5,7 @@ import pytest
 from conftest import ENV_IDS
 
 from mvbench.envs.spec import expert_for
-from mvbench.jitter import TRAIN_PRESETS
+from mvbench.sim.jitter import TRAIN_PRESETS
 
 
 def _success_rate(env_id, episodes, jitter="none"):

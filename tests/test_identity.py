@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 import torch
 
-import mvbench.results as results
+from mvbench import versions
 from mvbench.encoders.base import LatentActionEncoder
 from mvbench.errors import MvbenchError
 
@@ -31,7 +31,7 @@ pytestmark = pytest.mark.usefixtures("mvbench_cache")
 
 
 def _tiny(tmp_path, **kw):
-    from mvbench.evaluate import EvalConfig
+    from mvbench.evaluation.evaluate import EvalConfig
 
     base = dict(encoder="state", env=ENV, train_views="front", eval_views="front,front@+30", demos=3, episodes=2,
                 budget=200, out=str(tmp_path))  # fmt: skip
@@ -39,8 +39,8 @@ def _tiny(tmp_path, **kw):
 
 
 def _hashes(tmp_path, **kw) -> list[str]:
-    from mvbench.evaluate import cells, plan
-    from mvbench.frozen import load_frozen
+    from mvbench.evaluation.evaluate import cells, plan
+    from mvbench.evaluation.frozen import load_frozen
 
     cfg = _tiny(tmp_path, **kw)
     return [c.hash for c in cells(plan(cfg), load_frozen(cfg.encoder))]
@@ -56,7 +56,7 @@ def _with_default(monkeypatch, cls, name, value) -> None:
 # ------------------------------------------------------------------------------------ cell identity
 def test_cell_hash_covers_policy_settings_and_code_versions(tmp_path, monkeypatch):
     from mvbench.encoders.baselines import StateEncoder
-    from mvbench.policies.bc import BCPolicy
+    from mvbench.evaluation.policies.bc import BCPolicy
 
     base = _hashes(tmp_path)
     assert base == _hashes(tmp_path)  # stable
@@ -70,7 +70,7 @@ def test_cell_hash_covers_policy_settings_and_code_versions(tmp_path, monkeypatc
         m.setattr(StateEncoder, "code_version", 99, raising=False)
         assert not set(_hashes(tmp_path)) & set(base)
     with monkeypatch.context() as m:
-        m.setattr(results, "HARNESS_VERSION", 99, raising=False)
+        m.setattr(versions, "HARNESS_VERSION", 99, raising=False)
         assert not set(_hashes(tmp_path)) & set(base)
     assert not set(_hashes(tmp_path, threads=2)) & set(base)  # the policy's weights depend on it
     assert _hashes(tmp_path, threads=1) == _hashes(tmp_path) == base
@@ -78,7 +78,7 @@ def test_cell_hash_covers_policy_settings_and_code_versions(tmp_path, monkeypatc
 
 @pytest.mark.parametrize("protocol", ["bc", "diffusion", "latent-prompt"])
 def test_default_config_is_what_a_default_policy_reports(protocol):
-    from mvbench.policies import policy_class
+    from mvbench.evaluation.policies import policy_class
 
     cls = policy_class(protocol)
     assert cls.default_config() == cls(obs_dim=3, proprio_dim=2, action_dim=4).config()
@@ -86,7 +86,7 @@ def test_default_config_is_what_a_default_policy_reports(protocol):
 
 def test_numbers_do_not_depend_on_the_version_bookkeeping():
     """default_config reads signatures only: building the identity draws no random numbers."""
-    from mvbench.policies.diffusion import DiffusionPolicy
+    from mvbench.evaluation.policies.diffusion import DiffusionPolicy
 
     torch.manual_seed(0)
     before = torch.rand(3)
@@ -96,8 +96,8 @@ def test_numbers_do_not_depend_on_the_version_bookkeeping():
 
 
 def test_the_policy_trained_is_the_one_in_the_identity(tmp_path, monkeypatch):
-    from mvbench.evaluate import evaluate
-    from mvbench.policies.bc import BCPolicy
+    from mvbench.evaluation.evaluate import evaluate
+    from mvbench.evaluation.policies.bc import BCPolicy
 
     _with_default(monkeypatch, BCPolicy, "batch_size", 64)
     (row,) = evaluate(_tiny(tmp_path, eval_views="front", episodes=1, budget=20), progress=False)
@@ -111,27 +111,28 @@ def test_the_policy_trained_is_the_one_in_the_identity(tmp_path, monkeypatch):
 # ------------------------------------------------------------------------------------ cache keys
 def _no_work(monkeypatch):
     """demo_set without collecting or re-rendering anything: only its cache keys are under test."""
-    import mvbench.features as features
+    import mvbench.data.demo_sets as demo_sets
 
-    monkeypatch.setattr(features, "collect", lambda *a, **k: None)
-    monkeypatch.setattr(features, "rerender", lambda *a, **k: None)
+    monkeypatch.setattr(demo_sets, "collect", lambda *a, **k: None)
+    monkeypatch.setattr(demo_sets, "rerender", lambda *a, **k: None)
 
 
 def test_demo_sets_are_keyed_by_harness_version(monkeypatch):
-    from mvbench.features import demo_set
+    from mvbench.data.demo_sets import demo_set
 
     _no_work(monkeypatch)
     before = demo_set(ENV, 3, ["front"], progress=False)
-    monkeypatch.setattr(results, "HARNESS_VERSION", 99, raising=False)
+    monkeypatch.setattr(versions, "HARNESS_VERSION", 99, raising=False)
     assert demo_set(ENV, 3, ["front"], progress=False) != before
 
 
 def test_features_are_recomputed_after_a_code_version_bump(monkeypatch):
-    import mvbench.features as features
+    import mvbench.evaluation.features as features
+    from mvbench.data.demo_sets import demo_set
     from mvbench.encoders.baselines import RandomCNNEncoder
-    from mvbench.frozen import load_frozen
+    from mvbench.evaluation.frozen import load_frozen
 
-    root = features.demo_set(ENV, 3, ["front"], "none", progress=False)
+    root = demo_set(ENV, 3, ["front"], "none", progress=False)
     enc = load_frozen("random-cnn")
     features.episode_features(enc, root, ("front",), progress=False)
     calls = []
@@ -144,7 +145,7 @@ def test_features_are_recomputed_after_a_code_version_bump(monkeypatch):
         features.episode_features(enc, root, ("front",), progress=False)
     assert calls, "a new encoder code version must not reuse the old features"
     calls.clear()
-    monkeypatch.setattr(results, "HARNESS_VERSION", 99, raising=False)
+    monkeypatch.setattr(versions, "HARNESS_VERSION", 99, raising=False)
     features.episode_features(enc, root, ("front",), progress=False)
     assert calls, "a new harness version must not reuse the old features"
 
@@ -163,7 +164,8 @@ class FakeLatent(LatentActionEncoder):
 
 
 def test_latents_are_recomputed_after_a_code_version_bump(monkeypatch):
-    from mvbench.features import demo_set, episode_latents
+    from mvbench.data.demo_sets import demo_set
+    from mvbench.evaluation.features import episode_latents
 
     root = demo_set(ENV, 3, ["front"], "none", progress=False)
     enc = FakeLatent()
@@ -178,44 +180,44 @@ def test_latents_are_recomputed_after_a_code_version_bump(monkeypatch):
 
 
 def test_default_checkpoints_are_keyed_by_code_versions(tmp_path, monkeypatch):
-    import mvbench.features
-    import mvbench.pretrain
-    import mvbench.quick
+    import mvbench.data.demo_sets
+    import mvbench.train.pretrain
+    import mvbench.train.quick
     from mvbench.encoders.mae import MAEEncoder
-    from mvbench.quick import default_checkpoint
+    from mvbench.train.quick import default_checkpoint
 
-    monkeypatch.setattr(mvbench.features, "demo_set", lambda *a, **k: tmp_path / "data")
-    monkeypatch.setattr(mvbench.pretrain, "pretrain", lambda cfg, progress=True: Path(cfg.out))
+    monkeypatch.setattr(mvbench.data.demo_sets, "demo_set", lambda *a, **k: tmp_path / "data")
+    monkeypatch.setattr(mvbench.train.pretrain, "pretrain", lambda cfg, progress=True: Path(cfg.out))
     base = default_checkpoint("mae", ENV, progress=False)
     assert default_checkpoint("mae", ENV, progress=False) == base
     with monkeypatch.context() as m:
         m.setattr(MAEEncoder, "code_version", 99, raising=False)
         assert default_checkpoint("mae", ENV, progress=False) != base
     with monkeypatch.context() as m:
-        m.setattr(results, "HARNESS_VERSION", 99, raising=False)
+        m.setattr(versions, "HARNESS_VERSION", 99, raising=False)
         assert default_checkpoint("mae", ENV, progress=False) != base
     with monkeypatch.context() as m:
-        m.setattr(mvbench.quick, "PRETRAIN_THREADS", 2)
+        m.setattr(mvbench.train.quick, "PRETRAIN_THREADS", 2)
         assert default_checkpoint("mae", ENV, progress=False) != base
 
 
 def test_default_checkpoints_pretrain_on_a_fixed_thread_count(tmp_path, monkeypatch):
-    import mvbench.features
-    import mvbench.pretrain
-    from mvbench.quick import PRETRAIN_THREADS, default_checkpoint
+    import mvbench.data.demo_sets
+    import mvbench.train.pretrain
+    from mvbench.train.quick import PRETRAIN_THREADS, default_checkpoint
 
     got = []
-    monkeypatch.setattr(mvbench.features, "demo_set", lambda *a, **k: tmp_path / "data")
-    monkeypatch.setattr(mvbench.pretrain, "pretrain", lambda cfg, progress=True: got.append(cfg.threads) or Path(cfg.out))
+    monkeypatch.setattr(mvbench.data.demo_sets, "demo_set", lambda *a, **k: tmp_path / "data")
+    monkeypatch.setattr(mvbench.train.pretrain, "pretrain", lambda cfg, progress=True: got.append(cfg.threads) or Path(cfg.out))
     default_checkpoint("mae", ENV, progress=False)
     assert got == [PRETRAIN_THREADS] == [1]
 
 
 # ------------------------------------------------------------------------------------ missing cells
 def test_a_planned_cell_without_a_result_is_reported(tmp_path):
-    from mvbench.evaluate import MissingCellsError, _collect_rows, cells, plan
-    from mvbench.frozen import load_frozen
-    from mvbench.results import ROW_FIELDS, write_row
+    from mvbench.evaluation.evaluate import MissingCellsError, _collect_rows, cells, plan
+    from mvbench.evaluation.frozen import load_frozen
+    from mvbench.evaluation.results import ROW_FIELDS, write_row
 
     planned = cells(plan(_tiny(tmp_path)), load_frozen("state"))
     assert [c.label for c in planned] == ["front", "front@+30"]
@@ -305,14 +307,15 @@ def test_a_checkpoint_of_another_encoder_is_refused(tmp_path):
 #: Code whose edits can change a number, and the version that must move when one does.
 GUARDED = {
     "encoders": "the code_version of every encoder class whose features or pretrained weights it changes",
-    "mvbench/policies": "the code_version of the policy class(es) whose trained policies it changes",
-    "harness": "HARNESS_VERSION in mvbench/results.py (demos, rendering, features, pretraining, evaluation)",
+    "mvbench/evaluation/policies": "the code_version of the policy class(es) whose trained policies it changes",
+    "harness": "HARNESS_VERSION in mvbench/versions.py (demos, rendering, features, pretraining, evaluation)",
 }
 _NOT_NUMBERS = {"encoders/__init__.py", "encoders/registry.py", "encoders/check.py", "encoders/weights.py",
-                "mvbench/policies/__init__.py"}  # fmt: skip
-_HARNESS = ["mvbench/" + m + ".py" for m in ("cameras", "closed_loop", "collect", "dataset", "demos", "evaluate",
-                                             "features", "frozen", "jitter", "pretrain", "quick", "render",
-                                             "render_model")] + sorted(  # every env's code, whatever the backend
+                "mvbench/evaluation/policies/__init__.py"}  # fmt: skip
+_HARNESS = ["mvbench/" + m + ".py" for m in ("sim/cameras", "evaluation/closed_loop", "data/collect", "data/dataset",
+                                             "data/demos", "data/demo_sets", "evaluation/evaluate", "evaluation/features", "evaluation/frozen",
+                                             "sim/jitter", "train/pretrain", "train/quick", "sim/render",
+                                             "sim/render_model")] + sorted(  # every env's code, whatever the backend
     p.relative_to(REPO).as_posix() for p in (REPO / "envs").rglob("*.py") if p.name not in ("__init__.py", "registry.py"))
 MANIFEST = Path(__file__).parent / "golden" / "code_versions.json"
 RECORD = "MVBENCH_RECORD_CODE_VERSIONS"
@@ -320,7 +323,7 @@ RECORD = "MVBENCH_RECORD_CODE_VERSIONS"
 
 def _guarded_files() -> dict[str, str]:
     files = {}
-    for folder in ("encoders", "mvbench/policies"):
+    for folder in ("encoders", "mvbench/evaluation/policies"):
         for p in sorted((REPO / folder).glob("*.py")):
             rel = p.relative_to(REPO).as_posix()
             if rel not in _NOT_NUMBERS:
@@ -350,10 +353,10 @@ def code_fingerprint(path: Path) -> str:
 
 def _versions() -> dict:
     from mvbench.encoders.registry import BUILTIN, encoder_class
-    from mvbench.policies import PROTOCOLS, policy_class
-    from mvbench.results import code_version
+    from mvbench.evaluation.policies import PROTOCOLS, policy_class
+    from mvbench.versions import code_version
 
-    return {"harness": results.HARNESS_VERSION,
+    return {"harness": versions.HARNESS_VERSION,
             "encoders": {e: code_version(encoder_class(e)) for e in sorted(BUILTIN)},
             "policies": {p: code_version(policy_class(p)) for p in sorted(PROTOCOLS)}}  # fmt: skip
 
@@ -372,7 +375,7 @@ def test_fingerprint_ignores_comments_docstrings_and_layout(tmp_path):
 
 def test_every_builtin_encoder_and_protocol_declares_its_code_version():
     from mvbench.encoders.registry import BUILTIN, encoder_class
-    from mvbench.policies import PROTOCOLS, policy_class
+    from mvbench.evaluation.policies import PROTOCOLS, policy_class
 
     classes = [encoder_class(e) for e in BUILTIN] + [policy_class(p) for p in PROTOCOLS]
     undeclared = [c.__name__ for c in classes if "code_version" not in vars(c)]

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from mvbench.cameras import PARAMS
 from mvbench.errors import MvbenchError
-from mvbench.jitter import PRESETS, TRAIN_PRESETS, azimuth_sweep, heldout_of, parse_jitter
+from mvbench.sim.cameras import PARAMS
+from mvbench.sim.jitter import PRESETS, TRAIN_PRESETS, azimuth_sweep, heldout_of, parse_jitter
 
 
 def _overlaps(a, b):

@@ -5,7 +5,7 @@ The published numbers are in docs/evaluation.md; this guards them.
 
 import pytest
 
-from mvbench.evaluate import EvalConfig, evaluate
+from mvbench.evaluation.evaluate import EvalConfig, evaluate
 
 VOLATILE = ("date", "wall_s", "git_sha")
 

@@ -8,8 +8,9 @@ import matplotlib.image
 import pytest
 
 from mvbench.errors import MvbenchError
-from mvbench.leaderboard import SUMMARY_FIELDS, format_table, load_rows, summarise, write_leaderboard
-from mvbench.results import ROW_FIELDS, stable_hash, wilson, write_row
+from mvbench.evaluation.results import ROW_FIELDS, wilson, write_row
+from mvbench.reports.leaderboard import SUMMARY_FIELDS, format_table, load_rows, summarise, write_leaderboard
+from mvbench.storage import stable_hash
 
 ENV = "MultiView-ButtonPress-v0"
 VIEWS = {"front": (0.0, 0.0), "left": (0.0, 90.0), "front@+30": (30.0, 30.0), "front@+60": (60.0, 60.0)}

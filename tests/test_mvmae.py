@@ -8,12 +8,12 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from mvbench.demos import DemoData
+from mvbench.data.demos import DemoData
 from mvbench.encoders.check import check_encoder, sample_batch
 from mvbench.encoders.mvmae import MASKINGS, MVMAEEncoder, held_out_hiding, masked_view_errors, paired_ci95
 from mvbench.encoders.registry import build_encoder
 from mvbench.errors import MvbenchError
-from mvbench.pretrain import PretrainConfig, pretrain
+from mvbench.train.pretrain import PretrainConfig, pretrain
 
 TARGET = "mvbench.encoders.mvmae:MVMAEEncoder"
 
@@ -155,7 +155,7 @@ def test_loss_goes_down(tiny_demos):
 @pytest.fixture(scope="module")
 def fixed_camera_demos(tmp_path_factory):
     """20 paired PickPlace episodes (front, left, wrist) from cameras without jitter: docs/encoders.md's data."""
-    from mvbench.collect import CollectConfig, collect
+    from mvbench.data.collect import CollectConfig, collect
 
     root = tmp_path_factory.mktemp("demos") / "pickplace-fixed"
     collect(CollectConfig(env="MultiView-PickPlace-v0", episodes=20, out=str(root), views=["front", "left", "wrist"],

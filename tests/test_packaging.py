@@ -61,7 +61,7 @@ def test_wheel_installs_and_runs_outside_the_checkout(wheel, tmp_path):
     work = tmp_path / "elsewhere"
     work.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    where = subprocess.check_output([str(py), "-c", "import mvbench, mvbench.policies; print(mvbench.__file__)"],
+    where = subprocess.check_output([str(py), "-c", "import mvbench, mvbench.evaluation.policies; print(mvbench.__file__)"],
                                     cwd=work, env=env, text=True).strip()  # fmt: skip
     assert Path(where).is_relative_to(env_dir), f"mvbench imported from {where}, not from the installed wheel"
     for what, expect in (("envs", "MultiView-PickPlace-v0"), ("encoders", "vipila")):

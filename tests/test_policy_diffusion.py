@@ -13,9 +13,9 @@ import pytest
 import torch
 from safetensors.torch import load_file, save_file
 
-from mvbench.policies import policy_class
-from mvbench.policies.base import EpisodeFeatures
-from mvbench.policies.diffusion import DiffusionPolicy
+from mvbench.evaluation.policies import policy_class
+from mvbench.evaluation.policies.base import EpisodeFeatures
+from mvbench.evaluation.policies.diffusion import DiffusionPolicy
 
 F, P, A = 8, 2, 2
 SMALL = {

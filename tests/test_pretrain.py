@@ -10,7 +10,7 @@ import torch
 from safetensors.torch import load_file
 
 from mvbench.errors import MvbenchError
-from mvbench.pretrain import PretrainConfig, pretrain
+from mvbench.train.pretrain import PretrainConfig, pretrain
 
 
 def _weights(path):
@@ -210,7 +210,7 @@ def test_the_checkpoint_holds_every_generator_the_loop_draws_from(tmp_path, monk
     """CPU torch, numpy, and each CUDA device's generator where CUDA is in use (faked here: no GPU)."""
     import numpy as np
 
-    from mvbench import pretrain as pt
+    from mvbench.train import pretrain as pt
 
     cuda = [torch.arange(16, dtype=torch.uint8), torch.arange(16, 32, dtype=torch.uint8)]
     restored = {}
@@ -280,9 +280,9 @@ def test_gpu_preset_builds_and_takes_a_training_step(encoder, tiny_demos):
     """The documented GPU settings are valid: each builds on real demos and takes one step (batch 2, CPU)."""
     import numpy as np
 
-    from mvbench.demos import DemoData
+    from mvbench.data.demos import DemoData
     from mvbench.encoders.registry import encoder_class
-    from mvbench.pretrain import preset_settings
+    from mvbench.train.pretrain import preset_settings
 
     cls = encoder_class(encoder)
     train, config = preset_settings(cls, "gpu", {})

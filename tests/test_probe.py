@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
+from mvbench.diagnostics.probe import ProbeConfig, Ridge, format_probe, r2_score, run_probe
 from mvbench.errors import MvbenchError
-from mvbench.probe import ProbeConfig, Ridge, format_probe, r2_score, run_probe
 
 VIEWS = ["front", "left"]
 SMALL = {"env": "MultiView-ButtonPress-v0", "views": VIEWS, "episodes": 3, "frames": 120}
@@ -216,18 +216,18 @@ def test_vipila_gets_the_next_frame_table(tmp_path):
 
 def test_the_collection_is_recorded_under_the_cache_lock(tmp_path, monkeypatch):
     """Like features.demo_set, the probe collects into the shared cache only while holding its lock."""
-    import mvbench.collect
-    from mvbench.locks import file_lock
+    import mvbench.data.collect
+    from mvbench.storage import file_lock
 
     monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
-    real, held = mvbench.collect.collect, []
+    real, held = mvbench.data.collect.collect, []
 
     def checking(cc, progress=True):
         with file_lock(f"{cc.out}.lock", blocking=False) as free:
             held.append(not free)
         return real(cc, progress=progress)
 
-    monkeypatch.setattr(mvbench.collect, "collect", checking)
+    monkeypatch.setattr(mvbench.data.collect, "collect", checking)
     run_probe(ProbeConfig(encoder="pixels", **SMALL), progress=False)
     assert held == [True]
 

@@ -7,7 +7,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import ENV_IDS
+from conftest import BACKEND_IDS, ENV_IDS
 from gymnasium.utils.env_checker import check_env
 
 
@@ -20,16 +20,17 @@ def test_check_env(env_id, make_env):
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_observation_contract(env_id, make_env):
     env = make_env(env_id)
+    spec = env.unwrapped.task_spec
     obs, info = env.reset(seed=3)
     assert set(obs) == {"pixels", "state"}
-    assert set(obs["pixels"]) == {"front", "left", "right", "top", "wrist"}
+    assert set(obs["pixels"]) == set(spec.views)
     for img in obs["pixels"].values():
         assert img.shape == (64, 64, 3) and img.dtype == np.uint8
         assert img.std() > 5, "a view rendered a blank image"
-    assert obs["state"].shape == (4,) and obs["state"].dtype == np.float32
-    # proprioception only: hand position and gripper, not the object or goal
+    assert obs["state"].shape == (env.unwrapped.STATE_DIM,) and obs["state"].dtype == np.float32
+    # proprioception only: hand position first (and gripper), not the object or goal
     np.testing.assert_allclose(obs["state"][:3], info["privileged_state"][:3], atol=1e-6)
-    assert info["privileged_state"].shape == (39,)
+    assert info["privileged_state"].shape == (spec.privileged_dim,)
     assert isinstance(info["success"], bool)
     assert isinstance(env.unwrapped.metadata["instruction"], str) and env.unwrapped.metadata["instruction"]
     for _view, cam in info["cameras"].items():
@@ -37,10 +38,14 @@ def test_observation_contract(env_id, make_env):
         assert cam["angular_distance"] == pytest.approx(0.0, abs=1e-6)
 
 
-def test_same_seed_same_pixels_and_states(make_env):
-    a, b = make_env(jitter="medium", shake=0.5), make_env(jitter="medium", shake=0.5)
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, size=(15, 4)).astype(np.float32)
+def _actions(env, n: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(-1, 1, size=(n, *env.action_space.shape)).astype(np.float32)
+
+
+@pytest.mark.parametrize("env_id", BACKEND_IDS)
+def test_same_seed_same_pixels_and_states(env_id, make_env):
+    a, b = make_env(env_id, jitter="medium", shake=0.5), make_env(env_id, jitter="medium", shake=0.5)
+    actions = _actions(a, 15)
     for env in (a, b):
         env.reset(seed=123)
     oa, ia = a.reset(seed=7)
@@ -54,45 +59,49 @@ def test_same_seed_same_pixels_and_states(make_env):
         ob, *_, ib = b.step(act)
 
 
-def test_different_seeds_differ(make_env):
-    env = make_env(jitter="small")
+@pytest.mark.parametrize("env_id", BACKEND_IDS)
+def test_different_seeds_differ(env_id, make_env):
+    env = make_env(env_id, jitter="small")
     o1, i1 = env.reset(seed=1)
     o2, i2 = env.reset(seed=2)
     assert not np.array_equal(i1["privileged_state"], i2["privileged_state"])
     assert i1["cameras"]["front"]["offset"] != i2["cameras"]["front"]["offset"]
 
 
-def test_layout_does_not_depend_on_jitter(make_env):
+@pytest.mark.parametrize("env_id", BACKEND_IDS)
+def test_layout_does_not_depend_on_jitter(env_id, make_env):
     """Object/goal layout comes from its own RNG stream: the same seed gives the same task under any jitter."""
-    _, a = make_env(jitter="none").reset(seed=5)
-    _, b = make_env(jitter="large").reset(seed=5)
+    _, a = make_env(env_id, jitter="none").reset(seed=5)
+    _, b = make_env(env_id, jitter="large").reset(seed=5)
     np.testing.assert_array_equal(a["privileged_state"], b["privileged_state"])
 
 
-def test_pickle_roundtrip_mid_episode(make_env):
-    env = make_env(jitter="small").unwrapped
+@pytest.mark.parametrize("env_id", BACKEND_IDS)
+def test_pickle_roundtrip_mid_episode(env_id, make_env):
+    env = make_env(env_id, jitter="small").unwrapped
     env.reset(seed=11)
-    for _ in range(5):
-        env.step(np.array([0.3, -0.2, 0.1, 0.5], np.float32))
+    for act in _actions(env, 5):
+        env.step(act)
     clone = pickle.loads(pickle.dumps(env))
     try:
-        act = np.array([-0.1, 0.4, 0.0, -1.0], np.float32)
-        o1, r1, *_ = env.step(act)
-        o2, r2, *_ = clone.step(act)
-        assert r1 == r2
-        for v in o1["pixels"]:
-            assert np.array_equal(o1["pixels"][v], o2["pixels"][v])
+        for act in _actions(env, 3, seed=1):  # the copy steps on bit-identically
+            o1, r1, *_ = env.step(act)
+            o2, r2, *_ = clone.step(act)
+            assert r1 == r2 and np.array_equal(o1["state"], o2["state"])
+            for v in o1["pixels"]:
+                assert np.array_equal(o1["pixels"][v], o2["pixels"][v])
     finally:
         clone.close()
 
 
-def test_make_vec():
-    envs = gym.make_vec("MultiView-Reach-v0", num_envs=2, vectorization_mode="sync", views=["front", "wrist"])
+@pytest.mark.parametrize("env_id", ["MultiView-Reach-v0", *BACKEND_IDS[1:]])
+def test_make_vec(env_id):
+    envs = gym.make_vec(env_id, num_envs=2, vectorization_mode="sync", views=["front", "wrist"])
     try:
         obs, info = envs.reset(seed=0)
         assert obs["pixels"]["front"].shape == (2, 64, 64, 3)
         obs, rew, term, trunc, info = envs.step(envs.action_space.sample())
-        assert obs["state"].shape == (2, 4)
+        assert obs["state"].shape == (2, envs.single_observation_space["state"].shape[0])
         assert info["success"].shape == (2,)
     finally:
         envs.close()

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from mvbench.diagnostics.fidelity import MAX_MAD, MIN_WITHIN_16, measure
 from mvbench.errors import MvbenchError
-from mvbench.fidelity import MAX_MAD, MIN_WITHIN_16, measure
-from mvbench.render import MultiViewRenderer, get_quality
+from mvbench.sim.render import MultiViewRenderer, get_quality
 
 
 def test_threads_do_not_change_pixels(make_env):
@@ -49,7 +49,7 @@ def test_a_failed_render_leaves_no_stale_images_for_the_next_call(make_env, monk
     current frame, not pieces of the failed one."""
     import threading
 
-    import mvbench.render as render
+    import mvbench.sim.render as render
 
     env = make_env(views=["front", "left", "wrist"], jitter="medium", render_threads=1)
     base = env.unwrapped

@@ -9,15 +9,16 @@ from pathlib import Path
 
 import pytest
 
-import mvbench.features
-import mvbench.pretrain
-import mvbench.quick
+import mvbench.data.demo_sets
+import mvbench.train.pretrain
+import mvbench.train.quick
 from mvbench.cli import main
 from mvbench.errors import MvbenchError
-from mvbench.evaluate import EvalConfig, in_distribution, plan
-from mvbench.jitter import parse_jitter
-from mvbench.pretrain import PretrainConfig, pretrain
-from mvbench.results import CELLS, read_row, read_rows, stable_hash
+from mvbench.evaluation.evaluate import EvalConfig, in_distribution, plan
+from mvbench.evaluation.results import CELLS, read_row, read_rows
+from mvbench.sim.jitter import parse_jitter
+from mvbench.storage import stable_hash
+from mvbench.train.pretrain import PretrainConfig, pretrain
 
 ENV = "MultiView-Reach-v0"
 TINY = ["--env", ENV, "--train-views", "front", "--eval-views", "front,front@+30", "--demos", "3", "--episodes", "1",
@@ -53,7 +54,7 @@ def test_pretrain_seeds_pretrain_one_default_checkpoint_each(two_seeds, tmp_path
         asked.append((encoder, env, seed))
         return two_seeds[seed]
 
-    monkeypatch.setattr(mvbench.quick, "default_checkpoint", fake_default)
+    monkeypatch.setattr(mvbench.train.quick, "default_checkpoint", fake_default)
     out = tmp_path / "runs"
     assert main(["evaluate", "--encoder", "mae", "--pretrain-seeds", "1,0", *TINY, "--out", str(out)]) == 0
     assert asked == [("mae", ENV, 1), ("mae", ENV, 0)]
@@ -137,17 +138,17 @@ def fake_pretraining(tmp_path, monkeypatch):
         asked["keys"].append(obj)
         return stable_hash(obj, length)
 
-    monkeypatch.setattr(mvbench.features, "demo_set", demo_set)
-    monkeypatch.setattr(mvbench.pretrain, "pretrain", lambda cfg, progress=True: asked["steps"].append(cfg.steps)
+    monkeypatch.setattr(mvbench.data.demo_sets, "demo_set", demo_set)
+    monkeypatch.setattr(mvbench.train.pretrain, "pretrain", lambda cfg, progress=True: asked["steps"].append(cfg.steps)
                         or Path(cfg.out))  # fmt: skip
-    monkeypatch.setattr(mvbench.quick, "stable_hash", spy)
+    monkeypatch.setattr(mvbench.train.quick, "stable_hash", spy)
     return asked
 
 
 def test_a_pretraining_budget_is_a_default_checkpoint_of_its_own(fake_pretraining):
-    default = mvbench.quick.default_checkpoint("mae", ENV, progress=False)
-    budget = mvbench.quick.default_checkpoint("mae", ENV, progress=False, steps=600)
-    seeded = mvbench.quick.default_checkpoint("mae", ENV, progress=False, seed=2, steps=600)
+    default = mvbench.train.quick.default_checkpoint("mae", ENV, progress=False)
+    budget = mvbench.train.quick.default_checkpoint("mae", ENV, progress=False, steps=600)
+    seeded = mvbench.train.quick.default_checkpoint("mae", ENV, progress=False, seed=2, steps=600)
     plain, with_steps, _ = fake_pretraining["keys"]
     # without a budget: the key and name of the checkpoints cached before budgets were a choice
     assert sorted(plain) == ["data", "defaults", "encoder", "encoder_version", "harness_version", "init", "seed",
@@ -161,5 +162,5 @@ def test_a_pretraining_budget_is_a_default_checkpoint_of_its_own(fake_pretrainin
 @pytest.mark.parametrize("steps", [0, -5, True, 2.5, "600"])
 def test_a_bad_pretraining_budget_is_refused_before_any_work(steps, fake_pretraining):
     with pytest.raises(MvbenchError, match=f"pretrain steps must be positive.*got {steps!r}"):
-        mvbench.quick.default_checkpoint("mae", ENV, progress=False, steps=steps)
+        mvbench.train.quick.default_checkpoint("mae", ENV, progress=False, steps=steps)
     assert fake_pretraining == {"steps": [], "keys": [], "demos": 0}

@@ -10,8 +10,8 @@ import h5py
 import numpy as np
 import pytest
 
-from mvbench import dataset as ds
-from mvbench.collect import CollectConfig, collect
+from mvbench.data import dataset as ds
+from mvbench.data.collect import CollectConfig, collect
 
 INSTALL = "pip install --no-deps robomimic==0.3.0 termcolor"
 VIEWS = ["front", "wrist"]

@@ -1,11 +1,11 @@
 """Held-out data shares no env seed with training data: demos (and the default checkpoints pretrained on
 them), evaluation episodes and probe episodes draw from disjoint seed ranges."""
 
-from mvbench.closed_loop import EVAL_SEED, eval_seeds
-from mvbench.evaluate import EvalConfig
-from mvbench.features import DEMO_SEED
-from mvbench.probe import PROBE_SEED, ProbeConfig
-from mvbench.quick import PRETRAIN_DEMOS
+from mvbench.data.demo_sets import DEMO_SEED
+from mvbench.diagnostics.probe import PROBE_SEED, ProbeConfig
+from mvbench.evaluation.closed_loop import EVAL_SEED, eval_seeds
+from mvbench.evaluation.evaluate import EvalConfig
+from mvbench.train.quick import PRETRAIN_DEMOS
 
 
 def test_quick_preset_evaluates_on_seeds_no_demo_has():
@@ -17,7 +17,7 @@ def test_quick_preset_evaluates_on_seeds_no_demo_has():
 
 
 def test_probe_episodes_are_neither_demos_nor_evaluation_episodes(monkeypatch, tmp_path):
-    import mvbench.collect
+    import mvbench.data.collect
 
     seen = {}
 
@@ -26,8 +26,8 @@ def test_probe_episodes_are_neither_demos_nor_evaluation_episodes(monkeypatch, t
         raise RuntimeError("stop after recording the config")
 
     monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path))
-    monkeypatch.setattr(mvbench.collect, "collect", fake_collect)
-    from mvbench.probe import _collect
+    monkeypatch.setattr(mvbench.data.collect, "collect", fake_collect)
+    from mvbench.diagnostics.probe import _collect
 
     cfg = ProbeConfig(encoder="pixels")
     try:

@@ -20,8 +20,8 @@ import pytest
 import yaml
 
 from mvbench.errors import MvbenchError
-from mvbench.sweep import cmd_sweep, run_sweep, run_unit
-from mvbench.sweep_config import load_sweep
+from mvbench.evaluation.sweep import cmd_sweep, run_sweep, run_unit
+from mvbench.evaluation.sweep_config import load_sweep
 
 ENV = "MultiView-Reach-v0"
 NAN_ENCODER = f"{Path(__file__).parent / 'fakes' / 'nan_encoder.py'}:NaNEncoder"
@@ -267,7 +267,7 @@ def test_a_killed_worker_has_its_unit_redone_without_recomputing_its_finished_ce
 @pytest.mark.slow
 def test_a_pretrainable_unit_evaluates_the_default_checkpoint_of_its_seed(tmp_path, mvbench_cache, tiny_demos,
                                                                          monkeypatch):  # fmt: skip
-    from mvbench.pretrain import PretrainConfig, pretrain
+    from mvbench.train.pretrain import PretrainConfig, pretrain
 
     asked = []
 
@@ -276,7 +276,7 @@ def test_a_pretrainable_unit_evaluates_the_default_checkpoint_of_its_seed(tmp_pa
         return pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / f"mae-s{seed}"), steps=steps,
                                        batch_size=4, seed=seed, threads=1), progress=False)  # fmt: skip
 
-    monkeypatch.setattr("mvbench.quick.default_checkpoint", fake_default_checkpoint)
+    monkeypatch.setattr("mvbench.train.quick.default_checkpoint", fake_default_checkpoint)
     config = write_config(tmp_path / "sweep.yaml", encoders=["mae"], pretrain_seeds=[3], pretrain_steps={"mae": 2})
     (unit,) = load_sweep(config).units
     result = run_unit(unit, str(mvbench_cache))  # in this process, so that the fake is the one called

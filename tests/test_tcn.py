@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from mvbench.demos import DemoData
+from mvbench.data.demos import DemoData
 from mvbench.encoders.check import check_encoder
 from mvbench.encoders.registry import build_encoder
 from mvbench.encoders.tcn import TCNEncoder

@@ -7,7 +7,7 @@ import time
 import pytest
 
 from mvbench import timing
-from mvbench.evaluate import EvalConfig, evaluate
+from mvbench.evaluation.evaluate import EvalConfig, evaluate
 
 
 def test_nested_stages_are_counted_apart_and_parents_include_children():

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from mvbench.demos import DemoData
+from mvbench.data.demos import DemoData
 from mvbench.encoders.check import check_encoder
 from mvbench.encoders.registry import build_encoder
 from mvbench.encoders.ssl_losses import barlow_twins, cross_correlation, vicreg
 from mvbench.errors import MvbenchError
-from mvbench.pretrain import PretrainConfig, pretrain
+from mvbench.train.pretrain import PretrainConfig, pretrain
 
 TARGET = "mvbench.encoders.vanp:VANPEncoder"
 SMALL = {"width": 8, "proj_dim": 64, "action_width": 32, "action_depth": 1}

@@ -1,5 +1,5 @@
 """Forked processes render: an async vector env made after the parent has rendered resets and steps
-(it used to hang in reset: Mesa's render threads do not survive a fork, see mvbench/gl.py).
+(it used to hang in reset: Mesa's render threads do not survive a fork, see mvbench/sim/gl.py).
 
 Every wait is bounded, so a regression fails here instead of blocking the run.
 """

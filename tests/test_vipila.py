@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from mvbench.demos import DemoData
+from mvbench.data.demos import DemoData
 from mvbench.encoders.check import check_encoder
 from mvbench.encoders.registry import build_encoder
 from mvbench.errors import MvbenchError
@@ -29,7 +29,7 @@ def one_thread():
 @pytest.fixture(scope="module")
 def unpaired(tmp_path_factory):
     """Four unpaired Reach episodes: front, wrist, front, wrist."""
-    from mvbench.collect import CollectConfig, collect
+    from mvbench.data.collect import CollectConfig, collect
 
     root = tmp_path_factory.mktemp("unpaired") / "reach"
     collect(CollectConfig(env="MultiView-Reach-v0", episodes=4, out=str(root), views=["front", "wrist"],
@@ -92,7 +92,7 @@ def test_dataset_checks(unpaired):
 
 def test_loss_is_reproducible_and_goes_down(tiny_demos, unpaired, tmp_path):
     from mvbench.encoders.vipila import ViPILAEncoder
-    from mvbench.pretrain import PretrainConfig, pretrain
+    from mvbench.train.pretrain import PretrainConfig, pretrain
 
     mixed = DemoData.load(tiny_demos)
     mixed = DemoData(mixed.root, mixed.episodes + unpaired.episodes, mixed.config)
@@ -148,7 +148,7 @@ def test_bad_prediction_is_refused():
 def _frozen_latents(tiny_demos, tmp_path, z_norm: str) -> dict[str, torch.Tensor]:
     """A tiny vipila trained 40 steps with ``z_norm``; its frozen latents of 128 training transitions per view."""
     from mvbench.encoders.weights import load_encoder, read_config
-    from mvbench.pretrain import PretrainConfig, pretrain
+    from mvbench.train.pretrain import PretrainConfig, pretrain
 
     out = pretrain(PretrainConfig(TARGETS[0], str(tiny_demos), str(tmp_path / "v"), steps=40, batch_size=4,
                                   lr=2e-3, encoder_config={**TINY, "z_norm": z_norm}), progress=False)  # fmt: skip

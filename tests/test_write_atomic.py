@@ -5,7 +5,7 @@ import stat
 
 import pytest
 
-from mvbench.results import write_atomic
+from mvbench.storage import write_atomic
 
 
 @pytest.mark.parametrize("umask", [0o022, 0o002, 0o077])

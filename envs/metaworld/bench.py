@@ -12,9 +12,9 @@ import warnings
 
 import numpy as np
 
-from mvbench.cameras import MountView
 from mvbench.envs.metaworld.env import MODEL_FIELDS
 from mvbench.errors import MvbenchError
+from mvbench.sim.cameras import MountView
 
 
 class MetaWorldBaseline:

@@ -9,10 +9,10 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from mvbench._mujoco import mujoco
 from mvbench.envs.contract import MultiViewEnv, get_sim_state, set_sim_state
 from mvbench.envs.metaworld.tasks import BY_METAWORLD_NAME
 from mvbench.errors import unknown
+from mvbench.sim._mujoco import mujoco
 
 # Meta-World mutates these model arrays at every reset to place objects and goals; a stored
 # simulator state must carry them to be restored (and re-rendered) exactly.

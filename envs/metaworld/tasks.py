@@ -5,8 +5,8 @@ Adding a task is one row of :data:`ROWS` (the expert is Meta-World's own scripte
 
 from __future__ import annotations
 
-from mvbench.cameras import MountView, OrbitView, View
 from mvbench.envs.spec import TaskSpec
+from mvbench.sim.cameras import MountView, OrbitView, View
 
 BACKEND = "metaworld"
 

@@ -11,11 +11,11 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from mvbench._mujoco import mujoco
-from mvbench.cameras import OrbitView
 from mvbench.envs.contract import MultiViewEnv
 from mvbench.envs.registry import register_task
 from mvbench.envs.spec import TaskSpec
+from mvbench.sim._mujoco import mujoco
+from mvbench.sim.cameras import OrbitView
 
 XML = """
 <mujoco model="toy-reach">

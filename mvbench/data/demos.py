@@ -1,0 +1,96 @@
+"""Demonstrations in memory, for pretraining: every episode of an mvbench dataset directory.
+
+    demos = DemoData.load("data/pickplace")
+    demos.views                     # views present in at least one episode
+    ep = demos.episodes[0]          # mvbench.data.dataset.Episode (images, actions, rewards, ...)
+    idx = demos.frames("front")     # (episode, t) pairs of every frame that has the view
+
+Samplers (pairs of frames k apart, action sequences, multi-view clips) live with the methods that
+need them; this module only indexes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mvbench.data import dataset as ds
+from mvbench.errors import MvbenchError
+
+
+@dataclass
+class DemoData:
+    root: Path
+    episodes: list[ds.Episode]
+    config: dict
+
+    @classmethod
+    def load(cls, root: str | Path) -> DemoData:
+        root = Path(root)
+        config = ds.load_config(root)
+        episodes = [ep for _, ep in ds.iter_episodes(root)]
+        if not episodes:
+            raise MvbenchError(f"dataset {str(root)!r} has no finished episodes; run mvbench collect first")
+        return cls(root, episodes, config)
+
+    @property
+    def views(self) -> list[str]:
+        seen: dict[str, None] = {}
+        for ep in self.episodes:
+            seen.update(dict.fromkeys(ep.views))
+        return list(seen)
+
+    @property
+    def paired_views(self) -> list[str]:
+        """Views present in every episode (time-synchronised)."""
+        return [v for v in self.views if all(v in ep.images for ep in self.episodes)]
+
+    @property
+    def action_dim(self) -> int:
+        return int(self.episodes[0].actions.shape[1])
+
+    @property
+    def image_size(self) -> int:
+        img = next(iter(self.episodes[0].images.values()))
+        return int(img.shape[1])
+
+    def frames(self, view: str | None = None, min_future: int = 0) -> np.ndarray:
+        """``(n, 2)`` array of (episode, t) with ``t + min_future < len(episode)`` (and ``view`` present)."""
+        rows = []
+        for e, ep in enumerate(self.episodes):
+            if view is not None and view not in ep.images:
+                continue
+            n = len(ep) - min_future
+            if n > 0:
+                rows.append(np.stack([np.full(n, e), np.arange(n)], axis=1))
+        if not rows:
+            raise MvbenchError(f"dataset {str(self.root)!r} has no frames of view {view!r} with {min_future} steps after")
+        return np.concatenate(rows)
+
+    @property
+    def seeds(self) -> set[int]:
+        """The env seeds the episodes were reset with."""
+        return {ep.seed for ep in self.episodes}
+
+    def require_views(self, views: list[str], paired: bool = False) -> None:
+        have = self.paired_views if paired else self.views
+        missing = [v for v in views if v not in have]
+        if missing:
+            kind = "time-synchronised " if paired else ""
+            raise MvbenchError(
+                f"dataset {str(self.root)!r} has no {kind}view {missing[0]!r}; it has: {', '.join(have) or 'none'}"
+            )
+
+
+def require_disjoint(train: list[DemoData], heldout: DemoData) -> None:
+    """Refuse held-out episodes whose env seed is also in a training dataset (the same initial state,
+    so the "held-out" episode would be trained on, possibly seen from another view)."""
+    for data in train:
+        shared = sorted(data.seeds & heldout.seeds)
+        if shared:
+            raise MvbenchError(
+                f"held-out dataset {str(heldout.root)!r} shares env seeds {shared[:5]}{' ...' if len(shared) > 5 else ''} "
+                f"with training dataset {str(data.root)!r}; collect it with a disjoint --seed"
+            )

@@ -1,0 +1,1 @@
+"""Diagnostics: probes, benches, render fidelity, and pictures of views and rollouts."""

@@ -1,0 +1,314 @@
+"""``mvbench sweep``: a whole config of encoders x envs x views x seeds, on local processes or a Ray cluster.
+
+    mvbench sweep leaderboard/sweeps/smoke.yaml --dry-run          # the units and cells, nothing run
+    mvbench sweep leaderboard/sweeps/smoke.yaml --workers 2        # a spawn process pool on this machine
+    mvbench sweep sweep.yaml --backend ray                         # a local Ray
+    mvbench sweep sweep.yaml --backend ray --address HEAD:6379     # an existing Ray cluster
+    mvbench leaderboard OUT --out OUT                              # the tables, derived as usual
+
+The config (docs/sweeps.md; :mod:`mvbench.evaluation.sweep_config`) is validated, and every cell planned, before
+any work. The unit of work is one (encoder, pretraining seed, pretraining budget, env): its worker pretrains (or finds
+cached) the default checkpoint of that seed, then runs :func:`mvbench.evaluation.evaluate.evaluate` for every
+(evaluation, protocol), all writing into the sweep's one ``out``. Both backends run the same
+:func:`run_unit` and so write the same result files. A re-run skips finished cells (evaluate's
+resume); a worker that dies has its unit redone (by a fresh local pool, or by Ray's task retries),
+and its cell locks die with it, so no cell is computed twice. A unit that raises is reported as
+failed with its error line, and the others go on.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+import traceback
+from collections import deque
+from concurrent.futures import FIRST_COMPLETED, Future, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from mvbench import checks
+from mvbench.errors import MvbenchError
+from mvbench.evaluation.sweep_config import Sweep, Unit, load_sweep
+
+BACKENDS = ("local", "ray")
+MAX_ATTEMPTS = 3
+"""Tries per unit when its worker process dies (a unit that raises is not retried: it would raise again)."""
+REFRESH_S = 2.0
+"""How often the progress display is redrawn while no unit finishes."""
+
+
+@dataclass
+class UnitResult:
+    unit: str
+    ok: bool
+    cells: int = 0
+    """Result files of the unit's cells (finished now or by an earlier run)."""
+    seconds: float = 0.0
+    error: str | None = None
+    """The unit's error, one line (the traceback is in ``OUT/failures/``)."""
+    timing: dict | None = None
+    """Where the unit's time went (:func:`mvbench.timing.snapshot` of its worker)."""
+
+
+def _error_line(exc: BaseException) -> str:
+    if isinstance(exc, MvbenchError):
+        return str(exc)
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0] if lines else ''}".rstrip(": ")
+
+
+def _failure_log(out: str, unit: Unit) -> Path:
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in unit.name)
+    return Path(out) / "failures" / f"{safe}.txt"
+
+
+def run_unit(unit: Unit, cache: str) -> UnitResult:
+    """Run one unit to the end in this process (a pool worker or a Ray task): its default checkpoint, then
+    every EvalConfig. Never raises: a failure is returned with its error line."""
+    os.environ["MVBENCH_CACHE"] = cache  # the driver's: every worker shares one cache of demos and checkpoints
+    import torch
+
+    torch.set_num_threads(1)
+    from mvbench import timing
+    from mvbench.evaluation.evaluate import evaluate
+    from mvbench.train.quick import default_checkpoint
+
+    timing.reset()  # a pool worker runs several units: each reports its own
+
+    t0 = time.perf_counter()
+    log = _failure_log(unit.configs[0].out, unit)
+    try:
+        checkpoint = None
+        if unit.pretrain_seed is not None:
+            c = unit.configs[0]
+            checkpoint = str(default_checkpoint(unit.encoder, unit.env, c.width, c.quality, progress=False,
+                                                seed=unit.pretrain_seed, steps=unit.pretrain_steps))  # fmt: skip
+        cells = sum(len(evaluate(replace(cfg, checkpoint=checkpoint), progress=False)) for cfg in unit.configs)
+    except Exception as exc:
+        log.parent.mkdir(parents=True, exist_ok=True)
+        log.write_text(traceback.format_exc())
+        return UnitResult(unit.name, False, seconds=time.perf_counter() - t0, error=_error_line(exc),
+                          timing=timing.snapshot())  # fmt: skip
+    log.unlink(missing_ok=True)
+    return UnitResult(unit.name, True, cells, time.perf_counter() - t0, timing=timing.snapshot())
+
+
+# ------------------------------------------------------------------------------------ backends
+class _LocalBackend:
+    """A pool of ``workers`` processes started with "spawn" (GL contexts and torch do not survive a fork).
+
+    A worker that dies breaks the whole pool (Python terminates the other workers too), so the pool is
+    replaced and every unit that was in flight is submitted again."""
+
+    def __init__(self, workers: int):
+        self.workers = workers
+        self.pool = self._new_pool()
+
+    def _new_pool(self):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
+
+    def submit(self, unit: Unit, cache: str) -> Future:
+        return self.pool.submit(run_unit, unit, cache)
+
+    def worker_died(self, exc: BaseException) -> bool:
+        return isinstance(exc, BrokenProcessPool)
+
+    def restart(self) -> None:
+        self.pool.shutdown(wait=True)  # joins the old workers: their cell locks are free before a unit restarts
+        self.pool = self._new_pool()
+
+    def close(self, interrupted: bool) -> None:
+        self.pool.shutdown(wait=not interrupted, cancel_futures=True)
+
+
+class _RayBackend:
+    """Ray tasks of one CPU each; Ray itself reruns a task whose worker or node died (``max_retries``).
+
+    Connects to ``address`` (an existing cluster), else starts a local Ray with ``workers`` CPUs; it
+    disconnects (a local Ray: shuts down) at the end, unless Ray was already initialised by the caller."""
+
+    def __init__(self, workers: int | None, address: str | None):
+        import ray
+
+        self.ray, self.started = ray, not ray.is_initialized()
+        if self.started:
+            if address:
+                try:
+                    ray.init(address=address)
+                except ConnectionError as exc:
+                    raise MvbenchError(f"--address {address}: cannot connect to a Ray cluster there ({exc})") from None
+            else:  # "local": a fresh Ray of our own, even where a cluster runs on this machine
+                ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, include_dashboard=False)
+        self.workers = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        self.task = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(run_unit)
+
+    def submit(self, unit: Unit, cache: str) -> Future:
+        return self.task.remote(unit, cache).future()
+
+    def worker_died(self, exc: BaseException) -> bool:
+        return False  # Ray has already retried it MAX_ATTEMPTS times
+
+    def restart(self) -> None:
+        pass
+
+    def close(self, interrupted: bool) -> None:
+        if self.started:
+            self.ray.shutdown()
+
+
+def check_backend(backend: str, workers: int | None, address: str | None) -> None:
+    """Refuse a bad backend choice before any work."""
+    if backend not in BACKENDS:
+        raise MvbenchError(f"--backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
+    if workers is not None:
+        checks.positive_int("--workers", workers)
+    if address and backend != "ray":
+        raise MvbenchError(f"--address {address} needs --backend ray")
+    if backend == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise MvbenchError("--backend ray needs Ray: pip install 'mvbench[ray]'") from None
+
+
+# ------------------------------------------------------------------------------------ the run
+def run_sweep(sweep: Sweep, backend: str = "local", workers: int | None = None, address: str | None = None,
+              progress: bool = True) -> list[UnitResult]:  # fmt: skip
+    """Run every unit of ``sweep`` (finishing what an earlier run left); returns one result per unit, in order.
+
+    ``workers``: units run at once (default: local, one per core; Ray, the cluster's CPUs)."""
+    from mvbench.storage import cache_root
+
+    check_backend(backend, workers, address)
+    from tqdm import tqdm
+
+    units, cache = sweep.units, str(cache_root().absolute())
+    if backend == "local":
+        runner = _LocalBackend(workers or min(len(units), os.cpu_count() or 1))
+    else:
+        runner = _RayBackend(workers, address)
+    todo, attempts = deque(range(len(units))), [0] * len(units)
+    running: dict[Future, int] = {}
+    results: dict[int, UnitResult] = {}
+    bar = tqdm(total=len(units), desc="sweep", unit="unit", smoothing=0, disable=not progress, file=sys.stderr)
+
+    def show(refresh: bool = True) -> None:
+        failed = sum(not r.ok for r in results.values())
+        bar.set_postfix_str(f"done {len(results) - failed}, running {len(running)}, failed {failed}, "
+                            f"left {len(todo)}", refresh=refresh)  # fmt: skip
+
+    def record(i: int, r: UnitResult) -> None:
+        results[i] = r
+        show(refresh=False)
+        bar.update(1)
+        if not r.ok and progress:
+            bar.write(f"mvbench sweep: failed: {r.unit}: {r.error}")
+
+    def settle(f: Future) -> bool:
+        """Record a finished unit; True when its worker died (it is queued again while it has tries left)."""
+        i = running.pop(f)
+        try:
+            r = f.result()
+        except Exception as exc:
+            died = runner.worker_died(exc)
+            if died and attempts[i] < MAX_ATTEMPTS:
+                todo.appendleft(i)
+            else:
+                why = f"its worker process died ({attempts[i]} tries)" if died else _error_line(exc)
+                record(i, UnitResult(units[i].name, False, error=why))
+            return died
+        record(i, r)
+        return False
+
+    interrupted = True
+    try:
+        while todo or running:
+            while todo and len(running) < runner.workers:
+                i = todo.popleft()
+                attempts[i] += 1
+                running[runner.submit(units[i], cache)] = i
+            show()
+            done, _ = wait(list(running), timeout=REFRESH_S, return_when=FIRST_COMPLETED)
+            if any([settle(f) for f in done]):  # a dead local worker: the pool is gone, with all of its units
+                runner.restart()
+                for f in list(running):
+                    settle(f)
+        show()
+        interrupted = False
+    finally:
+        bar.close()
+        runner.close(interrupted)
+    return [results[i] for i in range(len(units))]
+
+
+# ------------------------------------------------------------------------------------ the command
+def add_parser(subparsers) -> None:
+    """Register ``mvbench sweep`` on the CLI's subparsers."""
+    sp = subparsers.add_parser("sweep", help="a config of encoders x envs x views x seeds, local or on Ray")
+    sp.add_argument("config", help="a sweep config (YAML; docs/sweeps.md), e.g. leaderboard/sweeps/smoke.yaml")
+    sp.add_argument("--backend", default="local", choices=BACKENDS,
+                    help="local: a process pool on this machine (default); ray: Ray tasks")  # fmt: skip
+    sp.add_argument("--address", default=None,
+                    help="with --backend ray: an existing cluster's address (default: start a local Ray)")  # fmt: skip
+    sp.add_argument("--workers", type=int, default=None,
+                    help="units run at once (default: local, one per core; ray, the cluster's CPUs)")  # fmt: skip
+    sp.add_argument("--dry-run", action="store_true", help="print the units and cells, run nothing")
+    sp.set_defaults(fn=cmd_sweep)
+
+
+def format_plan(sweep: Sweep) -> str:
+    lines = [f"{sweep.path}: {len(sweep.units)} units, {sweep.cells} cells, results in {sweep.out}"]
+    lines += [f"  {u.name}: {u.cells} cells" for u in sweep.units]
+    return "\n".join(lines)
+
+
+COST_LOG = "sweep-cost.jsonl"
+"""One JSON line per sweep run in ``OUT``: its wall time and where the units' time went."""
+
+
+def record_cost(sweep: Sweep, results: list[UnitResult], wall: float, backend: str, workers: int | None) -> dict:
+    """Append this run's cost to ``OUT/sweep-cost.jsonl`` (a resumed sweep adds a line: nothing is lost)."""
+    import json
+
+    from mvbench import timing
+    from mvbench.evaluation.results import provenance
+
+    entry = {**provenance(), "config": str(sweep.path), "backend": backend, "workers": workers, "wall_s": wall,
+             "units": len(results), "failed": sum(not r.ok for r in results),
+             "stages": timing.merge(r.timing or {} for r in results)}  # fmt: skip
+    path = Path(sweep.out) / COST_LOG
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as f:
+        f.write(json.dumps(entry) + "\n")
+    return entry
+
+
+def cmd_sweep(args) -> int:
+    """``mvbench sweep``: 0 when every unit finished, 1 when one failed (bad input raises MvbenchError)."""
+    from mvbench import timing
+
+    check_backend(args.backend, args.workers, args.address)
+    sweep = load_sweep(args.config)
+    print(format_plan(sweep))
+    if args.dry_run:
+        return 0
+    t0 = time.perf_counter()
+    results = run_sweep(sweep, args.backend, args.workers, args.address)
+    cost = record_cost(sweep, results, time.perf_counter() - t0, args.backend, args.workers)
+    print("where the time went (summed over workers; cached work costs nothing):")
+    print(timing.format_report(cost["stages"], wall=cost["wall_s"]))
+    failed = [r for r in results if not r.ok]
+    for r in failed:
+        print(f"failed: {r.unit}: {r.error}")
+    cells = sum(r.cells for r in results)
+    print(f"{len(results) - len(failed)} of {len(results)} units done, {len(failed)} failed; "
+          f"{cells} of {sweep.cells} cells in {Path(sweep.out) / 'cells'}")  # fmt: skip
+    print(f"tables: mvbench leaderboard {sweep.out} --out {sweep.out}")
+    if failed:
+        print(f"tracebacks in {Path(sweep.out) / 'failures'}; re-run the same command to retry the failed units")
+    return 1 if failed else 0

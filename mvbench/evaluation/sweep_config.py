@@ -1,0 +1,282 @@
+"""The sweep config file: its schema, its validation, and its expansion into units of work.
+
+    sweep = load_sweep("leaderboard/sweeps/smoke.yaml")   # every value checked, every cell planned
+    sweep.units        # one Unit per (encoder, pretraining seed, pretraining budget, env)
+    sweep.cells        # how many result files the sweep will have written
+
+docs/sweeps.md documents the schema. A bad config raises :class:`~mvbench.errors.MvbenchError`
+with one line that names the file, the key and the bad value, before anything is pretrained,
+collected or written.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from mvbench import checks
+from mvbench.errors import MvbenchError, unknown
+from mvbench.evaluation.evaluate import EvalConfig, plan
+from mvbench.sim.cameras import MAX_IMAGE_SIZE
+from mvbench.sim.render import get_quality
+
+#: Top-level keys: the lists the sweep crosses, where the results go, and settings shared by every cell.
+LIST_KEYS = ("encoders", "envs", "pretrain_seeds", "seeds", "protocols", "evaluations")
+SETTING_KEYS = ("demos", "episodes", "budget", "curve", "width", "quality", "prompt_views", "prompt_k")
+TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", *SETTING_KEYS)
+REQUIRED_KEYS = ("out", "encoders", "envs")
+#: Keys of one entry of ``evaluations``: what the policy is trained on and what it is evaluated on.
+EVALUATION_KEYS = ("train_views", "eval_views", "train_jitter", "eval_jitter")
+
+
+@dataclass
+class Unit:
+    """One unit of work: an encoder's checkpoint for one pretraining seed (None: nothing to pretrain) and
+    budget, and every evaluation of it on one env. Units are independent: any worker may run them, in any
+    order."""
+
+    encoder: str
+    pretrain_seed: int | None
+    env: str
+    configs: list[EvalConfig]
+    """One per (evaluation, protocol); ``checkpoint`` is None: the worker resolves the default one."""
+    cells: int
+    pretrain_steps: int | None = None
+    """The pretraining budget of the checkpoint (None: the encoder's CPU default, or nothing to pretrain)."""
+
+    @property
+    def name(self) -> str:
+        steps = "" if self.pretrain_steps is None else f", {self.pretrain_steps} steps"
+        seed = "" if self.pretrain_seed is None else f" (pretrain seed {self.pretrain_seed}{steps})"
+        return f"{self.encoder}{seed} on {self.env}"
+
+
+@dataclass
+class Sweep:
+    path: str
+    out: str
+    """Absolute, so that workers with another working directory write to the same place."""
+    units: list[Unit]
+
+    @property
+    def cells(self) -> int:
+        return sum(u.cells for u in self.units)
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """YAML's safe loader, except that a key given twice is an error (YAML keeps the last one silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise MvbenchError(f"key {key!r} is given twice (line {key_node.start_mark.line + 1})")
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+def _read(path: str) -> dict:
+    p = Path(path)
+    if not p.is_file():
+        raise MvbenchError("does not exist" if not p.exists() else "is not a file")
+    try:
+        data = yaml.load(p.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise MvbenchError(f"is not valid YAML{where}: {getattr(exc, 'problem', None) or exc}") from None
+    if not isinstance(data, dict):
+        raise MvbenchError(f"must be a mapping of keys ({', '.join(TOP_KEYS)}); got {type(data).__name__}")
+    return data
+
+
+def _keys(data: dict, known: tuple[str, ...], what: str = "key") -> None:
+    for key in data:
+        if key not in known:
+            raise unknown(what, key, known)
+
+
+def _list(key: str, value, example: str, check) -> list:
+    """A non-empty YAML list of items that pass ``check``, without repeats (a repeated entry would be the
+    same units or cells twice)."""
+    if not isinstance(value, list) or not value:
+        raise MvbenchError(f"{key} must be a non-empty list, e.g. {example}; got {value!r}")
+    for i, item in enumerate(value):
+        check(item)
+        if item in value[:i]:
+            raise MvbenchError(f"{key} repeats {item!r}; give each once")
+    return value
+
+
+def _names(key: str, value, example: str) -> list[str]:
+    def check(item):
+        if not isinstance(item, str) or not item:
+            raise MvbenchError(f"{key} must be a list of names, e.g. {example}; got {item!r} in it")
+
+    return _list(key, value, example, check)
+
+
+def _seeds(key: str, value) -> list[int]:
+    def check(item):
+        if not checks.is_int(item) or item < 0:
+            raise MvbenchError(f"{key} must be a list of integers >= 0, e.g. [0, 1, 2]; got {item!r} in it")
+
+    return _list(key, value, "[0, 1, 2]", check)
+
+
+def _budgets(key: str, value) -> list[int]:
+    """Pretraining budgets: an integer >= 1, or a non-empty list of them (one unit each)."""
+
+    def check(item):
+        if not checks.is_int(item) or item < 1:
+            raise MvbenchError(f"{key} must be an integer >= 1 or a list of them, e.g. 600 or [300, 600]; got {item!r}")
+
+    return _list(key, value if isinstance(value, list) else [value], "[300, 600]", check)
+
+
+def _pretrain_steps(value, encoders: list[str], pretrained: list[str]) -> dict[str, list[int]]:
+    """``{encoder: [steps, ...]}`` from ``{encoder: steps or [steps, ...]}``, for pretrained encoders of the sweep."""
+    if not isinstance(value, dict) or not value:
+        raise MvbenchError("pretrain_steps must be a mapping of encoder id to steps, e.g. {vipila: 600} or "
+                           f"{{vipila: [300, 600, 1200]}}; got {value!r}")  # fmt: skip
+    for encoder in value:
+        if encoder not in encoders:
+            raise MvbenchError(f"pretrain_steps: {unknown('encoder', encoder, encoders)}")
+        if encoder not in pretrained:
+            raise MvbenchError(f"pretrain_steps: encoder {encoder!r} has nothing to pretrain; give steps only for "
+                               f"pretrained encoders ({', '.join(pretrained) or 'none in encoders'})")  # fmt: skip
+    return {encoder: _budgets(f"pretrain_steps.{encoder}", steps) for encoder, steps in value.items()}
+
+
+def _views(key: str, value) -> str:
+    """A view-set list as ``mvbench evaluate`` takes it: ``"front,front@+30"`` or ``[front, front@+30]``."""
+    if isinstance(value, str) and value.strip():
+        return value
+    if isinstance(value, list) and value and all(isinstance(v, str) and v.strip() for v in value):
+        return ",".join(value)
+    raise MvbenchError(f"{key} must be view sets, e.g. 'front,front@+30' or [front, front@+30]; got {value!r}")
+
+
+def _string(key: str, value) -> str:
+    if not isinstance(value, str) or not value:
+        raise MvbenchError(f"{key} must be a string; got {value!r}")
+    return value
+
+
+def _settings(data: dict) -> dict:
+    """The shared EvalConfig settings, each checked under its YAML name (plan() would name a CLI flag)."""
+    d = EvalConfig(encoder="")
+    s = {k: data.get(k, getattr(d, k)) for k in SETTING_KEYS}
+    for key in ("demos", "episodes", "prompt_k"):
+        checks.positive_int(key, s[key])
+    checks.positive_int("width", s["width"], MAX_IMAGE_SIZE)
+    if s["budget"] is not None:
+        checks.positive_int("budget", s["budget"])
+    checks.non_negative_int("curve", s["curve"])
+    get_quality(_string("quality", s["quality"]))
+    s["prompt_views"] = _views("prompt_views", s["prompt_views"])
+    return s
+
+
+def _evaluations(value) -> list[dict]:
+    """Each entry with the EvalConfig defaults filled in for the keys it leaves out."""
+
+    def check(entry):
+        if not isinstance(entry, dict):
+            raise MvbenchError(f"evaluations must be a list of mappings of {', '.join(EVALUATION_KEYS)}; got {entry!r}")
+
+    d, out = EvalConfig(encoder=""), []
+    for i, entry in enumerate(_list("evaluations", value, "[{train_views: front, eval_views: 'front,left'}]", check)):
+        where = f"evaluations[{i}]"
+        try:
+            _keys(entry, EVALUATION_KEYS)
+        except MvbenchError as exc:
+            raise MvbenchError(f"{where}: {exc}") from None
+        ev = {k: entry.get(k, getattr(d, k)) for k in EVALUATION_KEYS}
+        ev["train_views"] = _views(f"{where}.train_views", ev["train_views"])
+        ev["eval_views"] = _views(f"{where}.eval_views", ev["eval_views"])
+        for k in ("train_jitter", "eval_jitter"):
+            _string(f"{where}.{k}", ev[k])
+        out.append(ev)
+    return out
+
+
+def _unit(encoder: str, pretrain_seed: int | None, pretrain_steps: int | None, env: str, data: dict,
+          evaluations: list[dict], settings: dict) -> Unit:  # fmt: skip
+    """The unit's EvalConfigs, each validated by plan(); two evaluations may not share a cell."""
+    configs, cells, seen = [], 0, {}
+    for i, ev in enumerate(evaluations):
+        for protocol in data["protocols"]:
+            cfg = EvalConfig(encoder=encoder, checkpoint=None, env=env, protocol=protocol, seeds=list(data["seeds"]),
+                             out=data["out"], threads=1, **ev, **settings)  # fmt: skip
+            try:
+                p = plan(cfg)
+            except MvbenchError as exc:
+                raise MvbenchError(f"evaluations[{i}] with encoder {encoder!r}, env {env!r}, protocol {protocol!r}: "
+                                   f"{exc}") from None  # fmt: skip
+            for vs in p.eval_sets:  # the same cell twice would be counted twice and computed by two units
+                key = (protocol, tuple(p.train_sets), cfg.train_jitter, cfg.eval_jitter, vs)
+                if key in seen:
+                    raise MvbenchError(f"evaluations[{seen[key]}] and evaluations[{i}] both evaluate view set "
+                                       f"{vs.label!r} (same train views and jitters); give each cell once")  # fmt: skip
+                seen[key] = i
+            configs.append(cfg)
+            cells += len(p.eval_sets) * len(cfg.seeds) * max(1, len(p.prompt_views))
+    return Unit(encoder, pretrain_seed, env, configs, cells, pretrain_steps)
+
+
+def _parse(path: str, data: dict) -> Sweep:
+    from mvbench.encoders.registry import encoder_class
+    from mvbench.envs.registry import TASKS
+    from mvbench.evaluation.policies import DEFAULT_PROTOCOL, policy_class
+    from mvbench.train.quick import needs_checkpoint
+
+    _keys(data, TOP_KEYS)
+    for key in REQUIRED_KEYS:
+        if key not in data:
+            raise MvbenchError(f"the key {key!r} is required (required: {', '.join(REQUIRED_KEYS)})")
+    out = checks.out_dir("out", _string("out", data["out"]))
+    data = {"pretrain_seeds": [0], "seeds": [0], "protocols": [DEFAULT_PROTOCOL], "evaluations": [{}], **data,
+            "out": os.path.abspath(out)}  # fmt: skip
+    for e in _names("encoders", data["encoders"], "[state, random-cnn]"):
+        try:
+            encoder_class(e)
+        except MvbenchError as exc:
+            raise MvbenchError(f"encoders: {exc}") from None
+    for e in _names("envs", data["envs"], "[MultiView-Reach-v0]"):
+        if e not in TASKS:
+            raise MvbenchError(f"envs: {unknown('env id', e, TASKS)}")
+    for p in _names("protocols", data["protocols"], "[bc]"):
+        try:
+            policy_class(p)
+        except MvbenchError as exc:
+            raise MvbenchError(f"protocols: {exc}") from None
+    _seeds("pretrain_seeds", data["pretrain_seeds"])
+    _seeds("seeds", data["seeds"])
+    pretrained = [e for e in data["encoders"] if needs_checkpoint(e)]
+    budgets = _pretrain_steps(data["pretrain_steps"], data["encoders"], pretrained) if "pretrain_steps" in data else {}
+    evaluations, settings = _evaluations(data["evaluations"]), _settings(data)
+    units = [
+        _unit(encoder, ps, steps, env, data, evaluations, settings)
+        for encoder in data["encoders"]
+        for ps in (data["pretrain_seeds"] if encoder in pretrained else [None])  # nothing to pretrain: one unit
+        for steps in budgets.get(encoder, [None])  # None: the encoder's CPU default
+        for env in data["envs"]
+    ]
+    return Sweep(path, data["out"], units)
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    """Read, validate and expand a sweep config; every unit's every EvalConfig has passed ``plan()``.
+
+    Raises:
+        MvbenchError: one line, ``PATH: what is wrong``; nothing has been written.
+    """
+    try:
+        return _parse(str(path), _read(str(path)))
+    except MvbenchError as exc:
+        raise MvbenchError(f"sweep config {str(path)!r}: {exc}") from None

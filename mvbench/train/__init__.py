@@ -1,0 +1,1 @@
+"""Training encoders: ``mvbench pretrain`` and the default checkpoints the quick preset pretrains."""

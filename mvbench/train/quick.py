@@ -1,0 +1,81 @@
+"""Default checkpoints: what ``mvbench evaluate --encoder vipila`` uses when no ``--checkpoint`` is given.
+
+A pretrainable encoder without a checkpoint is pretrained once, with its CPU defaults
+(``mvbench pretrain``'s), on :data:`PRETRAIN_DEMOS` paired expert episodes of the evaluated env
+seen from :data:`PRETRAIN_VIEWS` with ``small`` jitter, and cached under
+``cache_dir("checkpoints")``, keyed by the encoder's defaults and code version and the harness
+version (so a code change that bumps either pretrains afresh), and by its budget where one is given
+(``steps``, a sweep's ``pretrain_steps``; none given keeps the key it had before budgets were a
+choice). It trains on :data:`PRETRAIN_THREADS` torch thread whatever the machine's cores, because
+the weights depend on the thread count (ViPILA after 4 steps: 1 and 2 threads give different
+weights), so an unpinned default checkpoint differed between a 2-core laptop and a 16-core
+workstation under one cache key.
+The exact equivalent commands are::
+
+    mvbench collect --env ENV --views front,wrist --jitter small --episodes 20 --out DATA
+    mvbench pretrain --encoder ID --dataset DATA --seed 0 --threads 1 --out CKPT
+
+(One thread also gives the same weights on every machine only as far as its CPU's float kernels
+agree; a CPU with other vector instructions may still round differently.)
+
+Nothing is downloaded. Pretraining is resumable like ``mvbench pretrain`` itself.
+"""
+
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+
+# versions.HARNESS_VERSION is read when used (tests change it)
+from mvbench import checks, versions
+from mvbench.encoders.registry import encoder_class
+from mvbench.storage import cache_dir, file_lock, stable_hash
+from mvbench.timing import timed
+from mvbench.versions import code_version
+
+PRETRAIN_DEMOS = 20
+PRETRAIN_VIEWS = ("front", "wrist")
+PRETRAIN_JITTER = "small"
+PRETRAIN_THREADS = 1
+
+
+def needs_checkpoint(encoder: str) -> bool:
+    from mvbench.encoders.base import Pretrainable
+
+    return issubclass(encoder_class(encoder), Pretrainable)
+
+
+def default_checkpoint(encoder: str, env: str, width: int = 64, quality: str = "fast", progress: bool = True,
+                       seed: int = 0, steps: int | None = None) -> Path:
+    """The cached default checkpoint of ``encoder`` for ``env`` pretrained with ``seed`` (now, if missing).
+
+    The pretraining seed is the unit of replication (``mvbench evaluate --pretrain-seeds``): the demos
+    are the same for every seed, the initial weights and the batches drawn are not. ``steps`` is the
+    pretraining budget (None: the encoder's CPU default); another budget is another checkpoint, cached
+    under its own key and a name ending ``-n<steps>``."""
+    checks.seed("--pretrain-seeds", seed)
+    if steps is not None:
+        checks.positive_int("pretrain steps", steps)
+    from mvbench.data.demo_sets import demo_set
+    from mvbench.train.pretrain import PretrainConfig, pretrain
+
+    cls = encoder_class(encoder)
+    with timed("demos"):
+        data = demo_set(env, PRETRAIN_DEMOS, list(PRETRAIN_VIEWS), PRETRAIN_JITTER, width, quality, progress)
+    init = {k: repr(v.default) for k, v in inspect.signature(cls.__init__).parameters.items() if k != "self"}
+    # The code versions too: a checkpoint pretrained by older encoder or training code is not reused.
+    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": str(data), "seed": seed,
+           "threads": PRETRAIN_THREADS, "encoder_version": code_version(cls), "harness_version": versions.HARNESS_VERSION}  # fmt: skip
+    # seed 0 and the default budget keep the key and name they had before seeds and budgets were a choice
+    if steps is not None:
+        key["steps"] = steps
+    suffix = ("" if seed == 0 else f"-s{seed}") + ("" if steps is None else f"-n{steps}")
+    out = cache_dir("checkpoints") / f"{cls.id}-{env}-{stable_hash(key, 10)}{suffix}"
+    with file_lock(out.with_suffix(".lock")):
+        if progress and not (out / "config.json").exists():
+            budget = "" if steps is None else f", {steps} steps"
+            print(f"mvbench: no --checkpoint for {encoder!r}: pretraining one (seed {seed}{budget}) with its CPU "
+                  f"defaults on {PRETRAIN_DEMOS} paired demos of {env} (cached in {out})")  # fmt: skip
+        return pretrain(PretrainConfig(encoder=encoder, dataset=str(data), out=str(out), steps=steps, seed=seed,
+                                       device="cpu", threads=PRETRAIN_THREADS),
+                        progress=progress)  # fmt: skip

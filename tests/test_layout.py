@@ -1,0 +1,74 @@
+"""The package layout is the architecture: every import in mvbench points down the layers (README's Layout).
+
+A module may import from its own layer and the layers before it in :data:`ORDER`, never from one after
+it. A new module lands in a layer by its folder; a new top-level module of ``mvbench/`` must be one of
+the bottom helpers or the CLI.
+"""
+
+import ast
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+ORDER = ["bottom", "sim", "envs", "data", "encoders", "train", "evaluation", "reports", "diagnostics", "cli"]
+BOTTOM = {"errors", "checks", "timing", "storage", "versions"}
+FOLDERS = {"sim", "data", "train", "evaluation", "reports", "diagnostics", "envs", "encoders"}
+
+
+def layer(module: str) -> str | None:
+    parts = module.split(".")
+    if parts[0] != "mvbench" or len(parts) < 2:
+        return None
+    head = parts[1]
+    if head in BOTTOM:
+        return "bottom"
+    return "cli" if head == "cli" else head if head in FOLDERS else None
+
+
+def module_of(path: Path, root: Path = REPO) -> str:
+    rel = path.relative_to(root).with_suffix("").as_posix()
+    for folder in ("envs", "encoders"):
+        if rel.startswith(folder + "/"):
+            return f"mvbench.{folder}." + rel[len(folder) + 1 :].replace("/", ".")
+    return rel.replace("/", ".")
+
+
+def upward_imports(path: Path, root: Path = REPO) -> list[str]:
+    me = layer(module_of(path, root))
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names = [node.module] + ([f"mvbench.{a.name}" for a in node.names] if node.module == "mvbench" else [])
+        elif isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        else:
+            continue
+        for name in names:
+            there = layer(name)
+            if me and there and ORDER.index(there) > ORDER.index(me):
+                out.append(f"{path.relative_to(root)}:{node.lineno} ({me}) imports {name} ({there})")
+    return out
+
+
+def _sources() -> list[Path]:
+    return [p for folder in ("mvbench", "envs", "encoders") for p in sorted((REPO / folder).rglob("*.py"))
+            if p.name != "__init__.py" or p.parent.name != "mvbench"]  # fmt: skip
+
+
+def test_every_import_points_down_the_layers():
+    hits = [h for p in _sources() for h in upward_imports(p)]
+    assert not hits, "\n".join(hits)
+
+
+def test_every_module_is_in_a_layer():
+    loose = [p.name for p in (REPO / "mvbench").glob("*.py") if p.stem not in BOTTOM | {"cli", "__init__"}]
+    assert not loose, f"top-level modules outside the bottom helpers and the CLI: {loose}"
+    assert all(layer(module_of(p)) for p in _sources()), "a module outside every layer"
+
+
+def test_the_check_sees_an_upward_import(tmp_path):
+    fake = tmp_path / "mvbench" / "sim" / "probe.py"
+    fake.parent.mkdir(parents=True)
+    fake.write_text("from mvbench.evaluation.results import read_rows\nfrom mvbench.errors import MvbenchError\n")
+    assert upward_imports(fake, tmp_path) == [
+        "mvbench/sim/probe.py:1 (sim) imports mvbench.evaluation.results (evaluation)"
+    ]
