@@ -12,7 +12,8 @@ spec.loader.exec_module(readme_commands)
 def test_quickstart_is_two_commands_and_the_first_installs_the_test_dependencies():
     install_and_run, tests = readme_commands.quickstart_commands((ROOT / "README.md").read_text())
     assert install_and_run.startswith("pip install torch==2.13.0 ") and '-e ".[test]"' in install_and_run
-    assert "pip install --no-deps robomimic==0.3.0" in install_and_run  # tests/test_robomimic.py reads through it
+    # tests/test_robomimic.py reads through robomimic; the robosuite envs need robosuite (docs/environments.md)
+    assert "pip install --no-deps robomimic==0.3.0 robosuite==1.5.2" in install_and_run
     assert install_and_run.endswith("mvbench evaluate --encoder vipila")
     assert tests == "python -m pytest -q"
 

@@ -1,0 +1,94 @@
+"""Scripted experts for the robosuite tasks: grasp planners on the privileged state, through the OSC controller.
+
+An expert reads ``info["privileged_state"]`` (end-effector pose, fingers, and robosuite's ``object-state``),
+never pixels. Each is made for one episode (it keeps the phase of its grasp): move above the cube with the
+gripper open and turned to the cube's yaw, descend, close, lift; for Stack, carry the cube over the other
+one, lower it until it nearly touches, open and back away. Positions are P-controlled through the
+controller's displacement actions (1 = 5 cm), orientation through its axis-angle ones (1 = 0.5 rad).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+POS_SCALE, ROT_SCALE = 0.05, 0.5  # OSC_POSE: metres and radians per unit action
+HALF_A, HALF_B = 0.02, 0.025  # Stack's cube half-sizes (cubeA on cubeB)
+
+
+def _wrap(angle: float, period: float) -> float:
+    return (angle + period / 2) % period - period / 2
+
+
+class GraspExpert:
+    """``expert(obs, info) -> action`` for MultiView-Lift-v0 (``stack=False``) and MultiView-Stack-v0."""
+
+    def __init__(self, stack: bool):
+        self.stack = stack
+        self.phase, self.t = 0, 0
+        self.down: np.ndarray | None = None  # the gripper's orientation at reset (pointing down)
+        self.yaw = 0.0
+        self.lift_to: np.ndarray | None = None
+
+    def _act(self, eef: np.ndarray, eef_rot: np.ndarray, target: np.ndarray, grip: float) -> np.ndarray:
+        goal = Rotation.from_rotvec([0.0, 0.0, self.yaw]).as_matrix() @ self.down
+        turn = Rotation.from_matrix(goal @ eef_rot.T).as_rotvec()
+        action = np.concatenate([(target - eef) / POS_SCALE, turn / ROT_SCALE, [grip]])
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+    def _next(self) -> None:
+        self.phase, self.t = self.phase + 1, 0
+
+    def __call__(self, obs: Any, info: dict[str, Any]) -> np.ndarray:
+        s = np.asarray(info["privileged_state"], dtype=np.float64)
+        eef, eef_rot = s[0:3], Rotation.from_quat(s[3:7]).as_matrix()
+        cube, cube_quat = s[9:12], s[12:16]
+        if self.down is None:
+            self.down = eef_rot
+            grip_yaw = np.arctan2(eef_rot[1, 0], eef_rot[0, 0])
+            cube_yaw = Rotation.from_quat(cube_quat).as_euler("xyz")[2]
+            self.yaw = _wrap(cube_yaw - grip_yaw, np.pi / 2)  # a cube looks the same every 90 degrees
+        self.t += 1
+        if self.phase == 0:  # above the cube, open
+            target = cube + [0.0, 0.0, 0.08]
+            if np.linalg.norm((target - eef)[:2]) < 0.01 and abs(target[2] - eef[2]) < 0.02 and self.t > 5:
+                self._next()
+            return self._act(eef, eef_rot, target, -1.0)
+        if self.phase == 1:  # down onto it
+            target = cube + [0.0, 0.0, -0.005]
+            if np.linalg.norm(target - eef) < 0.01 or self.t > 40:
+                self._next()
+            return self._act(eef, eef_rot, target, -1.0)
+        if self.phase == 2:  # close
+            if self.t > 10:
+                self._next()
+            return self._act(eef, eef_rot, cube, 1.0)
+        if self.phase == 3:  # lift
+            if self.lift_to is None:
+                self.lift_to = eef + [0.0, 0.0, 0.15]
+            if self.stack and eef[2] > self.lift_to[2] - 0.02:
+                self._next()
+            return self._act(eef, eef_rot, self.lift_to, 1.0)
+        other = s[16:19]  # Stack: cubeB's position
+        if self.phase == 4:  # carry over the other cube
+            target = np.array([other[0], other[1], self.lift_to[2]])
+            if np.linalg.norm((target - eef)[:2]) < 0.008 and self.t > 5:
+                self._next()
+            return self._act(eef, eef_rot, target, 1.0)
+        if self.phase == 5:  # lower until the held cube is 1 cm above the other's top
+            target = np.array([other[0], other[1], other[2] + HALF_B + HALF_A + 0.01 + (eef[2] - cube[2])])
+            if abs(target[2] - eef[2]) < 0.008 or self.t > 60:
+                self._next()
+            return self._act(eef, eef_rot, target, 1.0)
+        if self.phase == 6:  # open
+            if self.t > 10:
+                self._next()
+            return self._act(eef, eef_rot, eef, -1.0)
+        return self._act(eef, eef_rot, eef + [0.0, 0.0, 0.05], -1.0)  # back away
+
+
+def expert_for_env(env) -> GraspExpert:
+    """The expert of an unwrapped MultiView robosuite env, for its current episode (the spec's ``expert``)."""
+    return GraspExpert(stack=env.task == "Stack")

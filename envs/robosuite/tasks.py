@@ -1,0 +1,56 @@
+"""The robosuite task table: which robosuite task each MultiView id wraps, its language, views and horizon.
+
+The robot is always a Panda with robosuite's default operational-space controller (``BASIC``: OSC_POSE
+arm + gripper). Adding a task is one row of :data:`ROWS` plus an expert in :mod:`mvbench.envs.robosuite.experts`.
+"""
+
+from __future__ import annotations
+
+from mvbench.envs.spec import TaskSpec
+from mvbench.sim.cameras import MountView, OrbitView, View
+
+BACKEND = "robosuite"
+
+#: Nominal views shared by every robosuite task. The table top is centred on the world origin at
+#: z = 0.8 (robosuite's ``table_offset``); the robot's base is at x = -0.56 and it reaches along +x.
+#: Azimuth 180 puts the camera across the table, facing the robot.
+_LOOKAT = (-0.05, 0.0, 0.9)
+ROBOSUITE_VIEWS: dict[str, View] = {
+    "front": OrbitView("front", lookat=_LOOKAT, azimuth=180.0, elevation=-25.0, distance=1.05, fovy=45.0),
+    "left": OrbitView("left", lookat=_LOOKAT, azimuth=120.0, elevation=-25.0, distance=1.05, fovy=45.0),
+    "right": OrbitView("right", lookat=_LOOKAT, azimuth=-120.0, elevation=-25.0, distance=1.05, fovy=45.0),
+    "top": OrbitView("top", lookat=(0.0, 0.0, 0.8), azimuth=180.0, elevation=-85.0, distance=1.4, fovy=45.0),
+    # Behind and above the hand, looking down past both fingers. The Panda hand's frame: z points from
+    # the wrist to the fingertips, the fingers open along y, x points away from the robot at reset.
+    "wrist": MountView(
+        "wrist",
+        body="robot0_right_hand",
+        offset=(-0.10, 0.0, 0.0),
+        forward=(0.55, 0.0, 1.0),
+        up=(1.0, 0.0, 0.0),
+        fovy=75.0,
+    ),  # fmt: skip
+}
+
+#: (id, robosuite task, instruction, privileged_dim: eef pos 3 + eef quat 4 + finger qpos 2 + object-state)
+ROWS = [
+    ("MultiView-Lift-v0", "Lift", "lift the red cube off the table", 9 + 10),
+    ("MultiView-Stack-v0", "Stack", "stack the red cube on the green cube", 9 + 23),
+]
+
+TASKS: dict[str, TaskSpec] = {
+    env_id: TaskSpec(
+        env_id=env_id,
+        backend=BACKEND,
+        instruction=instruction,
+        views=ROBOSUITE_VIEWS,
+        entry_point="mvbench.envs.robosuite.env:MultiViewRobosuiteEnv",
+        kwargs={"task": task},
+        expert="mvbench.envs.robosuite.experts:expert_for_env",
+        privileged_dim=dim,
+        max_episode_steps=200,
+        task=task,
+    )  # fmt: skip
+    for env_id, task, instruction, dim in ROWS
+}
+BY_TASK: dict[str, TaskSpec] = {spec.task: spec for spec in TASKS.values()}

@@ -1,0 +1,95 @@
+"""The robosuite backend (envs/robosuite/): its ids, experts, re-rendering and camera matrices.
+
+The checks every id passes (check_env, the observation contract, determinism, pickling, make_vec) are in
+tests/test_registry.py, which runs them on every registered id. robosuite builds its model in ~7 s, so
+the envs here are made once per module.
+"""
+
+import numpy as np
+import pytest
+
+from mvbench.envs.registry import TASKS, get_task
+from mvbench.envs.spec import expert_for
+from mvbench.sim.cameras import project
+
+pytest.importorskip("robosuite", reason="the robosuite backend needs robosuite 1.5.2 (README install command)")
+
+LIFT, STACK = "MultiView-Lift-v0", "MultiView-Stack-v0"
+
+
+@pytest.fixture(scope="module")
+def lift():
+    import gymnasium as gym
+
+    env = gym.make(LIFT, views=["front", "left", "wrist"], width=96, height=96)
+    yield env
+    env.close()
+
+
+def test_the_ids_are_registered_without_importing_robosuite():
+    import subprocess
+    import sys
+
+    code = "import sys, mvbench; from mvbench.envs.registry import TASKS; print('MultiView-Lift-v0' in TASKS, 'robosuite' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.split() == ["True", "False"], out.stderr
+    assert {LIFT, STACK} <= set(TASKS) and get_task(LIFT).backend == "robosuite"
+
+
+def _run_expert(env, seed):
+    obs, info = env.reset(seed=seed)
+    expert, done, t = expert_for(env), False, 0
+    while not done:
+        obs, _, term, trunc, info = env.step(expert(obs, info))
+        done, t = term or trunc, t + 1
+    return info["success"], t
+
+
+def test_lift_expert_lifts(lift):
+    results = [_run_expert(lift, seed) for seed in range(3)]
+    assert all(ok for ok, _ in results), results
+
+
+def test_stack_expert_stacks():
+    import gymnasium as gym
+
+    env = gym.make(STACK, views=["front"])
+    try:
+        assert _run_expert(env, 0)[0]
+    finally:
+        env.close()
+
+
+def test_a_stored_state_re_renders_exactly(lift):
+    base = lift.unwrapped
+    obs, info = lift.reset(seed=4)
+    for a in np.random.default_rng(0).uniform(-1, 1, size=(6, 7)).astype(np.float32):
+        obs, *_, info = lift.step(a)
+    state, pixels = info["sim_state"], obs["pixels"]
+    lift.reset(seed=5)  # somewhere else entirely
+    base.set_sim_state(state)
+    again = base.render_views(base.camera_poses())
+    for v in pixels:
+        assert np.array_equal(pixels[v], again[v]), v
+
+
+def test_the_cube_projects_where_it_is_rendered(lift):
+    checked = 0
+    for seed in range(3):
+        obs, info = lift.reset(seed=seed)
+        cube = info["privileged_state"][9:12]
+        for view in ("front", "left"):
+            img, cam = obs["pixels"][view], info["cameras"][view]
+            r, g, b = (img[..., k].astype(int) for k in range(3))
+            mask = (r > 60) & (r > 2 * g) & (r > 2 * b)  # the red cube
+            assert mask.sum() >= 4, (view, seed)
+            ys, xs = np.nonzero(mask)
+            uv = project(cube, cam["intrinsics"], cam["extrinsics"])[0]
+            assert np.linalg.norm(uv - [xs.mean() + 0.5, ys.mean() + 0.5]) < 2.0, (view, seed, uv)
+            checked += 1
+    assert checked == 6
+
+
+def test_layouts_vary_with_the_seed(lift):
+    cubes = [lift.reset(seed=s)[1]["privileged_state"][9:12] for s in range(4)]
+    assert len({tuple(np.round(c, 4)) for c in cubes}) == 4
