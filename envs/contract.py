@@ -30,6 +30,7 @@ docs/environments.md is the page a backend author reads; tests/toy_backend/ is t
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
@@ -89,6 +90,9 @@ class MultiViewEnv(gym.Env):
     STATE_DIM: ClassVar[int]
     #: MjModel arrays the backend changes at reset; stored with the integration state (see :meth:`get_sim_state`).
     SIM_MODEL_FIELDS: ClassVar[tuple[str, ...]] = ()
+    #: The ``fast`` preset's triangle budget for this backend's scene, where the preset's own
+    #: (:data:`mvbench.sim.render.QUALITIES`) fails the fidelity check (scripts/render_fidelity.py); None: the preset's.
+    FAST_MESH_FRACTION: ClassVar[float | None] = None
     RESET_OPTIONS = ("offsets",)
 
     # ------------------------------------------------------------------ the backend's hooks
@@ -277,8 +281,11 @@ class MultiViewEnv(gym.Env):
     def render_views(self, poses: Mapping) -> dict[str, np.ndarray]:
         """Render the given poses (one per view, in view order) of the current simulator state."""
         if self._renderer is None:
+            quality = get_quality(self.quality)
+            if quality.name == "fast" and self.FAST_MESH_FRACTION is not None:
+                quality = dataclasses.replace(quality, mesh_fraction=self.FAST_MESH_FRACTION)
             self._renderer = MultiViewRenderer(
-                self.model, [(v.width, v.height) for v in self.views], self.quality, self.render_threads
+                self.model, [(v.width, v.height) for v in self.views], quality, self.render_threads
             )
         with timed("render"):
             images = self._renderer.render(self.model, self.data, [poses[v.name] for v in self.views])

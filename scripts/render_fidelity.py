@@ -18,6 +18,7 @@ import sys
 import mvbench  # noqa: F401
 from mvbench.diagnostics.fidelity import REFERENCE, REFERENCE_MSAA, measure
 from mvbench.envs.registry import TASKS
+from mvbench.envs.spec import resolve
 from mvbench.sim import render
 
 
@@ -33,8 +34,10 @@ def main(argv=None) -> int:
                    help="full meshes without shadows, with 1 sample (default) or the backend's 4x MSAA")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
-    if args.mesh_fraction is not None:
+    if args.mesh_fraction is not None:  # for every env explored, over any budget its backend sets
         render.QUALITIES["fast"] = dataclasses.replace(render.QUALITIES["fast"], mesh_fraction=args.mesh_fraction)
+        for env_id in args.envs.split(","):
+            resolve(TASKS[env_id].entry_point).FAST_MESH_FRACTION = args.mesh_fraction
     rows, ok = [], True
     print(f"{'env':26s} {'view':6s} {'frames':>6s} {'MAD worst':>9s} {'within16 worst':>14s} "
           f"{'fast r/s':>8s} {'ref r/s':>8s}  result")  # fmt: skip
@@ -42,10 +45,13 @@ def main(argv=None) -> int:
         ref = REFERENCE if args.reference == "no-msaa" else REFERENCE_MSAA
         fid, speed = measure(env_id, episodes=args.episodes, every=args.every, jitter=args.jitter,
                              quality=args.quality, reference=ref)  # fmt: skip
+        fraction = render.get_quality(args.quality).mesh_fraction
+        if args.quality == "fast":  # the backend's own budget, where it sets one
+            fraction = resolve(TASKS[env_id].entry_point).FAST_MESH_FRACTION or fraction
         for r in fid:
             ok &= r.passed
             rows.append({**dataclasses.asdict(r), **speed, "jitter": args.jitter, "passed": r.passed,
-                         "mesh_fraction": render.get_quality(args.quality).mesh_fraction})  # fmt: skip
+                         "mesh_fraction": fraction})  # fmt: skip
             print(f"{r.env:26s} {r.view:6s} {r.frames:6d} {r.mad_worst:9.3f} {r.within16_worst:14.4f} "
                   f"{speed['fast_renders_per_s']:8.1f} {speed['reference_renders_per_s']:8.1f}  "
                   f"{'pass' if r.passed else 'FAIL'}", flush=True)  # fmt: skip

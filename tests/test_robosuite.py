@@ -93,3 +93,19 @@ def test_the_cube_projects_where_it_is_rendered(lift):
 def test_layouts_vary_with_the_seed(lift):
     cubes = [lift.reset(seed=s)[1]["privileged_state"][9:12] for s in range(4)]
     assert len({tuple(np.round(c, 4)) for c in cubes}) == 4
+
+
+def test_meshes_with_texture_coordinates_but_no_texture_are_simplified(lift):
+    """robosuite's Panda meshes carry texture coordinates under plain materials: the render model simplifies
+    them too (keeping each kept face's texture coordinates), to the backend's triangle budget."""
+    from mvbench.envs.robosuite.env import MultiViewRobosuiteEnv
+    from mvbench.sim.render_model import _textured_meshes, decimated_copy
+
+    m = lift.unwrapped.model
+    fraction = MultiViewRobosuiteEnv.FAST_MESH_FRACTION
+    big = [i for i in range(m.nmesh) if m.mesh_facenum[i] >= 1000 and i not in _textured_meshes(m)]
+    assert any(m.mesh_texcoordnum[i] for i in big)
+    low = decimated_copy(m, fraction)
+    assert sum(int(low.mesh_facenum[i]) for i in big) <= fraction * sum(int(m.mesh_facenum[i]) for i in big)
+    assert all(low.mesh_facenum[i] == m.mesh_facenum[i] for i in range(m.nmesh) if i not in big)
+    assert int(low.mesh_facetexcoord.max()) < max(1, int(m.mesh_texcoordnum.sum()))

@@ -77,6 +77,9 @@ class MultiViewRobosuiteEnv(MultiViewEnv):
     STATE_DIM = 9
     #: the model is built once per env (``hard_reset=False``) and objects are placed through qpos alone
     SIM_MODEL_FIELDS = ()
+    #: 40% of the meshes' triangles: at the preset's 25% the front and right views fail the fidelity check
+    #: (docs/evidence/fidelity-robosuite.csv has the numbers at 40%)
+    FAST_MESH_FRACTION = 0.4
 
     def __init__(self, task: str = "Lift", **kwargs: Any) -> None:
         if task not in BY_TASK:

@@ -37,7 +37,7 @@ import hashlib
 import mujoco
 import numpy as np
 
-_CACHE: dict[tuple[str, float, int], list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]] = {}
+_CACHE: dict[tuple[str, float, int], list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]]] = {}
 
 COARSEST_CELL = 0.056
 """Edge of the largest clustering cell, metres."""
@@ -47,14 +47,16 @@ _REG = 1e-2
 """Pull of a cell's representative towards its vertices' mean (relative to the quadric's trace)."""
 
 
-def _mesh_arrays(model: mujoco.MjModel, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A mesh's vertices, faces and per-corner normal indices (into its own normal array)."""
+def _mesh_arrays(model: mujoco.MjModel, i: int):
+    """A mesh's vertices, faces, per-corner normal indices (into its own normal array) and per-corner
+    texture-coordinate indices (None for a mesh without texture coordinates)."""
     va, vn = model.mesh_vertadr[i], model.mesh_vertnum[i]
     fa, fn = model.mesh_faceadr[i], model.mesh_facenum[i]
     verts = np.asarray(model.mesh_vert[va : va + vn], dtype=np.float64)
     faces = np.asarray(model.mesh_face[fa : fa + fn], dtype=np.int64)
     normal_idx = np.asarray(model.mesh_facenormal[fa : fa + fn], dtype=np.int64)
-    return verts, faces, normal_idx
+    tex_idx = np.asarray(model.mesh_facetexcoord[fa : fa + fn], dtype=np.int64) if model.mesh_texcoordnum[i] else None
+    return verts, faces, normal_idx, tex_idx
 
 
 def _vertex_quadrics(verts: np.ndarray, faces: np.ndarray):
@@ -74,10 +76,11 @@ def _vertex_quadrics(verts: np.ndarray, faces: np.ndarray):
 class _ClusterTree:
     """Cells of every octree level of one mesh: vertex labels, representatives, RMS errors."""
 
-    def __init__(self, verts: np.ndarray, faces: np.ndarray, normal_idx: np.ndarray,
+    def __init__(self, verts: np.ndarray, faces: np.ndarray, normal_idx: np.ndarray, tex_idx: np.ndarray | None = None,
                  coarsest: float = COARSEST_CELL, levels: int = LEVELS):  # fmt: skip
         self.faces = faces
         self.normal_idx = normal_idx
+        self.tex_idx = tex_idx
         qa, qb, qc, qw = _vertex_quadrics(verts, faces)
         origin = verts.min(axis=0)
         self.labels, self.points, self.errors = [], [], []
@@ -112,9 +115,10 @@ class _ClusterTree:
         e = np.einsum("ni,nij,nj->n", x, a, x) + 2 * np.einsum("ni,ni->n", b, x) + c
         return x, np.sqrt(np.maximum(e, 0.0) / np.maximum(w, 1e-30))
 
-    def cut(self, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(vertices, faces, face normal indices) when every vertex uses its coarsest cell with
-        error <= ``tol``. Each kept face keeps its source face's *original* corner normals."""
+    def cut(self, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """(vertices, faces, face normal indices, face texture-coordinate indices) when every vertex uses
+        its coarsest cell with error <= ``tol``. Each kept face keeps its source face's *original* corner
+        normals (and texture coordinates)."""
         label = np.empty(len(self.labels[0]), dtype=np.int64)
         active = np.ones(len(label), dtype=bool)
         points, base = [], 0
@@ -126,10 +130,11 @@ class _ClusterTree:
             base += len(cells)
             active &= ~stop
         faces, src, start = _clean_faces(label[self.faces])
-        rows = np.arange(len(src))[:, None]
-        normals = self.normal_idx[src][rows, (start[:, None] + np.arange(3)) % 3]
+        rows, turn = np.arange(len(src))[:, None], (start[:, None] + np.arange(3)) % 3
+        normals = self.normal_idx[src][rows, turn]
+        tex = None if self.tex_idx is None else self.tex_idx[src][rows, turn]
         used, inv = np.unique(faces, return_inverse=True)
-        return np.concatenate(points)[used], inv.reshape(-1, 3), normals
+        return np.concatenate(points)[used], inv.reshape(-1, 3), normals, tex
 
 
 def _clean_faces(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -155,24 +160,33 @@ def _budget_cut(trees: list[_ClusterTree], budget: int, iters: int = 14) -> list
     for _ in range(iters):
         mid = np.sqrt(lo * hi)
         cuts = [t.cut(mid) for t in trees]
-        if sum(len(f) for _, f, _ in cuts) <= budget:
+        if sum(len(c[1]) for c in cuts) <= budget:
             hi, best = mid, cuts
         else:
             lo = mid
     return best
 
 
+def _textured_meshes(model: mujoco.MjModel) -> set[int]:
+    """Meshes drawn with a texture: some geom shows them with a material that has one."""
+    out = set()
+    for g in np.flatnonzero((model.geom_type == mujoco.mjtGeom.mjGEOM_MESH) & (model.geom_matid >= 0)):
+        if (model.mat_texid[model.geom_matid[g]] >= 0).any():
+            out.add(int(model.geom_dataid[g]))
+    return out
+
+
 def _simplify(model: mujoco.MjModel, fraction: float, min_faces: int):
-    # textured meshes keep their faces (their texture coordinates are indexed per face corner)
-    big = [i for i in range(model.nmesh) if model.mesh_facenum[i] >= min_faces and model.mesh_texcoordnum[i] == 0]
-    trees = []
-    for i in big:
-        verts, faces, normal_idx = _mesh_arrays(model, i)
-        trees.append(_ClusterTree(verts, faces, normal_idx))
+    # textured meshes keep their faces: moving vertices would drag the texture with them. Texture
+    # coordinates alone (robosuite's meshes carry them, under plain materials) are kept per corner.
+    textured = _textured_meshes(model)
+    big = [i for i in range(model.nmesh) if model.mesh_facenum[i] >= min_faces and i not in textured]
+    trees = [_ClusterTree(*_mesh_arrays(model, i)) for i in big]
     budget = int(fraction * sum(int(model.mesh_facenum[i]) for i in big))
     return [
-        (i, verts.astype(np.float32), faces.astype(np.int32), normal_idx.astype(np.int32))
-        for i, (verts, faces, normal_idx) in zip(big, _budget_cut(trees, budget))
+        (i, verts.astype(np.float32), faces.astype(np.int32), normal_idx.astype(np.int32),
+         None if tex is None else tex.astype(np.int32))  # fmt: skip
+        for i, (verts, faces, normal_idx, tex) in zip(big, _budget_cut(trees, budget))
     ]
 
 
@@ -195,12 +209,14 @@ def decimated_copy(model: mujoco.MjModel, fraction: float, min_faces: int = 1000
     if key not in _CACHE:
         _CACHE[key] = _simplify(model, fraction, min_faces)
     out = copy.deepcopy(model)
-    for i, verts, faces, normal_idx in _CACHE[key]:
+    for i, verts, faces, normal_idx, tex_idx in _CACHE[key]:
         va, fa = out.mesh_vertadr[i], out.mesh_faceadr[i]
         nv, nf = len(verts), len(faces)
         out.mesh_vert[va : va + nv] = verts
         out.mesh_face[fa : fa + nf] = faces
         out.mesh_facenormal[fa : fa + nf] = normal_idx  # the original normals, untouched, per corner
+        if tex_idx is not None:
+            out.mesh_facetexcoord[fa : fa + nf] = tex_idx
         out.mesh_vertnum[i] = nv
         out.mesh_facenum[i] = nf
     return out
