@@ -1,10 +1,12 @@
 """Regenerate the pictures in docs/img: every env's views, jitter examples, expert rollouts.
 
     python scripts/make_docs_images.py
+    python scripts/make_docs_images.py --envs MultiView-Lift-v0,MultiView-Stack-v0   # some envs' views and rollouts only
 """
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import gymnasium as gym
@@ -18,9 +20,12 @@ from mvbench.envs.spec import expert_for
 OUT = Path(__file__).resolve().parents[1] / "docs" / "img"
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--envs", default=None, help="comma-separated ids (default: every env, and the jitter pictures)")
+    args = p.parse_args(argv)
     OUT.mkdir(parents=True, exist_ok=True)
-    for env_id in TASKS:
+    for env_id in args.envs.split(",") if args.envs else TASKS:
         env = gym.make(env_id)
         obs, info = env.reset(seed=0)
         write_image(OUT / f"views-{env_id}.png", labelled_grid(obs["pixels"], scale=3))
@@ -32,6 +37,8 @@ def main() -> None:
         frames.append(labelled_grid(obs["pixels"], scale=2))
         write_video(OUT / f"rollout-{env_id}.gif", frames[::2], fps=10)
         env.close()
+    if args.envs:
+        return
     # the same episode through each jitter preset and its held-out partner (front view, 4 episodes)
     rows = {}
     for preset in ["none", "small", "small-heldout", "medium", "medium-heldout", "large", "large-heldout"]:
