@@ -70,7 +70,8 @@ class ToyReachEnv(MultiViewEnv):
     def _step_sim(self, action: np.ndarray):
         self.data.ctrl[:] = np.clip(action, -1.0, 1.0)
         mujoco.mj_step(self.model, self.data, nstep=5)
-        dist = float(np.linalg.norm(self._privileged()[:2] - self._privileged()[2:]))
+        s = self._privileged()
+        dist = float(np.linalg.norm(s[:2] - s[2:]))
         return -dist, dist < 0.04, {"distance": dist}
 
     def _proprio(self) -> np.ndarray:
