@@ -54,7 +54,7 @@ from mvbench.sim.cameras import (
     view_from_dict,
 )
 from mvbench.sim.jitter import Jitter, Shake, for_view_kind, parse_jitter
-from mvbench.sim.render import MultiViewRenderer, get_quality
+from mvbench.sim.render import MultiViewRenderer, RenderQuality, get_quality
 from mvbench.timing import timed
 
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -90,9 +90,10 @@ class MultiViewEnv(gym.Env):
     STATE_DIM: ClassVar[int]
     #: MjModel arrays the backend changes at reset; stored with the integration state (see :meth:`get_sim_state`).
     SIM_MODEL_FIELDS: ClassVar[tuple[str, ...]] = ()
-    #: The ``fast`` preset's triangle budget for this backend's scene, where the preset's own
-    #: (:data:`mvbench.sim.render.QUALITIES`) fails the fidelity check (scripts/render_fidelity.py); None: the preset's.
-    FAST_MESH_FRACTION: ClassVar[float | None] = None
+    #: Fields of the ``fast`` preset (:class:`mvbench.sim.render.RenderQuality`) this backend's scene
+    #: changes, e.g. ``{"mesh_fraction": 0.4}`` where the preset's triangle budget fails the fidelity
+    #: check (scripts/render_fidelity.py); empty: the preset as it is.
+    FAST_QUALITY: ClassVar[dict[str, Any]] = {}
     RESET_OPTIONS = ("offsets",)
 
     # ------------------------------------------------------------------ the backend's hooks
@@ -278,14 +279,16 @@ class MultiViewEnv(gym.Env):
                 out[name] = out[name] + ViewOffset(*shake.state[:2], 0.0, shake.state[2])
         return out
 
+    def render_quality(self) -> RenderQuality:
+        """The preset this env renders with: ``quality``, with the backend's changes where it is ``fast``."""
+        quality = get_quality(self.quality)
+        return dataclasses.replace(quality, **self.FAST_QUALITY) if quality.name == "fast" else quality
+
     def render_views(self, poses: Mapping) -> dict[str, np.ndarray]:
         """Render the given poses (one per view, in view order) of the current simulator state."""
         if self._renderer is None:
-            quality = get_quality(self.quality)
-            if quality.name == "fast" and self.FAST_MESH_FRACTION is not None:
-                quality = dataclasses.replace(quality, mesh_fraction=self.FAST_MESH_FRACTION)
             self._renderer = MultiViewRenderer(
-                self.model, [(v.width, v.height) for v in self.views], quality, self.render_threads
+                self.model, [(v.width, v.height) for v in self.views], self.render_quality(), self.render_threads
             )
         with timed("render"):
             images = self._renderer.render(self.model, self.data, [poses[v.name] for v in self.views])

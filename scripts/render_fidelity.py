@@ -2,6 +2,7 @@
 
     python scripts/render_fidelity.py --out docs/fidelity.csv
     python scripts/render_fidelity.py --envs MultiView-PickPlace-v0 --mesh-fraction 0.2   # explore a budget
+    python scripts/render_fidelity.py --envs MultiView-Lift-v0 --reflection on             # or reflections
 
 Writes one row per (env, view): worst and mean MAD (/255) and fraction of pixels within 16/255
 over the sampled states, plus renders/s of fast and reference measured interleaved in one run.
@@ -29,15 +30,20 @@ def main(argv=None) -> int:
     p.add_argument("--every", type=int, default=10, help="compare every k-th step of each expert rollout")
     p.add_argument("--jitter", default="small")
     p.add_argument("--mesh-fraction", type=float, default=None, help="try another triangle budget for 'fast'")
+    p.add_argument("--reflection", choices=["on", "off"], default=None, help="try 'fast' with or without reflections")
     p.add_argument("--quality", default="fast", help="preset to test (default fast)")
     p.add_argument("--reference", default="no-msaa", choices=["no-msaa", "msaa"],
                    help="full meshes without shadows, with 1 sample (default) or the backend's 4x MSAA")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
-    if args.mesh_fraction is not None:  # for every env explored, over any budget its backend sets
-        render.QUALITIES["fast"] = dataclasses.replace(render.QUALITIES["fast"], mesh_fraction=args.mesh_fraction)
+    changes = {} if args.mesh_fraction is None else {"mesh_fraction": args.mesh_fraction}
+    if args.reflection is not None:
+        changes["reflection"] = args.reflection == "on"
+    if changes:  # for every env explored, over any change its backend makes
+        render.QUALITIES["fast"] = dataclasses.replace(render.QUALITIES["fast"], **changes)
         for env_id in args.envs.split(","):
-            resolve(TASKS[env_id].entry_point).FAST_MESH_FRACTION = args.mesh_fraction
+            cls = resolve(TASKS[env_id].entry_point)
+            cls.FAST_QUALITY = {**cls.FAST_QUALITY, **changes}
     rows, ok = [], True
     print(f"{'env':26s} {'view':6s} {'frames':>6s} {'MAD worst':>9s} {'within16 worst':>14s} "
           f"{'fast r/s':>8s} {'ref r/s':>8s}  result")  # fmt: skip
@@ -45,13 +51,14 @@ def main(argv=None) -> int:
         ref = REFERENCE if args.reference == "no-msaa" else REFERENCE_MSAA
         fid, speed = measure(env_id, episodes=args.episodes, every=args.every, jitter=args.jitter,
                              quality=args.quality, reference=ref)  # fmt: skip
-        fraction = render.get_quality(args.quality).mesh_fraction
-        if args.quality == "fast":  # the backend's own budget, where it sets one
-            fraction = resolve(TASKS[env_id].entry_point).FAST_MESH_FRACTION or fraction
+        quality = render.get_quality(args.quality)
+        if args.quality == "fast":  # with the backend's own changes, where it makes some
+            quality = dataclasses.replace(quality, **resolve(TASKS[env_id].entry_point).FAST_QUALITY)
         for r in fid:
             ok &= r.passed
             rows.append({**dataclasses.asdict(r), **speed, "jitter": args.jitter, "passed": r.passed,
-                         "mesh_fraction": fraction})  # fmt: skip
+                         "mesh_fraction": quality.mesh_fraction,
+                         "reflection": quality.reflection})  # fmt: skip
             print(f"{r.env:26s} {r.view:6s} {r.frames:6d} {r.mad_worst:9.3f} {r.within16_worst:14.4f} "
                   f"{speed['fast_renders_per_s']:8.1f} {speed['reference_renders_per_s']:8.1f}  "
                   f"{'pass' if r.passed else 'FAIL'}", flush=True)  # fmt: skip

@@ -57,3 +57,20 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
+
+
+@pytest.fixture
+def run_expert():
+    """``run_expert(env, seed) -> (success, steps)``: one episode of the task's scripted expert."""
+    from mvbench.envs.spec import expert_for
+
+    def _run(env, seed):
+        obs, info = env.reset(seed=seed)
+        expert, done, t = expert_for(env), False, 0
+        while not done:
+            obs, _, term, trunc, info = env.step(expert(obs, info))
+            done, t = term or trunc, t + 1
+        return info["success"], t
+
+    return _run
+

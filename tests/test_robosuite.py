@@ -8,8 +8,6 @@ the envs here are made once per module.
 import numpy as np
 import pytest
 
-from mvbench.envs.registry import TASKS, get_task
-from mvbench.envs.spec import expert_for
 from mvbench.sim.cameras import project
 
 pytest.importorskip("robosuite", reason="the robosuite backend needs robosuite 1.5.2 (README install command)")
@@ -26,36 +24,17 @@ def lift():
     env.close()
 
 
-def test_the_ids_are_registered_without_importing_robosuite():
-    import subprocess
-    import sys
-
-    code = "import sys, mvbench; from mvbench.envs.registry import TASKS; print('MultiView-Lift-v0' in TASKS, 'robosuite' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.stdout.split() == ["True", "False"], out.stderr
-    assert {LIFT, STACK} <= set(TASKS) and get_task(LIFT).backend == "robosuite"
-
-
-def _run_expert(env, seed):
-    obs, info = env.reset(seed=seed)
-    expert, done, t = expert_for(env), False, 0
-    while not done:
-        obs, _, term, trunc, info = env.step(expert(obs, info))
-        done, t = term or trunc, t + 1
-    return info["success"], t
-
-
-def test_lift_expert_lifts(lift):
-    results = [_run_expert(lift, seed) for seed in range(3)]
+def test_lift_expert_lifts(lift, run_expert):
+    results = [run_expert(lift, seed) for seed in range(3)]
     assert all(ok for ok, _ in results), results
 
 
-def test_stack_expert_stacks():
+def test_stack_expert_stacks(run_expert):
     import gymnasium as gym
 
     env = gym.make(STACK, views=["front"])
     try:
-        assert _run_expert(env, 0)[0]
+        assert run_expert(env, 0)[0]
     finally:
         env.close()
 
@@ -102,10 +81,31 @@ def test_meshes_with_texture_coordinates_but_no_texture_are_simplified(lift):
     from mvbench.sim.render_model import _textured_meshes, decimated_copy
 
     m = lift.unwrapped.model
-    fraction = MultiViewRobosuiteEnv.FAST_MESH_FRACTION
+    fraction = MultiViewRobosuiteEnv.FAST_QUALITY["mesh_fraction"]
     big = [i for i in range(m.nmesh) if m.mesh_facenum[i] >= 1000 and i not in _textured_meshes(m)]
     assert any(m.mesh_texcoordnum[i] for i in big)
     low = decimated_copy(m, fraction)
     assert sum(int(low.mesh_facenum[i]) for i in big) <= fraction * sum(int(m.mesh_facenum[i]) for i in big)
     assert all(low.mesh_facenum[i] == m.mesh_facenum[i] for i in range(m.nmesh) if i not in big)
     assert int(low.mesh_facetexcoord.max()) < max(1, int(m.mesh_texcoordnum.sum()))
+
+
+def test_bench_baseline_draws_the_same_cameras(lift):
+    """robosuite's model cameras, moved to mvbench's view poses, draw what mvbench's full quality draws."""
+    import gymnasium as gym
+
+    from mvbench.diagnostics.bench import _same_cameras_check
+    from mvbench.envs.robosuite.bench import RobosuiteBaseline
+
+    env = gym.make(LIFT, views=["front", "right"], jitter="small")
+    try:
+        env.reset(seed=3)
+        for a in np.random.default_rng(1).uniform(-1, 1, size=(5, 7)).astype(np.float32):
+            env.step(a)
+        base = RobosuiteBaseline(env.unwrapped, seed=0)
+        try:
+            assert _same_cameras_check(env.unwrapped, base) < 0.5  # mean |diff| /255
+        finally:
+            base.close()
+    finally:
+        env.close()

@@ -2,8 +2,7 @@
 
 The same Meta-World task stepped by Meta-World and rendered by Gymnasium's MuJoCo renderer
 (``env.mujoco_renderer``, the backend's default quality: shadow maps and 4x multisampling) from the
-*same* cameras, one ``render`` call per view. Only orbit views without roll can be given to it (its
-free camera has no roll and no body mount).
+*same* cameras, one ``render`` call per view (:mod:`mvbench.sim.free_camera`).
 """
 
 from __future__ import annotations
@@ -13,8 +12,7 @@ import warnings
 import numpy as np
 
 from mvbench.envs.metaworld.env import MODEL_FIELDS
-from mvbench.errors import MvbenchError
-from mvbench.sim.cameras import MountView
+from mvbench.sim.free_camera import check_orbit_views, render_free_camera
 
 
 class MetaWorldBaseline:
@@ -25,9 +23,7 @@ class MetaWorldBaseline:
     def __init__(self, ours, seed: int):
         from metaworld.env_dict import ALL_V3_ENVIRONMENTS
 
-        mounted = [v.name for v in ours.views if isinstance(v, MountView) or v.roll != 0]
-        if mounted:
-            raise MvbenchError(f"the baseline can only render orbit views without roll; drop {', '.join(mounted)}")
+        check_orbit_views(ours.views)
         width, height = ours.views[0].width, ours.views[0].height
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -53,15 +49,7 @@ class MetaWorldBaseline:
         return self.render()
 
     def render(self) -> list[np.ndarray]:
-        self.viewer.make_context_current()  # several GL contexts live in this process
-        images = []
-        for v in self.views:
-            cam = self.viewer.cam
-            cam.lookat[:] = v.lookat
-            cam.azimuth, cam.elevation, cam.distance = v.azimuth, v.elevation, v.distance
-            self.env.model.vis.global_.fovy = v.fovy
-            images.append(self.viewer.render(render_mode="rgb_array", camera_id=-1))
-        return images
+        return render_free_camera(self.viewer, self.env.model, self.views)
 
     def load_state(self, ours) -> None:
         """Put the baseline's simulator in the state of ``ours`` (same model, so the same state vector)."""

@@ -78,8 +78,9 @@ class MultiViewRobosuiteEnv(MultiViewEnv):
     #: the model is built once per env (``hard_reset=False``) and objects are placed through qpos alone
     SIM_MODEL_FIELDS = ()
     #: 40% of the meshes' triangles: at the preset's 25% the front and right views fail the fidelity check
-    #: (docs/evidence/fidelity-robosuite.csv has the numbers at 40%)
-    FAST_MESH_FRACTION = 0.4
+    #: (docs/evidence/fidelity-robosuite.csv has the numbers at 40%). No planar reflection: the only
+    #: reflective plane is the floor, at reflectance 0.01, and its mirror pass costs a third of a render.
+    FAST_QUALITY = {"mesh_fraction": 0.4, "reflection": False}
 
     def __init__(self, task: str = "Lift", **kwargs: Any) -> None:
         if task not in BY_TASK:

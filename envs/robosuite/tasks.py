@@ -50,6 +50,7 @@ TASKS: dict[str, TaskSpec] = {
         privileged_dim=dim,
         max_episode_steps=200,
         task=task,
+        bench_baseline="mvbench.envs.robosuite.bench:RobosuiteBaseline",
     )  # fmt: skip
     for env_id, task, instruction, dim in ROWS
 }

@@ -26,6 +26,7 @@ Example::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -215,7 +216,13 @@ def _check_fovy(name: str, fovy: float) -> float:
 
 
 def orbit_pose(view: OrbitView, off: ViewOffset = ViewOffset()) -> CameraPose:
-    """Pose of an orbit view after adding ``off`` to its nominal parameters."""
+    """Pose of an orbit view after adding ``off`` to its nominal parameters (read-only arrays: a pose is
+    computed once per view and offset, since an orbit view stays put for an episode)."""
+    return _orbit_pose(view, off)
+
+
+@functools.lru_cache(maxsize=1024)
+def _orbit_pose(view: OrbitView, off: ViewOffset) -> CameraPose:
     az = math.radians(view.azimuth + off.azimuth)
     el = math.radians(view.elevation + off.elevation)
     dist = view.distance + off.distance
@@ -225,6 +232,8 @@ def orbit_pose(view: OrbitView, off: ViewOffset = ViewOffset()) -> CameraPose:
     up = np.array([-math.sin(el) * math.cos(az), -math.sin(el) * math.sin(az), math.cos(el)])
     up = _rotate(up, forward, -(view.roll + off.roll))
     pos = np.asarray(view.lookat, dtype=float) - dist * forward
+    for arr in (pos, forward, up):
+        arr.flags.writeable = False
     return CameraPose(pos, forward, up, _check_fovy(view.name, view.fovy + off.fovy))
 
 

@@ -1,0 +1,137 @@
+"""MultiView Fetch environments: one gymnasium-robotics Fetch task, several jittered cameras per step."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import warnings
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from mvbench.envs.contract import MultiViewEnv
+from mvbench.envs.fetch.tasks import BY_TASK
+from mvbench.errors import MvbenchError, unknown
+from mvbench.sim._mujoco import mujoco
+
+#: gymnasium-robotics' class for each task (module, class name)
+FETCH_CLASSES = {
+    "PickAndPlace": ("gymnasium_robotics.envs.fetch.pick_and_place", "MujocoFetchPickAndPlaceEnv"),
+    "Push": ("gymnasium_robotics.envs.fetch.push", "MujocoFetchPushEnv"),
+}
+FINGER_JOINTS = ("robot0:r_gripper_finger_joint", "robot0:l_gripper_finger_joint")
+
+
+def fetch_class(task: str):
+    """gymnasium-robotics' env class for ``task``, imported quietly (the package prints a notice about
+    its Adroit envs to stderr at import)."""
+    import importlib
+
+    module, name = FETCH_CLASSES[task]
+    try:
+        with contextlib.redirect_stderr(io.StringIO()), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return getattr(importlib.import_module(module), name)
+    except ImportError as exc:
+        raise MvbenchError(
+            f"the Fetch envs need gymnasium-robotics 1.4.2 ({exc}); install it with `pip install gymnasium-robotics==1.4.2`"
+        ) from None
+
+
+class MultiViewFetchEnv(MultiViewEnv):
+    """A gymnasium-robotics Fetch task (v4 tasks, MuJoCo bindings) seen through several cameras at once.
+
+    **Views**
+        ``front``, ``left``, ``right`` and ``top`` orbit the table (nominal poses in
+        :data:`mvbench.envs.fetch.tasks.FETCH_VIEWS`; front faces the robot across the table, left and
+        right are 60 degrees of azimuth to either side, top looks almost straight down), ``wrist`` is
+        mounted on the gripper. The model's own cameras are not used.
+
+    **Observation**
+        ``{"pixels": {view: uint8 (H, W, 3)}, "state": float32 (5,)}``; ``state`` is proprioception only:
+        the grip point's position (x, y, z, metres) and the two finger joints (metres). The privileged
+        state (``info["privileged_state"]``) is gymnasium-robotics' 25-d ``observation`` (grip, block
+        position and rotation, velocities) followed by the 3-d ``desired_goal``.
+
+    **Action**
+        ``Box(-1, 1, (4,), float32)``, gymnasium-robotics' own: grip-point displacement through the mocap
+        weld (x, y, z; 1 = 5 cm) and the gripper (-1 closes, 1 opens; Push keeps it closed), at 25 Hz.
+
+    **Reward** gymnasium-robotics' dense reward: minus the block's distance to the goal (metres).
+
+    **Success**
+        gymnasium-robotics' criterion: the block within 5 cm of the goal, ``info["success"]`` (bool).
+
+    **Episode end**
+        ``terminated`` when the task succeeds (if ``terminate_on_success``), ``truncated`` after
+        ``max_episode_steps`` steps (default 50, gymnasium-robotics' horizon).
+
+    **Arguments**
+        task: ``"PickAndPlace"`` or ``"Push"`` (the registered ids fix it); every other argument is the
+        contract's, :class:`~mvbench.envs.contract.MultiViewEnv`.
+
+    **Version history**
+        v0: first release (gymnasium-robotics 1.4.2, MuJoCo 3.3.0).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+    STATE_DIM = 5
+    #: the goal marker (site ``target0``) is moved to each episode's goal through ``site_pos``
+    SIM_MODEL_FIELDS = ("site_pos",)
+
+    def __init__(self, task: str = "PickAndPlace", **kwargs: Any) -> None:
+        if task not in BY_TASK:
+            raise unknown("task", task, BY_TASK)
+        self.task = task
+        super().__init__(BY_TASK[task], **kwargs)
+
+    # ------------------------------------------------------------------ the contract's hooks
+    def _make_sim(self):
+        self._fetch = fetch_class(self.task)(reward_type="dense")
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+        model, data = self._fetch.model, self._fetch.data
+        self._target = model.site("target0").id
+        self._fingers = [model.joint(j).qposadr[0] for j in FINGER_JOINTS]
+        return model, data
+
+    def _reset_sim(self, seed: int) -> None:
+        self._fetch.reset(seed=seed)
+        self._place_goal_marker()
+
+    def _place_goal_marker(self) -> None:
+        """Put the goal marker at the goal (gymnasium-robotics does it only when it renders)."""
+        body = self.model.site_bodyid[self._target]
+        self.model.site_pos[self._target] = self._fetch.goal - self.data.xpos[body]
+        mujoco.mj_forward(self.model, self.data)
+
+    def _step_sim(self, action: np.ndarray):
+        fetch = self._fetch
+        action = np.clip(action, -1.0, 1.0).astype(np.float64)
+        fetch._set_action(action)
+        fetch._mujoco_step(action)
+        fetch._step_callback()
+        # mj_step leaves positions and velocities one physics substep behind the state it ends in; bring
+        # them up to it (mj_forward changes no state, and warm starts are kept by mj_step alone), so that
+        # what is observed and rendered is the stored simulator state, which re-renders exactly
+        mujoco.mj_forward(self.model, self.data)
+        block = self.data.site("object0").xpos  # gymnasium-robotics' achieved goal
+        return float(fetch.compute_reward(block, fetch.goal, {})), bool(fetch._is_success(block, fetch.goal)), {}
+
+    def _proprio(self) -> np.ndarray:
+        grip = self.data.site("robot0:grip").xpos
+        return np.concatenate([grip, self.data.qpos[self._fingers]]).astype(np.float32)
+
+    def _privileged(self) -> np.ndarray:
+        obs = self._fetch._get_obs()
+        return np.concatenate([obs["observation"], obs["desired_goal"]]).astype(np.float64)
+
+    # ------------------------------------------------------------------ pickling
+    def _init_kwargs(self) -> dict[str, Any]:
+        return {"task": self.task, **super()._init_kwargs()}
+
+    def _backend_state(self) -> dict[str, Any]:
+        return {"goal": self._fetch.goal.copy()}
+
+    def _restore_backend_state(self, state: dict[str, Any]) -> None:
+        self._fetch.goal = state["goal"].copy()

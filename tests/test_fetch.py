@@ -1,0 +1,105 @@
+"""The gymnasium-robotics backend (envs/fetch/): its ids, experts, goal marker, re-rendering and camera matrices.
+
+The checks every id passes (check_env, the observation contract, determinism, pickling, make_vec) are in
+tests/test_registry.py, which runs them on one id of every backend.
+"""
+
+import numpy as np
+import pytest
+
+from mvbench.sim.cameras import project
+
+pytest.importorskip("gymnasium_robotics", reason="the Fetch backend needs gymnasium-robotics 1.4.2")
+
+PICK, PUSH = "MultiView-FetchPickAndPlace-v0", "MultiView-FetchPush-v0"
+
+
+@pytest.fixture(scope="module")
+def pick():
+    import gymnasium as gym
+
+    env = gym.make(PICK, views=["front", "left", "wrist"], width=96, height=96)
+    yield env
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", [PICK, PUSH])
+def test_the_experts_succeed(env_id, make_env, run_expert):
+    env = make_env(env_id, views=["front"])
+    results = [run_expert(env, seed) for seed in range(4)]
+    assert all(ok for ok, _ in results), results
+
+
+def test_success_and_reward_are_gymnasium_robotics_own(pick):
+    """success: the block within 5 cm of the goal; reward: minus that distance."""
+    obs, info = pick.reset(seed=2)
+    obs, reward, *_, info = pick.step(np.zeros(4, np.float32))
+    s = info["privileged_state"]
+    dist = np.linalg.norm(s[3:6] - s[25:28])
+    assert reward == pytest.approx(-dist) and info["success"] == (dist < 0.05)
+
+
+def test_a_stored_state_re_renders_exactly_with_its_goal_marker(pick):
+    base = pick.unwrapped
+    obs, info = pick.reset(seed=4)
+    for a in np.random.default_rng(0).uniform(-1, 1, size=(6, 4)).astype(np.float32):
+        obs, *_, info = pick.step(a)
+    state, pixels = info["sim_state"], obs["pixels"]
+    pick.reset(seed=5)  # another layout and another goal
+    base.set_sim_state(state)
+    again = base.render_views(base.camera_poses())
+    for v in pixels:
+        assert np.array_equal(pixels[v], again[v]), v
+
+
+def _centroid_error(mask, point, cam):
+    ys, xs = np.nonzero(mask)
+    uv = project(point, cam["intrinsics"], cam["extrinsics"])[0]
+    return np.linalg.norm(uv - [xs.mean() + 0.5, ys.mean() + 0.5])
+
+
+def test_the_goal_and_the_block_project_where_they_are_rendered(make_env):
+    """Both are visible in the third-person views, and the matrices put them where they are drawn: the
+    red goal marker (a sphere) and the black block (on the white table, the only dark pixels inside
+    its projected box)."""
+    env = make_env(PICK, views=["front", "right"], width=128, height=128)
+    checked = 0
+    for seed in range(3):
+        obs, info = env.reset(seed=seed)
+        s = info["privileged_state"]
+        block, goal = s[3:6], s[25:28]
+        for view in ("front", "right"):
+            img, cam = obs["pixels"][view].astype(int), info["cameras"][view]
+            r, g, b = img[..., 0], img[..., 1], img[..., 2]
+            red = (r > 100) & (r > 2 * g) & (r > 2 * b)
+            assert red.sum() >= 4, (view, seed)
+            assert _centroid_error(red, goal, cam) < 2.0, (view, seed)
+            u, v = project(block, cam["intrinsics"], cam["extrinsics"])[0]
+            win = (slice(int(v) - 6, int(v) + 7), slice(int(u) - 6, int(u) + 7))
+            dark = np.zeros_like(red)
+            dark[win] = (img[win].max(axis=-1) < 90)
+            assert dark.sum() >= 6, (view, seed)
+            assert _centroid_error(dark, block, cam) < 2.5, (view, seed)
+            checked += 1
+    assert checked == 6
+
+
+def test_block_and_goal_vary_with_the_seed(pick):
+    states = [pick.reset(seed=s)[1]["privileged_state"] for s in range(4)]
+    assert len({tuple(np.round(st[3:6], 4)) for st in states}) == 4
+    assert len({tuple(np.round(st[25:28], 4)) for st in states}) == 4
+
+
+def test_bench_baseline_draws_the_same_cameras(make_env):
+    from mvbench.diagnostics.bench import _same_cameras_check
+    from mvbench.envs.fetch.bench import FetchBaseline
+
+    env = make_env(PUSH, views=["front", "top"])
+    env.reset(seed=3)
+    for a in np.random.default_rng(1).uniform(-1, 1, size=(5, 4)).astype(np.float32):
+        env.step(a)
+    base = FetchBaseline(env.unwrapped, seed=0)
+    try:
+        assert _same_cameras_check(env.unwrapped, base) < 0.5  # mean |diff| /255 against mvbench's full quality
+    finally:
+        base.close()
