@@ -118,6 +118,9 @@ def cmd_bench(args) -> int:
     print(f"  baseline: {res['baseline_steps_per_s']:8.2f} env steps/s  ({res['baseline_steps']} steps, "
           f"{res['baseline']})")  # fmt: skip
     print(f"  ratio   : {res['ratio']:.1f}x")
+    ms = res["mvbench_ms_per_step"]
+    print(f"  mvbench's step: {sum(ms.values()):.1f} ms = physics {ms['physics']:.1f} + render {ms['render']:.1f} "
+          f"+ other {ms['other']:.1f}; the baseline's: {res['baseline_ms_per_step']:.0f} ms")  # fmt: skip
     _write_json(args.json, res)
     return 0
 

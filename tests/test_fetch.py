@@ -11,7 +11,7 @@ from mvbench.sim.cameras import project
 
 pytest.importorskip("gymnasium_robotics", reason="the Fetch backend needs gymnasium-robotics 1.4.2")
 
-PICK, PUSH = "MultiView-FetchPickAndPlace-v0", "MultiView-FetchPush-v0"
+PICK, PUSH, REACH = "MultiView-FetchPickAndPlace-v0", "MultiView-FetchPush-v0", "MultiView-FetchReach-v0"
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +23,7 @@ def pick():
     env.close()
 
 
-@pytest.mark.parametrize("env_id", [PICK, PUSH])
+@pytest.mark.parametrize("env_id", [PICK, PUSH, REACH])
 def test_the_experts_succeed(env_id, make_env, run_expert):
     env = make_env(env_id, views=["front"])
     results = [run_expert(env, seed) for seed in range(4)]
@@ -60,8 +60,8 @@ def _centroid_error(mask, point, cam):
 
 def test_the_goal_and_the_block_project_where_they_are_rendered(make_env):
     """Both are visible in the third-person views, and the matrices put them where they are drawn: the
-    red goal marker (a sphere) and the black block (on the white table, the only dark pixels inside
-    its projected box)."""
+    red goal marker (a half-transparent sphere at the success radius) and the black block (on the white
+    table, the only dark pixels inside its projected box)."""
     env = make_env(PICK, views=["front", "right"], width=128, height=128)
     checked = 0
     for seed in range(3):
@@ -71,9 +71,13 @@ def test_the_goal_and_the_block_project_where_they_are_rendered(make_env):
         for view in ("front", "right"):
             img, cam = obs["pixels"][view].astype(int), info["cameras"][view]
             r, g, b = img[..., 0], img[..., 1], img[..., 2]
-            red = (r > 100) & (r > 2 * g) & (r > 2 * b)
+            red = (r > 120) & (r > g + 60) & (r > b + 60)
             assert red.sum() >= 4, (view, seed)
-            assert _centroid_error(red, goal, cam) < 2.0, (view, seed)
+            # the marker is a 5 cm sphere, at times partly behind the arm: its centroid lies within half
+            # its projected radius of the goal's projection
+            depth = (cam["extrinsics"] @ np.append(goal, 1.0))[2]
+            radius_px = cam["intrinsics"][1, 1] * 0.05 / depth
+            assert _centroid_error(red, goal, cam) < radius_px / 2, (view, seed)
             u, v = project(block, cam["intrinsics"], cam["extrinsics"])[0]
             win = (slice(int(v) - 6, int(v) + 7), slice(int(u) - 6, int(u) + 7))
             dark = np.zeros_like(red)

@@ -25,6 +25,8 @@ class FetchBaseline:
         self.env = fetch_class(ours.task)(reward_type="dense", render_mode="rgb_array", width=width, height=height)
         self.views, self.seed = ours.views, seed
         self.viewer = self.env.mujoco_renderer._get_viewer("rgb_array")
+        # the same scene: mvbench draws the goal marker larger and half transparent (envs/fetch/env.py)
+        self.env.model.site_size[:], self.env.model.site_rgba[:] = ours.model.site_size, ours.model.site_rgba
         self.reset()
 
     def reset(self) -> None:

@@ -19,6 +19,7 @@ from mvbench.sim._mujoco import mujoco
 FETCH_CLASSES = {
     "PickAndPlace": ("gymnasium_robotics.envs.fetch.pick_and_place", "MujocoFetchPickAndPlaceEnv"),
     "Push": ("gymnasium_robotics.envs.fetch.push", "MujocoFetchPushEnv"),
+    "Reach": ("gymnasium_robotics.envs.fetch.reach", "MujocoFetchReachEnv"),
 }
 FINGER_JOINTS = ("robot0:r_gripper_finger_joint", "robot0:l_gripper_finger_joint")
 
@@ -51,24 +52,25 @@ class MultiViewFetchEnv(MultiViewEnv):
     **Observation**
         ``{"pixels": {view: uint8 (H, W, 3)}, "state": float32 (5,)}``; ``state`` is proprioception only:
         the grip point's position (x, y, z, metres) and the two finger joints (metres). The privileged
-        state (``info["privileged_state"]``) is gymnasium-robotics' 25-d ``observation`` (grip, block
-        position and rotation, velocities) followed by the 3-d ``desired_goal``.
+        state (``info["privileged_state"]``) is gymnasium-robotics' ``observation`` (25-d: grip, block
+        position and rotation, velocities; Reach, without a block: 10-d) followed by the 3-d ``desired_goal``.
 
     **Action**
         ``Box(-1, 1, (4,), float32)``, gymnasium-robotics' own: grip-point displacement through the mocap
         weld (x, y, z; 1 = 5 cm) and the gripper (-1 closes, 1 opens; Push keeps it closed), at 25 Hz.
 
-    **Reward** gymnasium-robotics' dense reward: minus the block's distance to the goal (metres).
+    **Reward** gymnasium-robotics' dense reward: minus that distance to the goal (metres).
 
     **Success**
-        gymnasium-robotics' criterion: the block within 5 cm of the goal, ``info["success"]`` (bool).
+        gymnasium-robotics' criterion: the block (Reach: the grip point) within 5 cm of the goal,
+        ``info["success"]`` (bool).
 
     **Episode end**
         ``terminated`` when the task succeeds (if ``terminate_on_success``), ``truncated`` after
         ``max_episode_steps`` steps (default 50, gymnasium-robotics' horizon).
 
     **Arguments**
-        task: ``"PickAndPlace"`` or ``"Push"`` (the registered ids fix it); every other argument is the
+        task: ``"PickAndPlace"``, ``"Push"`` or ``"Reach"`` (the registered ids fix it); every other argument is the
         contract's, :class:`~mvbench.envs.contract.MultiViewEnv`.
 
     **Version history**
@@ -92,6 +94,11 @@ class MultiViewFetchEnv(MultiViewEnv):
         self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
         model, data = self._fetch.model, self._fetch.data
         self._target = model.site("target0").id
+        # the goal marker is drawn at the success radius, half transparent: the image shows where the
+        # task succeeds (gymnasium-robotics draws a 2 cm opaque sphere, a pixel or two at 64x64)
+        model.site_size[self._target] = self._fetch.distance_threshold
+        model.site_rgba[self._target] = (1.0, 0.0, 0.0, 0.5)
+        self._achieved = "object0" if self._fetch.has_object else "robot0:grip"  # what must reach the goal
         self._fingers = [model.joint(j).qposadr[0] for j in FINGER_JOINTS]
         return model, data
 
@@ -115,8 +122,8 @@ class MultiViewFetchEnv(MultiViewEnv):
         # them up to it (mj_forward changes no state, and warm starts are kept by mj_step alone), so that
         # what is observed and rendered is the stored simulator state, which re-renders exactly
         mujoco.mj_forward(self.model, self.data)
-        block = self.data.site("object0").xpos  # gymnasium-robotics' achieved goal
-        return float(fetch.compute_reward(block, fetch.goal, {})), bool(fetch._is_success(block, fetch.goal)), {}
+        achieved = self.data.site(self._achieved).xpos  # gymnasium-robotics' achieved goal
+        return float(fetch.compute_reward(achieved, fetch.goal, {})), bool(fetch._is_success(achieved, fetch.goal)), {}
 
     def _proprio(self) -> np.ndarray:
         grip = self.data.site("robot0:grip").xpos

@@ -1,14 +1,16 @@
 """Scripted experts for the Fetch tasks: P-controllers on the privileged state, through the mocap action.
 
-An expert reads ``info["privileged_state"]`` (gymnasium-robotics' 25-d observation, then the goal), never
-pixels, and is made for one episode (it keeps the phase of its plan). Actions move the grip point by
-up to 5 cm per step; the gripper opens at +1 and closes at -1.
+An expert reads ``info["privileged_state"]`` (gymnasium-robotics' observation, then the goal), never
+pixels. Each is Markovian: its action is a function of the current state alone, with no phase kept
+from step to step, so that a policy cloned from it has nothing hidden to guess. Actions move the grip
+point by up to 5 cm per step; the gripper opens at +1 and closes at -1.
 
-* PickAndPlace: above the block with the gripper open, down onto it, close, carry it to the goal
-  (in the air or on the table); if the block slips out, start again.
-* Push (gripper held closed by the task): go behind the block on the line from the goal through it,
-  lifting over it when on the wrong side, lower to the block's height and push along the line, steering
-  back onto it; re-approach when the block drifts off the line.
+* PickAndPlace: held (the block between closed fingers): carry it to the goal (in the air or on the
+  table); at it: close; above it: down, open; else: over it, open.
+* Push (gripper held closed by the task): on the line from the goal through the block, behind it, at
+  its height: push along the line, steering back onto it; else go behind it, lifting over it when on
+  the wrong side, and down.
+* Reach: straight to the goal.
 """
 
 from __future__ import annotations
@@ -30,45 +32,33 @@ def _parse(info: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 class PickAndPlaceExpert:
-    """``expert(obs, info) -> action`` for MultiView-FetchPickAndPlace-v0."""
+    """``expert(obs, info) -> action`` for MultiView-FetchPickAndPlace-v0.
 
-    def __init__(self) -> None:
-        self.phase, self.closing = 0, 0
+    Markovian: the action is a function of the current privileged state alone (what the block is doing
+    relative to the fingers says which step of the plan it is), so a policy cloned from it has no hidden
+    phase to guess.
+    """
 
     def __call__(self, obs: Any, info: dict[str, Any]) -> np.ndarray:
         grip, block, goal = _parse(info)
-        off_xy = np.linalg.norm(block[:2] - grip[:2])
+        fingers = float(np.sum(np.asarray(info["privileged_state"])[9:11]))  # finger opening, metres
+        off_xy, off_z = np.linalg.norm(block[:2] - grip[:2]), abs(block[2] - grip[2])
         action = np.zeros(4)
-        if self.phase == 0:  # above the block, open
-            target = block + [0.0, 0.0, 0.06]
-            action[:3], action[3] = _move(grip, target), 1.0
-            if off_xy < 0.01 and abs(grip[2] - target[2]) < 0.02:
-                self.phase = 1
-        if self.phase == 1:  # down onto it
-            action[:3], action[3] = _move(grip, block), 1.0
-            if off_xy > 0.02:
-                self.phase = 0
-            elif abs(grip[2] - block[2]) < 0.01:
-                self.phase = 2
-        if self.phase == 2:  # close for three steps
-            action[:3], action[3] = _move(grip, block), -1.0
-            self.closing += 1
-            if self.closing >= 3:
-                self.phase = 3
-        if self.phase == 3:  # carry: put the grip point where it is when the block is at the goal
+        if off_xy < 0.02 and off_z < 0.02 and fingers < 0.06:  # held: carry it to the goal
             action[:3], action[3] = _move(grip, goal + (grip - block)), -1.0
-            if np.linalg.norm(block - grip) > 0.04:  # it slipped out
-                self.phase, self.closing = 0, 0
+        elif off_xy < 0.02 and off_z < 0.01:  # at it: close
+            action[:3], action[3] = _move(grip, block), -1.0
+        elif off_xy < 0.01:  # above it: down, open
+            action[:3], action[3] = _move(grip, block), 1.0
+        else:  # over it, 6 cm up, open
+            action[:3], action[3] = _move(grip, block + [0.0, 0.0, 0.06]), 1.0
         return action.astype(np.float32)
 
 
 class PushExpert:
-    """``expert(obs, info) -> action`` for MultiView-FetchPush-v0."""
+    """``expert(obs, info) -> action`` for MultiView-FetchPush-v0 (Markovian, as PickAndPlace's)."""
 
     BEHIND = 0.055  # grip point to block centre, behind the block, while pushing (metres)
-
-    def __init__(self) -> None:
-        self.pushing = False
 
     def __call__(self, obs: Any, info: dict[str, Any]) -> np.ndarray:
         grip, block, goal = _parse(info)
@@ -83,27 +73,37 @@ class PushExpert:
         lateral = np.linalg.norm(rel - along * u)
         behind = block[:2] - u * self.BEHIND
         low = block[2] - 0.005
-        if not self.pushing:  # up, over, down behind the block
-            if np.linalg.norm(grip[:2] - behind) > 0.015:
-                z = block[2] + 0.07 if (along > -0.04 or lateral > 0.03) else grip[2]
-                if grip[2] < z - 0.02:
-                    target = np.array([grip[0], grip[1], z])  # lift first
-                else:
-                    target = np.array([behind[0], behind[1], z])
-            else:
-                target = np.array([behind[0], behind[1], low])
-                self.pushing = abs(grip[2] - low) < 0.01
-            action[:3] = _move(grip, target)
-        if self.pushing:  # aim the grip point where it is when the block is at the goal, steering onto the line
+        if lateral < 0.025 and along < -0.02 and abs(grip[2] - low) < 0.015:
+            # pushing: aim the grip point where it is when the block is at the goal, steering onto the line
             aim = goal[:2] - u * (self.BEHIND - 0.01)
             steer = behind - grip[:2]
             steer -= (steer @ u) * u
             action[:3] = _move(grip, np.array([*(aim + 2.0 * steer), low]), gain=6.0)
-            if lateral > 0.025 or along > -0.02:
-                self.pushing = False
+        elif np.linalg.norm(grip[:2] - behind) > 0.015:  # up, over, down behind the block
+            z = block[2] + 0.07 if (along > -0.04 or lateral > 0.03) else grip[2]
+            if grip[2] < z - 0.02:
+                action[:3] = _move(grip, np.array([grip[0], grip[1], z]))  # lift first
+            else:
+                action[:3] = _move(grip, np.array([behind[0], behind[1], z]))
+        else:
+            action[:3] = _move(grip, np.array([behind[0], behind[1], low]))
         return action
 
 
-def expert_for_env(env) -> PickAndPlaceExpert | PushExpert:
+class ReachExpert:
+    """``expert(obs, info) -> action`` for MultiView-FetchReach-v0: straight to the goal, slowing down
+    over its last 25 cm (a gentler gain than the others', so that an episode is several steps long)."""
+
+    GAIN = 4.0
+
+    def __call__(self, obs: Any, info: dict[str, Any]) -> np.ndarray:
+        s = np.asarray(info["privileged_state"], dtype=np.float64)
+        return np.concatenate([_move(s[0:3], s[10:13], self.GAIN), [0.0]]).astype(np.float32)
+
+
+EXPERTS = {"PickAndPlace": PickAndPlaceExpert, "Push": PushExpert, "Reach": ReachExpert}
+
+
+def expert_for_env(env) -> PickAndPlaceExpert | PushExpert | ReachExpert:
     """The expert of an unwrapped MultiView Fetch env, for its current episode (the spec's ``expert``)."""
-    return PushExpert() if env.task == "Push" else PickAndPlaceExpert()
+    return EXPERTS[env.task]()

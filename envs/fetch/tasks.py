@@ -15,12 +15,12 @@ BACKEND = "fetch"
 #: z = 0.4; the robot stands at x ~ 0.3 and reaches along +x. Azimuth 180 puts the camera across the
 #: table, facing the robot. The look-at is above the table so that goals in the air (up to 0.45 m
 #: above it for PickAndPlace) stay in view.
-_LOOKAT = (1.25, 0.75, 0.55)
+_LOOKAT = (1.3, 0.75, 0.58)
 FETCH_VIEWS: dict[str, View] = {
-    "front": OrbitView("front", lookat=_LOOKAT, azimuth=180.0, elevation=-30.0, distance=1.25, fovy=45.0),
-    "left": OrbitView("left", lookat=_LOOKAT, azimuth=120.0, elevation=-30.0, distance=1.25, fovy=45.0),
-    "right": OrbitView("right", lookat=_LOOKAT, azimuth=-120.0, elevation=-30.0, distance=1.25, fovy=45.0),
-    "top": OrbitView("top", lookat=(1.3, 0.75, 0.4), azimuth=180.0, elevation=-85.0, distance=1.5, fovy=45.0),
+    "front": OrbitView("front", lookat=_LOOKAT, azimuth=180.0, elevation=-30.0, distance=1.0, fovy=45.0),
+    "left": OrbitView("left", lookat=_LOOKAT, azimuth=120.0, elevation=-30.0, distance=1.0, fovy=45.0),
+    "right": OrbitView("right", lookat=_LOOKAT, azimuth=-120.0, elevation=-30.0, distance=1.0, fovy=45.0),
+    "top": OrbitView("top", lookat=(1.3, 0.75, 0.42), azimuth=180.0, elevation=-85.0, distance=1.1, fovy=45.0),
     # Behind and above the gripper, looking down past both fingers. The gripper link's frame: +x points
     # from the wrist to the fingertips (down: the gripper never turns), the fingers open along y, +z
     # points away from the robot.
@@ -34,10 +34,12 @@ FETCH_VIEWS: dict[str, View] = {
     ),  # fmt: skip
 }
 
-#: (id, gymnasium-robotics task, instruction, privileged_dim: Fetch's 25-d observation + the 3-d goal)
+#: (id, gymnasium-robotics task, instruction, privileged_dim: Fetch's observation (25-d with a block,
+#: 10-d without) + the 3-d goal)
 ROWS = [
     ("MultiView-FetchPickAndPlace-v0", "PickAndPlace", "pick up the black block and move it to the red target", 28),
     ("MultiView-FetchPush-v0", "Push", "push the black block to the red target", 28),
+    ("MultiView-FetchReach-v0", "Reach", "move the gripper to the red target", 13),
 ]
 
 TASKS: dict[str, TaskSpec] = {

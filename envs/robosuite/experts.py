@@ -89,6 +89,38 @@ class GraspExpert:
         return self._act(eef, eef_rot, eef + [0.0, 0.0, 0.05], -1.0)  # back away
 
 
+#: the gripper pointing straight down, fingers opening along world y (the Panda hand's frame: z from the
+#: wrist to the fingertips, x away from the robot)
+DOWN = np.diag([1.0, -1.0, -1.0])
+HELD_GAP = 0.046  # finger opening (metres) below which fingers at the cube hold it (the cube is 4-4.4 cm)
+LIFT_Z = 1.0  # where Lift carries the cube's grip point (the table top is at 0.8 m)
+
+
+class LiftExpert(GraspExpert):
+    """``expert(obs, info) -> action`` for MultiView-Lift-v0, Markovian: the action is a function of the
+    current privileged state alone (no phase kept between steps), so a policy cloned from it has nothing
+    hidden to guess. Held (fingers closed at the cube): lift; at the cube: close; above it: down, open;
+    else: 8 cm over it, open; always turned to the cube's yaw (modulo 90 degrees) about straight down."""
+
+    def __init__(self) -> None:
+        super().__init__(stack=False)
+        self.down = DOWN
+
+    def __call__(self, obs: Any, info: dict[str, Any]) -> np.ndarray:
+        s = np.asarray(info["privileged_state"], dtype=np.float64)
+        eef, eef_rot, fingers = s[0:3], Rotation.from_quat(s[3:7]).as_matrix(), s[7] - s[8]
+        cube = s[9:12]
+        self.yaw = _wrap(Rotation.from_quat(s[12:16]).as_euler("xyz")[2], np.pi / 2)
+        off_xy, off_z = np.linalg.norm((cube - eef)[:2]), abs(cube[2] - eef[2])
+        if off_xy < 0.012 and off_z < 0.012 and fingers < HELD_GAP:
+            return self._act(eef, eef_rot, np.array([cube[0], cube[1], LIFT_Z]), 1.0)
+        if off_xy < 0.012 and off_z < 0.01:
+            return self._act(eef, eef_rot, cube, 1.0)
+        if off_xy < 0.01:
+            return self._act(eef, eef_rot, cube + [0.0, 0.0, -0.005], -1.0)
+        return self._act(eef, eef_rot, cube + [0.0, 0.0, 0.08], -1.0)
+
+
 def expert_for_env(env) -> GraspExpert:
     """The expert of an unwrapped MultiView robosuite env, for its current episode (the spec's ``expert``)."""
-    return GraspExpert(stack=env.task == "Stack")
+    return GraspExpert(stack=True) if env.task == "Stack" else LiftExpert()

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from mvbench import checks
+from mvbench import checks, timing
 from mvbench.envs.registry import DEFAULT_ENV, get_task
 from mvbench.envs.spec import resolve
 from mvbench.errors import MvbenchError
@@ -68,11 +68,13 @@ def run_bench(cfg: BenchConfig, log=print) -> dict:
     log(f"same cameras: baseline vs mvbench quality=full on one state, mean |diff| = {same:.3f}/255")
     ours_t = base_t = 0.0
     ours_n = base_n = 0
+    timing.reset()
     for r in range(cfg.rounds):
         actions = rng.uniform(-1, 1, size=(max(cfg.steps, cfg.baseline_steps), *env.action_space.shape)).astype(np.float32)
         t0 = time.perf_counter()
-        for a in actions[: cfg.steps]:
-            env.step(a)
+        with timing.timed("step"):
+            for a in actions[: cfg.steps]:
+                env.step(a)
         ours_t += time.perf_counter() - t0
         ours_n += cfg.steps
         t0 = time.perf_counter()
@@ -84,12 +86,22 @@ def run_bench(cfg: BenchConfig, log=print) -> dict:
     env.close()
     base.close()
     ours, baseline = ours_n / ours_t, base_n / base_t
+    breakdown = _breakdown(timing.snapshot(), ours_n)
     return {
         "env": cfg.env, "views": ",".join(views), "resolution": f"{cfg.width}x{cfg.height}", "quality": cfg.quality,
         "mvbench_steps_per_s": ours, "baseline_steps_per_s": baseline, "ratio": ours / baseline,
         "mvbench_steps": ours_n, "baseline_steps": base_n, "gl_backend": _backend(),
         "baseline": base.description, "baseline_vs_full_mad": same, "render_threads": threads, "cpu_count": os.cpu_count(),
+        "mvbench_ms_per_step": breakdown, "baseline_ms_per_step": 1e3 / baseline,
     }  # fmt: skip
+
+
+def _breakdown(snap: dict, steps: int) -> dict[str, float]:
+    """mvbench's step in milliseconds: the backend's physics, the render of all views, and the rest
+    (observations, camera matrices, the privileged state, bookkeeping)."""
+    ms = {k: snap.get(f"step/{k}", {"s": 0.0})["s"] * 1e3 / steps for k in ("physics", "render")}
+    ms["other"] = max(0.0, snap["step"]["s"] * 1e3 / steps - ms["physics"] - ms["render"])
+    return ms
 
 
 def _same_cameras_check(ours, base) -> float:
