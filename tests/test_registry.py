@@ -10,8 +10,6 @@ import pytest
 from conftest import BACKEND_IDS, ENV_IDS
 from gymnasium.utils.env_checker import check_env
 
-from mvbench.envs.registry import TASKS
-
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_check_env(env_id, make_env):
@@ -121,10 +119,10 @@ def test_registering_imports_no_simulator_package():
     """``import mvbench`` registers every backend's ids from their task tables alone: building an env is
     what imports its simulator (robosuite and gymnasium-robotics take seconds and print at import)."""
     code = ("import sys, mvbench; from mvbench.envs.registry import TASKS; "
-            "print(len(TASKS), *(m in sys.modules for m in ('robosuite', 'gymnasium_robotics', 'metaworld')))")  # fmt: skip
+            "print(','.join(sorted({s.backend for s in TASKS.values()})), "
+            "*(m in sys.modules for m in ('robosuite', 'gymnasium_robotics', 'metaworld')))")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.stdout.split() == [str(len(TASKS)), "False", "False", "False"], out.stderr
-    assert {"robosuite", "fetch", "metaworld"} <= {spec.backend for spec in TASKS.values()}
+    assert out.stdout.split() == ["fetch,metaworld,robosuite", "False", "False", "False"], out.stderr
 
 
 def test_truncation_and_termination(make_env):

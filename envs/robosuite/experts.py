@@ -1,9 +1,11 @@
 """Scripted experts for the robosuite tasks: grasp planners on the privileged state, through the OSC controller.
 
 An expert reads ``info["privileged_state"]`` (end-effector pose, fingers, and robosuite's ``object-state``),
-never pixels. Each is made for one episode (it keeps the phase of its grasp): move above the cube with the
-gripper open and turned to the cube's yaw, descend, close, lift; for Stack, carry the cube over the other
-one, lower it until it nearly touches, open and back away. Positions are P-controlled through the
+never pixels, and is made for one episode. Lift's (:class:`LiftExpert`) is Markovian: its action is a
+function of the current state alone (held: lift; at the cube: close; above it: down, open; else: over
+it, open). Stack's (:class:`GraspExpert`) keeps the phase of its grasp: move above the cube with the
+gripper open and turned to the cube's yaw, descend, close, lift, carry the cube over the other one,
+lower it until it nearly touches, open and back away. Positions are P-controlled through the
 controller's displacement actions (1 = 5 cm), orientation through its axis-angle ones (1 = 0.5 rad).
 """
 
