@@ -31,12 +31,14 @@ def test_the_experts_succeed(env_id, make_env, run_expert):
 
 
 def test_success_and_reward_are_gymnasium_robotics_own(pick):
-    """success: the block within 5 cm of the goal; reward: minus that distance."""
+    """success: the block within 5 cm of the goal; reward: minus that distance (gymnasium-robotics takes
+    the block's position one physics substep before the step's end, so it differs a little from the
+    privileged state's)."""
     obs, info = pick.reset(seed=2)
     obs, reward, *_, info = pick.step(np.zeros(4, np.float32))
     s = info["privileged_state"]
     dist = np.linalg.norm(s[3:6] - s[25:28])
-    assert reward == pytest.approx(-dist) and info["success"] == (dist < 0.05)
+    assert reward == pytest.approx(-dist, abs=1e-4) and info["success"] == (dist < 0.05)
 
 
 def test_a_stored_state_re_renders_exactly_with_its_goal_marker(pick):
@@ -107,3 +109,27 @@ def test_bench_baseline_draws_the_same_cameras(make_env):
         assert _same_cameras_check(env.unwrapped, base) < 0.5  # mean |diff| /255 against mvbench's full quality
     finally:
         base.close()
+
+
+@pytest.mark.parametrize("env_id", [PICK, PUSH, REACH])
+def test_the_trajectory_is_gymnasium_robotics_own(env_id, make_env):
+    """Same seed, same actions: mvbench's env and gymnasium-robotics' own stay bit-identical. (mvbench
+    brings the kinematics up to date after each step for rendering; gymnasium-robotics' next action
+    reads the stale body poses and the solver's warm start, which mvbench keeps for it.)"""
+    from gymnasium.utils.seeding import np_random
+
+    from mvbench.envs.fetch.env import fetch_class
+
+    env = make_env(env_id, views=["front"], max_episode_steps=1000, terminate_on_success=False)
+    ours = env.unwrapped
+    env.reset(seed=7)
+    task_seed = int(np_random(7)[0].integers(0, 2**63 - 1, size=2)[0])  # the contract's layout stream
+    theirs = fetch_class(ours.task)(reward_type="dense")
+    theirs.reset(seed=task_seed)
+    assert np.array_equal(ours.data.qpos, theirs.data.qpos) and np.array_equal(ours._fetch.goal, theirs.goal)
+    for a in np.random.default_rng(0).uniform(-1, 1, size=(30, 4)).astype(np.float32):
+        _, reward, *_ = env.step(a)
+        _, their_reward, *_ = theirs.step(a.astype(np.float64))
+        assert np.array_equal(ours.data.qpos, theirs.data.qpos) and np.array_equal(ours.data.qvel, theirs.data.qvel)
+        assert reward == their_reward
+    theirs.close()

@@ -109,3 +109,31 @@ def test_bench_baseline_draws_the_same_cameras(lift):
             base.close()
     finally:
         env.close()
+
+
+def test_the_trajectory_is_robosuites_own(lift):
+    """Same seed, same actions: mvbench's env and robosuite's own (same task, robot and controller) stay
+    bit-identical, although mvbench brings the kinematics up to date after each step for rendering."""
+    import warnings
+
+    from gymnasium.utils.seeding import np_random
+
+    from mvbench.envs.robosuite.env import import_robosuite
+
+    lift.reset(seed=7)
+    task_seed = int(np_random(7)[0].integers(0, 2**63 - 1, size=2)[0])  # the contract's layout stream
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        theirs = import_robosuite().make(
+            "Lift", robots="Panda", has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False,
+            use_object_obs=True, hard_reset=False, ignore_done=True, reward_shaping=True, seed=0,
+        )  # fmt: skip
+        theirs.rng.bit_generator.state = np.random.default_rng(task_seed).bit_generator.state
+        theirs.reset()
+        ours = lift.unwrapped
+        assert np.array_equal(ours.data.qpos, theirs.sim.data.qpos)
+        for a in np.random.default_rng(0).uniform(-1, 1, size=(20, 7)).astype(np.float32):
+            _, reward, *_ = lift.step(a)
+            _, their_reward, _, _ = theirs.step(a)
+            assert np.array_equal(ours.data.qpos, theirs.sim.data.qpos) and reward == their_reward
+    theirs.close()

@@ -86,6 +86,7 @@ class MultiViewFetchEnv(MultiViewEnv):
         if task not in BY_TASK:
             raise unknown("task", task, BY_TASK)
         self.task = task
+        self._stale: tuple[np.ndarray, np.ndarray] | None = None
         super().__init__(BY_TASK[task], **kwargs)
 
     # ------------------------------------------------------------------ the contract's hooks
@@ -105,24 +106,38 @@ class MultiViewFetchEnv(MultiViewEnv):
     def _reset_sim(self, seed: int) -> None:
         self._fetch.reset(seed=seed)
         self._place_goal_marker()
+        self._stale = None
 
     def _place_goal_marker(self) -> None:
         """Put the goal marker at the goal (gymnasium-robotics does it only when it renders)."""
         body = self.model.site_bodyid[self._target]
         self.model.site_pos[self._target] = self._fetch.goal - self.data.xpos[body]
+        self._forward()
+
+    def _forward(self) -> None:
+        """Bring every derived quantity up to the state, leaving the solver's warm start as it was
+        (mj_forward overwrites it, and the next step's solution starts from it)."""
+        warm = self.data.qacc_warmstart.copy()
         mujoco.mj_forward(self.model, self.data)
+        self.data.qacc_warmstart[:] = warm
 
     def _step_sim(self, action: np.ndarray):
         fetch = self._fetch
         action = np.clip(action, -1.0, 1.0).astype(np.float64)
+        if self._stale is not None:  # the body poses gymnasium-robotics' own step would see (below)
+            self.data.xpos[:], self.data.xquat[:] = self._stale
         fetch._set_action(action)
         fetch._mujoco_step(action)
         fetch._step_callback()
-        # mj_step leaves positions and velocities one physics substep behind the state it ends in; bring
-        # them up to it (mj_forward changes no state, and warm starts are kept by mj_step alone), so that
-        # what is observed and rendered is the stored simulator state, which re-renders exactly
-        mujoco.mj_forward(self.model, self.data)
-        achieved = self.data.site(self._achieved).xpos  # gymnasium-robotics' achieved goal
+        # mj_step leaves body poses one physics substep behind the state it ends in, and gymnasium-
+        # robotics' next action starts the mocap from those stale poses (reset_mocap2body_xpos). Keep
+        # them for that, so the trajectory is gymnasium-robotics' own, then bring every derived
+        # quantity up to the state (no state or warm start changes), so that what is observed and rendered
+        # is the stored simulator state, which re-renders exactly.
+        self._stale = (self.data.xpos.copy(), self.data.xquat.copy())
+        # reward and success as gymnasium-robotics computes them: from its (stale) achieved goal
+        achieved = self.data.site(self._achieved).xpos.copy()
+        self._forward()
         return float(fetch.compute_reward(achieved, fetch.goal, {})), bool(fetch._is_success(achieved, fetch.goal)), {}
 
     def _proprio(self) -> np.ndarray:
@@ -138,7 +153,8 @@ class MultiViewFetchEnv(MultiViewEnv):
         return {"task": self.task, **super()._init_kwargs()}
 
     def _backend_state(self) -> dict[str, Any]:
-        return {"goal": self._fetch.goal.copy()}
+        return {"goal": self._fetch.goal.copy(), "stale": self._stale}
 
     def _restore_backend_state(self, state: dict[str, Any]) -> None:
         self._fetch.goal = state["goal"].copy()
+        self._stale = state["stale"]
