@@ -1,6 +1,6 @@
-"""The gymnasium-robotics backend (envs/fetch/): its ids, experts, goal marker, re-rendering and camera matrices.
+"""The gymnasium-robotics backend (envs/fetch/): its ids, experts, goal marker, trajectory and camera matrices.
 
-The checks every id passes (check_env, the observation contract, determinism, pickling, make_vec) are in
+The checks every id passes (check_env, the observation contract, determinism, re-rendering, pickling, make_vec) are in
 tests/test_registry.py, which runs them on one id of every backend.
 """
 
@@ -39,19 +39,6 @@ def test_success_and_reward_are_gymnasium_robotics_own(pick):
     s = info["privileged_state"]
     dist = np.linalg.norm(s[3:6] - s[25:28])
     assert reward == pytest.approx(-dist, abs=1e-4) and info["success"] == (dist < 0.05)
-
-
-def test_a_stored_state_re_renders_exactly_with_its_goal_marker(pick):
-    base = pick.unwrapped
-    obs, info = pick.reset(seed=4)
-    for a in np.random.default_rng(0).uniform(-1, 1, size=(6, 4)).astype(np.float32):
-        obs, *_, info = pick.step(a)
-    state, pixels = info["sim_state"], obs["pixels"]
-    pick.reset(seed=5)  # another layout and another goal
-    base.set_sim_state(state)
-    again = base.render_views(base.camera_poses())
-    for v in pixels:
-        assert np.array_equal(pixels[v], again[v]), v
 
 
 def _centroid_error(mask, point, cam):

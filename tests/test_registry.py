@@ -1,4 +1,4 @@
-"""Every registered id: check_env, pickling, make_vec, determinism, contract of obs and info."""
+"""Every registered id: check_env, pickling, make_vec, determinism, re-rendering, contract of obs and info."""
 
 import pickle
 import subprocess
@@ -74,6 +74,23 @@ def test_layout_does_not_depend_on_jitter(env_id, make_env):
     _, a = make_env(env_id, jitter="none").reset(seed=5)
     _, b = make_env(env_id, jitter="large").reset(seed=5)
     np.testing.assert_array_equal(a["privileged_state"], b["privileged_state"])
+
+
+@pytest.mark.parametrize("env_id", BACKEND_IDS)
+def test_a_stored_state_re_renders_exactly(env_id, make_env):
+    """``info["sim_state"]`` restores everything that is drawn, after another episode has moved the arm,
+    the objects and the goal (for Fetch, the goal marker's ``site_pos``: ``SIM_MODEL_FIELDS``)."""
+    env = make_env(env_id, views=["front", "wrist"])  # no jitter: the cameras are the same in both episodes
+    base = env.unwrapped
+    obs, info = env.reset(seed=4)
+    for a in np.random.default_rng(0).uniform(-1, 1, size=(6, *env.action_space.shape)).astype(np.float32):
+        obs, *_, info = env.step(a)
+    state, pixels = info["sim_state"], obs["pixels"]
+    env.reset(seed=5)
+    base.set_sim_state(state)
+    again = base.render_views(base.camera_poses())
+    for v in pixels:
+        assert np.array_equal(pixels[v], again[v]), v
 
 
 @pytest.mark.parametrize("env_id", BACKEND_IDS)

@@ -1,6 +1,6 @@
-"""The robosuite backend (envs/robosuite/): its ids, experts, re-rendering and camera matrices.
+"""The robosuite backend (envs/robosuite/): its ids, experts, trajectory, bench cameras and camera matrices.
 
-The checks every id passes (check_env, the observation contract, determinism, pickling, make_vec) are in
+The checks every id passes (check_env, the observation contract, determinism, re-rendering, pickling, make_vec) are in
 tests/test_registry.py, which runs them on every registered id. robosuite builds its model in ~7 s, so
 the envs here are made once per module.
 """
@@ -37,19 +37,6 @@ def test_stack_expert_stacks(run_expert):
         assert run_expert(env, 0)[0]
     finally:
         env.close()
-
-
-def test_a_stored_state_re_renders_exactly(lift):
-    base = lift.unwrapped
-    obs, info = lift.reset(seed=4)
-    for a in np.random.default_rng(0).uniform(-1, 1, size=(6, 7)).astype(np.float32):
-        obs, *_, info = lift.step(a)
-    state, pixels = info["sim_state"], obs["pixels"]
-    lift.reset(seed=5)  # somewhere else entirely
-    base.set_sim_state(state)
-    again = base.render_views(base.camera_poses())
-    for v in pixels:
-        assert np.array_equal(pixels[v], again[v]), v
 
 
 def test_the_cube_projects_where_it_is_rendered(lift):

@@ -2,8 +2,8 @@
 
 The same robosuite task (Panda, the same controller, ``hard_reset=False``) made with robosuite's camera
 observations on: ``use_camera_obs=True``, ``camera_names=[...]`` at the bench resolution, rendered by
-robosuite's offscreen render context (the model's own visual settings: shadow maps, 4x multisampling,
-full meshes), one render and one pixel read per camera per step. robosuite's four world-fixed model
+robosuite's offscreen render context (the model's own visual settings: 4x multisampling, full meshes,
+the floor's reflection; robosuite's lights cast no shadows), one render and one pixel read per camera per step. robosuite's four world-fixed model
 cameras (``frontview``, ``birdview``, ``agentview``, ``sideview``) are moved to the poses of mvbench's
 views, so both paths draw the *same* cameras. Only orbit views can be given to it.
 """
@@ -27,7 +27,7 @@ MODEL_CAMERAS = ("frontview", "birdview", "agentview", "sideview")
 class RobosuiteBaseline:
     """robosuite's camera observations of the views of ``ours`` (an unwrapped MultiView robosuite env)."""
 
-    description = "robosuite's camera observations (use_camera_obs, camera_names, its offscreen renderer: shadows, 4x MSAA)"
+    description = "robosuite's camera observations (use_camera_obs, camera_names, its offscreen renderer: 4x MSAA, full meshes)"
 
     def __init__(self, ours: MultiViewRobosuiteEnv, seed: int):
         mounted = [v.name for v in ours.views if isinstance(v, MountView)]
