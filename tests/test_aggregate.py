@@ -161,6 +161,22 @@ def test_pretrain_seeds_are_runs_never_pooled_episodes(tmp_path):
     assert r.note == ""  # two runs: no one-draw note
 
 
+def test_an_encoder_without_a_checkpoint_is_one_run_across_envs(tmp_path):
+    """``state`` on two envs whose state sizes differ has two weights hashes but one draw: one run, two tasks
+    (labelled by weights hash, it was two runs with a score in one task each, and was skipped)."""
+    rows = [row("state", env, "front", k, checkpoint=None, weights_hash=stable_hash(f"state-{env}", 64))
+            for env, k in ((A, 16), (B, 12))]  # fmt: skip
+    rows += [row("enc-a", A, "front", 10, checkpoint="ckpt/a", weights_hash=stable_hash("a", 64)),
+             row("enc-a", B, "front", 10, checkpoint="ckpt/b", weights_hash=stable_hash("b", 64))]  # fmt: skip
+    ms = matrices_of(tmp_path, rows)
+    state = next(m for m in ms if m.label == "state")
+    assert state.runs == ("fixed/s0",) and state.values.shape == (1, 2)
+    assert pick(agg.aggregate(ms), label="state")["mean"] == pytest.approx((16 + 12) / 40)
+    # checkpoints that record no pretraining seed are still told apart by their weights: two runs, one task each
+    enc = next(m for m in ms if m.label == "enc-a")
+    assert enc.values is None and len(enc.runs_dropped) == 2 and all(r.startswith("w") for r in enc.runs_dropped)
+
+
 def test_pretraining_budgets_are_entries_of_their_own_never_pooled_runs(tmp_path):
     succ = {600: {"front": (10, 12), "front@+30": (4, 6)}, 1200: {"front": (16, 18), "front@+30": (12, 14)}}
     rows = [row("enc-a", A, v, ks[p], pretrain_seed=p, pretrain_steps=n) for n, views in succ.items()

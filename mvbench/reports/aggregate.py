@@ -136,10 +136,18 @@ def setting_text(setting: Mapping[str, Any]) -> str:
 # ---------------------------------------------------------------------------------------- run scores
 
 
-def _run_label(pretrain_seed: Any, weights_hash: Any, seed: Any) -> str:
-    """``p1/s0``: pretraining seed 1, policy seed 0; ``w3fa9c2e1d0b7/s0`` where no pretraining seed is recorded."""
-    draw = f"p{pretrain_seed}" if pretrain_seed is not None else f"w{str(weights_hash or '')[:12]}"
-    return f"{draw}/s{seed}"
+def _run_label(r: Mapping[str, Any], pretrain_seed: Any) -> str:
+    """``p1/s0``: pretraining seed 1, policy seed 0. ``fixed/s0``: an encoder with no checkpoint (``state``,
+    ``pixels``, ``random-cnn``), whose weights follow from its config and the env alone, so that it has one draw
+    across envs (its weights hash differs between envs whose state sizes differ). ``w3fa9c2e1d0b7/s0``: a
+    checkpoint that records no pretraining seed."""
+    if pretrain_seed is not None:
+        draw = f"p{pretrain_seed}"
+    elif "checkpoint" in r and r["checkpoint"] is None:
+        draw = "fixed"
+    else:
+        draw = f"w{str(r.get('weights_hash') or '')[:12]}"
+    return f"{draw}/s{r.get('seed')}"
 
 
 def _of_weights(rows: Sequence[Mapping[str, Any]], field: str) -> dict[Any, int]:
@@ -178,7 +186,7 @@ def run_scores(cells: pd.DataFrame | Iterable[Mapping[str, Any]]) -> pd.DataFram
     for r in rows:
         pseed, steps = _recorded(r, "pretrain_seed", seed_of), _recorded(r, "pretrain_steps", steps_of)
         key = (*(r.get(k) for k in SETTING_KEYS), r.get("encoder"), r.get("encoder_version"), steps,
-               _run_label(pseed, r.get("weights_hash"), r.get("seed")), r.get("env"), r.get("eval_view"),
+               _run_label(r, pseed), r.get("env"), r.get("eval_view"),
                r.get("eval_jitter") or "none")  # fmt: skip
         groups.setdefault(key, []).append({**r, "pretrain_seed": pseed})
     out = []
@@ -520,8 +528,8 @@ def to_markdown(aggregates: pd.DataFrame, name: str = "results") -> str:
     per encoder and condition, for success and for relative success, with every note below it."""
     recs = _rows(aggregates)
     out = ["## Aggregates over runs", "",
-           "A *run* is one pretraining draw of an encoder (its pretraining seed, or its weights hash where none is "
-           "recorded) with one policy seed; a *task* is an env. Each entry is the IQM (interquartile mean) of an "
+           "A *run* is one pretraining draw of an encoder (its pretraining seed; `fixed` for an encoder with no "
+           "checkpoint; else its weights hash) with one policy seed; a *task* is an env. Each entry is the IQM (interquartile mean) of an "
            "encoder's runs × tasks matrix of per-run success rates in one condition (eval view / eval jitter), with "
            f"its stratified-bootstrap {CONFIDENCE:.0%} interval ({REPS} resamples of the runs within each task, seed "
            f"{SEED}); episodes of different runs are never pooled. *Relative* divides each run's success by the same "
