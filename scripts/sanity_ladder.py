@@ -23,16 +23,18 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", required=True)
     p.add_argument("--out", required=True)
+    p.add_argument("--demos", type=int, default=50, help="expert demos the policies are cloned from (default: 50)")
     p.add_argument("--json", default=None, help="also write the rows and the rungs here")
     args = p.parse_args(argv)
-    rows, result = run_ladder(args.env, args.out)
+    rows, result = run_ladder(args.env, args.out, demos=args.demos)
     for enc, rs in rows.items():
         print(enc, " ".join(f"{r['eval_view']}={r['success']:.2f}" for r in rs))
     for rung, ok in result.items():
         print(f"{'pass' if ok else 'FAIL'}  {rung}")
     if args.json:
         table = {enc: [{k: r.get(k) for k in KEEP} for r in rs] for enc, rs in rows.items()}
-        Path(args.json).write_text(json.dumps({"env": args.env, "rungs": result, "rows": table}, indent=1) + "\n")
+        doc = {"env": args.env, "demos": args.demos, "rungs": result, "rows": table}
+        Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
     return 0 if all(result.values()) else 1
 
 

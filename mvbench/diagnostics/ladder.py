@@ -9,6 +9,9 @@ front@+10, +20, +30 and left), on any env, the ladder's three rungs:
    that is not viewpoint-robust.
 
 ``scripts/sanity_ladder.py`` runs it on any env; tests/test_ladder.py holds it on the quick preset's.
+``demos`` is the one knob: an env whose expert episodes are short gives the policy few transitions from 50
+demos (FetchReach: 7.6 steps each, 380 in all, against ButtonPress's 2,980), so its ladder may be run on
+more; docs/evaluation.md says which count each published ladder used.
 """
 
 from __future__ import annotations
@@ -32,10 +35,13 @@ def rungs(state: list[dict], pixels: list[dict], home: str = "front") -> dict[st
     }
 
 
-def run_ladder(env: str, out: str | Path, progress: bool = True) -> tuple[dict[str, list[dict]], dict[str, bool]]:
-    """Evaluate ``state`` and ``pixels`` on ``env`` (cells kept under ``out``, so a re-run resumes)."""
+def run_ladder(
+    env: str, out: str | Path, demos: int = 50, progress: bool = True
+) -> tuple[dict[str, list[dict]], dict[str, bool]]:
+    """Evaluate ``state`` and ``pixels`` on ``env`` from ``demos`` demos (cells kept under ``out``, so a re-run
+    resumes)."""
     rows = {
-        enc: evaluate(EvalConfig(encoder=enc, env=env, out=str(Path(out) / enc)), progress=progress)
+        enc: evaluate(EvalConfig(encoder=enc, env=env, demos=demos, out=str(Path(out) / enc)), progress=progress)
         for enc in ("state", "pixels")
     }
     return rows, rungs(rows["state"], rows["pixels"])
