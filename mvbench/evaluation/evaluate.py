@@ -124,6 +124,10 @@ def plan(cfg: EvalConfig) -> Plan:
     parse_jitter(cfg.train_jitter)  # unknown presets: clear errors
     for vs in evals:  # the eval env turns the jitter by the set's azimuth: out of range only once it is built
         parse_jitter(cfg.eval_jitter).shifted(vs.azimuth)
+    if cls.online and len(train) > 1:
+        raise MvbenchError(
+            f"protocol {cfg.protocol!r} trains in one env: give one train view set, not {cfg.train_views!r}"
+        )
     prompts = [v.strip() for v in cfg.prompt_views.split(",") if v.strip()] if cls.needs_prompts else []
     check_views(cfg.env, prompts, "prompt view")
     for name, value in (("demos", cfg.demos), ("episodes", cfg.episodes), ("threads", cfg.threads),
@@ -235,9 +239,11 @@ def trained_policy(p: Plan, encoder, seed: int, demos_fn, progress: bool) -> dic
             def snapshot(step: int) -> None:
                 snaps.update({f"step{step}.{k}": v.detach().clone() for k, v in pol.state_dict().items()})
 
+            online = {"env_fn": _train_env_fn(p, encoder), "workdir": weights.with_suffix(".run")} if pol.online else {}
             t0 = time.perf_counter()
             with timed("policy training"):
-                history = pol.fit(episodes, p.budget, seed, progress, on_checkpoint=snapshot, checkpoint_at=steps)
+                history = pol.fit(episodes, p.budget, seed, progress, on_checkpoint=snapshot, checkpoint_at=steps,
+                                  **online)  # fmt: skip
             state = {f"final.{k}": v.detach().contiguous() for k, v in pol.state_dict().items()} | snaps
             save_file({k: v.contiguous() for k, v in state.items()}, str(weights) + ".tmp")
             Path(str(weights) + ".tmp").replace(weights)
@@ -252,8 +258,23 @@ def trained_policy(p: Plan, encoder, seed: int, demos_fn, progress: bool) -> dic
         pol = p.policy_cls(**m["dims"], **m["config"])
         pol.load_state_dict({k[len(key) + 1 :]: v for k, v in state.items() if k.startswith(key + ".")})
         pol.eval()
+        pol.history = m["history"]
         out[p.budget if key == "final" else int(key[4:])] = pol
     return out
+
+
+def _train_env_fn(p: Plan, encoder):
+    """An online protocol's training env: the train view set, with the train jitter, as frozen features."""
+    from mvbench.wrappers import FrozenFeatures
+
+    c, vs = p.cfg, p.train_sets[0]
+
+    def make() -> gym.Env:
+        env = gym.make(c.env, views=list(vs.views), jitter=c.train_jitter, width=c.width, height=c.width,
+                       quality=c.quality, render_threads=1)  # fmt: skip
+        return FrozenFeatures(env, encoder, views=vs.views)
+
+    return make
 
 
 def _new_policy(p: Plan, episodes: list[EpisodeFeatures], config: dict) -> Policy:
@@ -283,7 +304,8 @@ def _prompt_fn(p: Plan, encoder, view: str):
 
 
 # ------------------------------------------------------------------------------------ the run
-def _row(p: Plan, cell: Cell, encoder, outcomes_by_step: dict[int, list[dict]], shift: float, wall: float) -> dict:
+def _row(p: Plan, cell: Cell, encoder, outcomes_by_step: dict[int, list[dict]], shift: float, wall: float,
+         history: list[dict] | None = None) -> dict:  # fmt: skip
     c = p.cfg
     final = outcomes_by_step[p.budget]
     succ = int(sum(o["success"] for o in final))
@@ -309,8 +331,16 @@ def _row(p: Plan, cell: Cell, encoder, outcomes_by_step: dict[int, list[dict]], 
         "mean_length": float(np.mean([o["length"] for o in final])), "harness_version": ident["harness_version"],
         "config_hash": stable_hash(ident), "cell_hash": cell.hash, "wall_s": wall,
         **provenance(), "checkpoint": c.checkpoint, "prompt_view": cell.prompt_view, "curve": curve,
-        "outcomes": final, "config": ident,
+        "outcomes": final, "config": ident, **_learning(p, history),
     }  # fmt: skip
+
+
+def _learning(p: Plan, history: list[dict] | None) -> dict:
+    """An online protocol's learning curve (one row per training episode: env steps so far, return, length,
+    success) and its env steps; nothing for an offline one."""
+    if not p.policy_cls.online:
+        return {}
+    return {"env_steps": p.budget, "learning_curve": history}
 
 
 def in_distribution(p: Plan, vs: ViewSet) -> bool:
@@ -421,7 +451,8 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
             if prompt_env is not None:
                 prompt_env.close()
         shift = view_shift(cfg.env, p.train_sets, cell.vs, cfg.width)
-        write_row(out, _row(p, cell, encoder, results, shift, time.perf_counter() - t0))
+        history = getattr(policies[p.budget], "history", None)
+        write_row(out, _row(p, cell, encoder, results, shift, time.perf_counter() - t0, history))
 
 
 class MissingCellsError(MvbenchError):

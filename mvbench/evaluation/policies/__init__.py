@@ -3,8 +3,8 @@
     policy_class("bc")          # -> mvbench.evaluation.policies.bc.BCPolicy
     PROTOCOLS                   # id -> "module:Class" (imported lazily)
 
-A new protocol (e.g. the SB3 RL ones) is a :class:`~mvbench.evaluation.policies.base.Policy` subclass plus
-one row here.
+A new protocol is a :class:`~mvbench.evaluation.policies.base.Policy` subclass plus one row here. An
+*online* one (``online = True``: ``ppo``, ``sac``) is also handed a function that builds its training env.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ PROTOCOLS: dict[str, str] = {
     "bc": "mvbench.evaluation.policies.bc:BCPolicy",
     "diffusion": "mvbench.evaluation.policies.diffusion:DiffusionPolicy",
     "latent-prompt": "mvbench.evaluation.policies.latent_prompt:LatentPromptPolicy",
+    "ppo": "mvbench.evaluation.policies.sb3:PPOPolicy",
+    "sac": "mvbench.evaluation.policies.sb3:SACPolicy",
 }
 
 DEFAULT_PROTOCOL = "bc"

@@ -74,6 +74,11 @@ class Policy(nn.Module):
     """Gradient steps of the fixed training budget (the headline result is the policy at the end of it)."""
     needs_prompts: ClassVar[bool] = False
     """True when :meth:`act` needs a latent-action prompt (the ``latent-prompt`` protocol)."""
+    online: ClassVar[bool] = False
+    """True when the policy learns in the env (``ppo``, ``sac``): the harness then also passes :meth:`fit`
+    ``env_fn`` (builds a training env whose observation is [features; proprio]: the train view set with
+    the train jitter, :class:`mvbench.wrappers.FrozenFeatures`) and ``workdir`` (where it may save a run
+    to resume), and the budget counts env steps; ``fit``'s return is then the learning curve."""
 
     def __init__(self, obs_dim: int, proprio_dim: int, action_dim: int, prompt_dim: int = 0, **config: Any):
         super().__init__()

@@ -1,0 +1,126 @@
+"""The ``ppo`` and ``sac`` protocols: tiny cells end to end, learning curves, seeding, resume after a kill."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from mvbench.errors import MvbenchError
+from mvbench.evaluation.evaluate import EvalConfig, evaluate
+from mvbench.evaluation.policies import policy_class
+from mvbench.evaluation.policies.base import EpisodeFeatures
+from mvbench.evaluation.policies.sb3 import TRAIN_SEED, PPOPolicy
+
+ENV = "MultiView-FetchReach-v0"
+VOLATILE = ("date", "wall_s", "git_sha")
+
+pytestmark = pytest.mark.usefixtures("mvbench_cache")
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """As the harness runs (EvalConfig.threads): on a busy 2-core machine two threads make SAC's small
+    updates ~20x slower (measured: 191 s against 11 s for the toy fit below)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def tiny(out, protocol, **kw) -> EvalConfig:
+    base = dict(encoder="state", env=ENV, protocol=protocol, train_views="front", eval_views="front,front@+30",
+                demos=3, episodes=2, budget=300, out=str(out))  # fmt: skip
+    return EvalConfig(**{**base, **kw})
+
+
+@pytest.mark.parametrize("protocol", ["ppo", "sac"])
+def test_a_tiny_cell_end_to_end_with_its_learning_curve(tmp_path, protocol):
+    rows = evaluate(tiny(tmp_path / "a", protocol), progress=False)
+    assert [r["eval_view"] for r in rows] == ["front", "front@+30"]
+    for r in rows:
+        assert r["protocol"] == protocol and r["budget"] == r["env_steps"] == 300 and r["n"] == 2
+        curve = r["learning_curve"]
+        assert curve and all(set(c) == {"env_steps", "return", "length", "success"} for c in curve)
+        steps = [c["env_steps"] for c in curve]
+        assert steps == sorted(steps) and 0 < steps[-1] <= 300
+        # an episode ends at success or at the env's horizon (50 steps for FetchReach)
+        assert all(c["success"] or c["length"] == 50 for c in curve)
+    assert not list((tmp_path / "a" / "policies").glob("*.run"))  # the run's save is gone once stored
+    again = evaluate(tiny(tmp_path / "b", protocol), progress=False)
+    strip = lambda rs: [{k: v for k, v in r.items() if k not in VOLATILE} for r in rs]  # noqa: E731
+    assert strip(again) == strip(rows)  # seeded: the same rows from an empty results dir
+
+
+def test_online_protocols_take_one_train_view_set(tmp_path):
+    with pytest.raises(MvbenchError, match="trains in one env: give one train view set"):
+        evaluate(tiny(tmp_path, "ppo", train_views="front,left"), progress=False)
+
+
+class _Killed(Exception):
+    pass
+
+
+def _demos(n=3, t=10):
+    rng = np.random.default_rng(0)
+    return [EpisodeFeatures(rng.normal(size=(t, 6)).astype(np.float32), rng.normal(size=(t, 4)).astype(np.float32),
+                            rng.uniform(-1, 1, (t, 4)).astype(np.float32)) for _ in range(n)]  # fmt: skip
+
+
+class _Toy(gym.Env):
+    """[features (6); proprio (4)] observations, 4-d actions, 20-step episodes, success at random."""
+
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (10,), dtype=np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
+
+    def __init__(self, kill_after=None, seeds=None):
+        self.t, self.total, self.kill_after, self.seeds = 0, 0, kill_after, seeds
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        if seed is not None and self.seeds is not None:
+            self.seeds.append(seed)
+        self.t = 0
+        return self.np_random.normal(size=10).astype(np.float32), {"success": False}
+
+    def step(self, action):
+        self.t, self.total = self.t + 1, self.total + 1
+        if self.kill_after is not None and self.total > self.kill_after:
+            raise _Killed
+        ok = bool(self.np_random.uniform() < 0.02)
+        obs = self.np_random.normal(size=10).astype(np.float32)
+        return obs, -float(np.abs(action).sum()), ok, self.t >= 20, {"success": ok}
+
+
+def test_a_killed_run_resumes_from_its_last_save(tmp_path, monkeypatch):
+    monkeypatch.setattr(PPOPolicy, "save_every", 128)
+    work = tmp_path / "run"
+    pol = PPOPolicy(6, 4, 4)
+    with pytest.raises(_Killed):
+        pol.fit(_demos(), 512, seed=0, env_fn=lambda: _Toy(kill_after=300), workdir=work)
+    assert (work / "model.zip").exists()
+    from stable_baselines3 import PPO
+
+    saved = PPO.load(str(work / "model.zip"), device="cpu").num_timesteps
+    assert 128 <= saved < 512
+    curve = PPOPolicy(6, 4, 4).fit(_demos(), 512, seed=0, env_fn=_Toy, workdir=work)
+    steps = [c["env_steps"] for c in curve]
+    assert steps == sorted(steps) and len(steps) == len(set(steps)) and steps[-1] <= 512
+    assert sum(c["length"] for c in curve) <= 512  # no env step counted twice
+    assert not work.exists()
+
+
+def test_training_envs_are_seeded_apart_from_demos_and_evaluation():
+    seeds = []
+    pol = policy_class("ppo")(6, 4, 4, n_envs=2)
+    pol.fit(_demos(), 128, seed=1, env_fn=lambda: _Toy(seeds=seeds))
+    assert seeds[:2] == [TRAIN_SEED + 1000, TRAIN_SEED + 1001]
+
+
+def test_the_stored_policy_acts_like_the_trained_one(tmp_path):
+    pol = policy_class("sac")(6, 4, 4)
+    pol.fit(_demos(), 200, seed=0, env_fn=_Toy)
+    again = policy_class("sac")(6, 4, 4, **{k: v for k, v in pol.config().items()})
+    again.load_state_dict(pol.state_dict())
+    x, p = np.ones((3, 6), np.float32), np.zeros((3, 4), np.float32)
+    np.testing.assert_array_equal(pol.act(x, p), again.act(x, p))
+    assert pol.act(x, p).shape == (3, 4) and np.abs(pol.act(x, p)).max() <= 1.0
