@@ -45,7 +45,7 @@ def _views_of(space: spaces.Space) -> list[str]:
     return list(space["pixels"].spaces)
 
 
-class FlattenViews(gym.ObservationWrapper):
+class FlattenViews(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """``{"pixels": {view: img}, "state": s}`` -> ``{view: img, ..., "state": s}``: one flat Dict.
 
     Each view keeps its uint8 ``(H, W, 3)`` Box, so SB3's ``MultiInputPolicy`` gives it a CNN (SB3 moves
@@ -53,7 +53,8 @@ class FlattenViews(gym.ObservationWrapper):
     """
 
     def __init__(self, env: gym.Env):
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.ObservationWrapper.__init__(self, env)
         views = _views_of(env.observation_space)
         if STATE in views:
             raise MvbenchError(f"a view named {STATE!r} would collide with the state key; rename the view")
@@ -91,7 +92,7 @@ class _Encodes:
         return self._features(obs, info), reward, terminated, truncated, info
 
 
-class FrozenFeatures(_Encodes, gym.Wrapper):
+class FrozenFeatures(_Encodes, gym.Wrapper, gym.utils.RecordConstructorArgs):
     """The frozen ``encoder``'s fused features of ``views`` (default: every rendered view), concatenated
     with ``obs["state"]`` (unless ``state=False``): a float32 Box observation.
 
@@ -101,7 +102,8 @@ class FrozenFeatures(_Encodes, gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, encoder: FrozenEncoder, views: Sequence[str] | None = None, state: bool = True):
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, encoder=encoder, views=views, state=state)
+        gym.Wrapper.__init__(self, env)
         self.encoder, self.state = encoder, bool(state)
         self.views, self.observation_space = _setup(encoder, views, env.observation_space, self.state)
 

@@ -22,7 +22,7 @@ from mvbench.wrappers import FlattenViews, FrozenFeatures, FrozenFeaturesVector
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_flatten_views_passes_both_checkers_and_trains_ppo(env_id, make_env):
     env = FlattenViews(make_env(env_id, views=["front", "wrist"], render_threads=1))
-    assert list(env.observation_space) == ["front", "wrist", "state"]
+    assert set(env.observation_space) == {"front", "wrist", "state"}  # gymnasium sorts a Dict's keys
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     sb3_check_env(env, warn=True)
