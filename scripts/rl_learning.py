@@ -19,6 +19,7 @@ import numpy as np
 
 from mvbench.evaluation.closed_loop import eval_seeds, make_eval_env, parse_view_set
 from mvbench.evaluation.evaluate import EvalConfig, evaluate
+from mvbench.train.quick import default_checkpoint, needs_checkpoint
 
 KEEP = ("encoder", "env", "protocol", "train_views", "eval_view", "shift_deg", "n", "successes", "success", "ci_low",
         "ci_high", "budget", "env_steps", "pretrain_seed", "git_sha", "wall_s")  # fmt: skip
@@ -83,7 +84,10 @@ def main(argv=None) -> int:
     p.add_argument("--plot", default=None)
     args = p.parse_args(argv)
     t0 = time.perf_counter()
-    cfg = EvalConfig(encoder=args.encoder, checkpoint=args.checkpoint, env=args.env, protocol=args.protocol,
+    checkpoint = args.checkpoint
+    if checkpoint is None and needs_checkpoint(args.encoder):  # the default checkpoint (pretraining seed 0), cached
+        checkpoint = str(default_checkpoint(args.encoder, args.env))
+    cfg = EvalConfig(encoder=args.encoder, checkpoint=checkpoint, env=args.env, protocol=args.protocol,
                      budget=args.budget, eval_views=args.eval_views, episodes=args.episodes, out=args.out)  # fmt: skip
     rows = evaluate(cfg)
     wall = time.perf_counter() - t0
