@@ -2,7 +2,7 @@
 
 A module may import from its own layer and the layers before it in :data:`ORDER`, never from one after
 it. A new module lands in a layer by its folder; a new top-level module of ``mvbench/`` must be one of
-the bottom helpers or the CLI.
+the bottom helpers, the CLI, or a public name that re-exports one layer (:data:`FACADES`).
 """
 
 import ast
@@ -12,6 +12,8 @@ REPO = Path(__file__).resolve().parents[1]
 ORDER = ["bottom", "sim", "envs", "data", "encoders", "train", "evaluation", "reports", "diagnostics", "cli"]
 BOTTOM = {"errors", "checks", "timing", "storage", "versions"}
 FOLDERS = {"sim", "data", "train", "evaluation", "reports", "diagnostics", "envs", "encoders"}
+#: top-level modules that only re-export a layer under a short public name (``mvbench.wrappers``)
+FACADES = {"wrappers": "evaluation"}
 
 
 def layer(module: str) -> str | None:
@@ -21,6 +23,8 @@ def layer(module: str) -> str | None:
     head = parts[1]
     if head in BOTTOM:
         return "bottom"
+    if head in FACADES:
+        return FACADES[head]
     return "cli" if head == "cli" else head if head in FOLDERS else None
 
 
@@ -60,8 +64,11 @@ def test_every_import_points_down_the_layers():
 
 
 def test_every_module_is_in_a_layer():
-    loose = [p.name for p in (REPO / "mvbench").glob("*.py") if p.stem not in BOTTOM | {"cli", "__init__"}]
-    assert not loose, f"top-level modules outside the bottom helpers and the CLI: {loose}"
+    loose = [p.name for p in (REPO / "mvbench").glob("*.py") if p.stem not in BOTTOM | set(FACADES) | {"cli", "__init__"}]
+    assert not loose, f"top-level modules outside the bottom helpers, the facades and the CLI: {loose}"
+    for name in FACADES:  # a facade only re-exports: no code of its own
+        tree = ast.parse((REPO / "mvbench" / f"{name}.py").read_text())
+        assert all(isinstance(n, (ast.Expr, ast.ImportFrom, ast.Assign)) for n in tree.body), name
     assert all(layer(module_of(p)) for p in _sources()), "a module outside every layer"
 
 

@@ -3,28 +3,20 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-import torch
 
 from mvbench.errors import MvbenchError
 from mvbench.evaluation.evaluate import EvalConfig, evaluate
 from mvbench.evaluation.policies import policy_class
 from mvbench.evaluation.policies.base import EpisodeFeatures
 from mvbench.evaluation.policies.sb3 import TRAIN_SEED, PPOPolicy
+from mvbench.evaluation.results import read_rows
 
 ENV = "MultiView-FetchReach-v0"
 VOLATILE = ("date", "wall_s", "git_sha")
 
-pytestmark = pytest.mark.usefixtures("mvbench_cache")
-
-
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """As the harness runs (EvalConfig.threads): on a busy 2-core machine two threads make SAC's small
-    updates ~20x slower (measured: 191 s against 11 s for the toy fit below)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+#: one torch thread, as the harness runs (EvalConfig.threads): on this busy 2-core machine two threads
+#: made the SAC fit below ~20x slower (191 s against 11 s)
+pytestmark = pytest.mark.usefixtures("mvbench_cache", "one_torch_thread")
 
 
 def tiny(out, protocol, **kw) -> EvalConfig:
@@ -124,3 +116,51 @@ def test_the_stored_policy_acts_like_the_trained_one(tmp_path):
     x, p = np.ones((3, 6), np.float32), np.zeros((3, 4), np.float32)
     np.testing.assert_array_equal(pol.act(x, p), again.act(x, p))
     assert pol.act(x, p).shape == (3, 4) and np.abs(pol.act(x, p)).max() <= 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_kill_9_mid_training_then_rerun_resumes_from_the_save(tmp_path, mvbench_cache):
+    """A real SIGKILL of ``mvbench evaluate --protocol ppo`` after its first save (5000 env steps): the re-run
+    starts from the save, finishes, and stores one policy and one row per cell."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "mvbench.cli", "evaluate", "--encoder", "state", "--env", ENV, "--protocol", "ppo",
+           "--demos", "3", "--episodes", "2", "--budget", "7000", "--eval-views", "front", "--out", str(out)]  # fmt: skip
+    env = {**os.environ, "MVBENCH_CACHE": str(mvbench_cache)}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 600
+    while time.time() < deadline and not list((out / "policies").glob("*.run/model.zip")):
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    (run,) = list((out / "policies").glob("*.run"))
+    from stable_baselines3 import PPO
+
+    assert PPO.load(str(run / "model.zip"), device="cpu").num_timesteps >= 5000
+    assert not list((out / "cells").glob("*.json"))
+    t0 = time.time()
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    (row,) = read_rows([out])
+    assert row["env_steps"] == 7000 and len(list((out / "policies").glob("*.safetensors"))) == 1
+    assert not list((out / "policies").glob("*.run"))
+    steps = [c["env_steps"] for c in row["learning_curve"]]
+    assert steps == sorted(steps) and steps[-1] <= 7000 and any(s > 5000 for s in steps)
+    assert time.time() - t0 < 600
+
+
+def test_the_docs_example_runs():
+    """docs/rl.md's first example, as written (SB3 on FlattenViews and on FrozenFeatures)."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "docs" / "rl.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    exec(compile(code, "docs/rl.md", "exec"), {})

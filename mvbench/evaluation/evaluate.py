@@ -265,7 +265,7 @@ def trained_policy(p: Plan, encoder, seed: int, demos_fn, progress: bool) -> dic
 
 def _train_env_fn(p: Plan, encoder):
     """An online protocol's training env: the train view set, with the train jitter, as frozen features."""
-    from mvbench.wrappers import FrozenFeatures
+    from mvbench.evaluation.wrappers import FrozenFeatures
 
     c, vs = p.cfg, p.train_sets[0]
 
