@@ -57,6 +57,7 @@ class SB3Policy(Policy):
     """Base of the SB3 protocols: the algorithm's MLP policy as a submodule, trained by the algorithm."""
 
     online: ClassVar[bool] = True
+    code_version = 1
     default_steps = 20_000
     save_every: ClassVar[int] = 5000
     """Env steps between two saves of a run in progress (how much a kill can lose; not a number-moving setting)."""
@@ -197,10 +198,12 @@ class SB3Policy(Policy):
 
 
 class PPOPolicy(SB3Policy):
-    """PPO (clipped surrogate, GAE), SB3's defaults but for a shorter rollout for short budgets."""
+    """PPO (clipped surrogate, GAE), SB3's defaults but for the rollout: the budget in whole rollouts of at
+    most 1024 steps per env (20,000 steps: 20 rollouts of 1000), so that PPO, which only stops between
+    rollouts, trains for the budget and not up to a rollout more."""
 
     name = "ppo"
-    code_version = 1
+    code_version = 2
 
     @staticmethod
     def _algo():
@@ -209,7 +212,10 @@ class PPOPolicy(SB3Policy):
         return PPO
 
     def _algo_kwargs(self, steps: int) -> dict[str, Any]:
-        return {"n_steps": max(64, min(1024, steps // (4 * self.n_envs))), "batch_size": 64}
+        per_env = -(-steps // self.n_envs)
+        rollouts = -(-per_env // 1024)
+        n_steps = -(-per_env // rollouts)
+        return {"n_steps": n_steps, "batch_size": min(64, n_steps * self.n_envs)}
 
     def _mean_action(self, policy, obs):
         return policy.get_distribution(obs).distribution.mean
