@@ -86,18 +86,18 @@ class _Toy(gym.Env):
 def test_a_killed_run_resumes_from_its_last_save(tmp_path, monkeypatch):
     monkeypatch.setattr(PPOPolicy, "save_every", 128)
     work = tmp_path / "run"
-    pol = PPOPolicy(6, 4, 4)
+    pol = PPOPolicy(6, 4, 4)  # 1536 steps: two rollouts of 768; killed in the second
     with pytest.raises(_Killed):
-        pol.fit(_demos(), 512, seed=0, env_fn=lambda: _Toy(kill_after=300), workdir=work)
+        pol.fit(_demos(), 1536, seed=0, env_fn=lambda: _Toy(kill_after=1000), workdir=work)
     assert (work / "model.zip").exists()
     from stable_baselines3 import PPO
 
     saved = PPO.load(str(work / "model.zip"), device="cpu").num_timesteps
-    assert 128 <= saved < 512
-    curve = PPOPolicy(6, 4, 4).fit(_demos(), 512, seed=0, env_fn=_Toy, workdir=work)
+    assert saved == 768  # saved between the two rollouts, not inside one
+    curve = PPOPolicy(6, 4, 4).fit(_demos(), 1536, seed=0, env_fn=_Toy, workdir=work)
     steps = [c["env_steps"] for c in curve]
-    assert steps == sorted(steps) and len(steps) == len(set(steps)) and steps[-1] <= 512
-    assert sum(c["length"] for c in curve) <= 512  # no env step counted twice
+    assert steps == sorted(steps) and len(steps) == len(set(steps)) and 1536 - 20 <= steps[-1] <= 1536
+    assert sum(c["length"] for c in curve) <= 1536  # no env step counted twice
     assert not work.exists()
 
 

@@ -7,8 +7,8 @@ views with the train jitter, wrapped in :class:`mvbench.wrappers.FrozenFeatures`
 steps, not gradient steps. Training layouts are seeded from ``TRAIN_SEED + 1000 * seed + i`` (env i of
 ``n_envs``), never a demo's or an evaluation episode's seed.
 
-Every ``save_every`` env steps the run is saved with SB3's own ``save`` (and SAC's replay buffer) under
-the harness's work directory, so that a killed cell resumes from there; the finished policy is stored
+Every ``save_every`` env steps (at the first rollout boundary after them) the run is saved with SB3's
+own ``save`` (and SAC's replay buffer) under the harness's work directory, so that a killed cell resumes from there; the finished policy is stored
 like any other (safetensors), and the work directory is removed. ``bc_steps > 0`` first regresses the
 actor's mean action onto the demos' expert actions for that many steps (``bc_steps`` is in the cell's
 identity, so such a cell says so). The learning curve (``history``) is one row per finished training
@@ -139,6 +139,14 @@ class SB3Policy(Policy):
             def _on_training_start(self) -> None:
                 self.bar = tqdm(total=steps, initial=self.model.num_timesteps, desc=me.name, unit="step",
                                 disable=not progress, leave=False)  # fmt: skip
+                self.saved_at = self.model.num_timesteps
+
+            def _on_rollout_start(self) -> None:
+                # between rollouts: everything collected so far has been trained on (PPO's rollout buffer
+                # is not saved, so a save inside a rollout would resume past steps it never learnt from)
+                if work is not None and self.num_timesteps - self.saved_at >= me.save_every:
+                    me._save(self.model, work, curve)
+                    self.saved_at = self.num_timesteps
 
             def _on_step(self) -> bool:
                 self.bar.update(self.training_env.num_envs)
@@ -147,8 +155,6 @@ class SB3Policy(Policy):
                         ep = info["episode"]
                         curve.append({"env_steps": int(self.num_timesteps), "return": float(ep["r"]),
                                       "length": int(ep["l"]), "success": bool(info["success"])})  # fmt: skip
-                if work is not None and self.num_timesteps % me.save_every < self.training_env.num_envs:
-                    me._save(self.model, work, curve)
                 return True
 
             def _on_training_end(self) -> None:
