@@ -35,7 +35,7 @@ from mvbench.evaluation.features import episode_features, episode_latents, promp
 from mvbench.evaluation.frozen import check_input, load_frozen
 from mvbench.evaluation.policies import policy_class
 from mvbench.evaluation.policies.base import EpisodeFeatures, Policy
-from mvbench.evaluation.results import cell_path, provenance, read_row, wilson, write_row
+from mvbench.evaluation.results import cell_path, git_sha, provenance, read_row, wilson, write_row
 from mvbench.sim.cameras import MAX_IMAGE_SIZE
 from mvbench.sim.jitter import parse_jitter
 from mvbench.sim.render import get_quality
@@ -388,6 +388,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
         MissingCellsError: a cell that another process claimed has no result once that process is gone.
     """
     p = plan(cfg)
+    git_sha()  # read (and cached) now: rows name the commit this process started from, not a later one
     torch.set_num_threads(cfg.threads)
     all_views = [v for vs in p.train_sets + p.eval_sets for v in vs.views]
     encoder = load_frozen(cfg.encoder, cfg.checkpoint, views=list(dict.fromkeys(all_views)), image_size=cfg.width,
