@@ -46,6 +46,9 @@ def test_a_tiny_cell_end_to_end_with_its_learning_curve(tmp_path, protocol):
 def test_online_protocols_take_one_train_view_set(tmp_path):
     with pytest.raises(MvbenchError, match="trains in one env: give one train view set"):
         evaluate(tiny(tmp_path, "ppo", train_views="front,left"), progress=False)
+    with pytest.raises(MvbenchError, match="writes its learning curve .* drop --curve 2"):
+        evaluate(tiny(tmp_path, "sac", curve=2), progress=False)
+    assert not tmp_path.exists() or not any(tmp_path.iterdir())  # refused before any work
 
 
 class _Killed(Exception):

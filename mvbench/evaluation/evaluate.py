@@ -128,6 +128,11 @@ def plan(cfg: EvalConfig) -> Plan:
         raise MvbenchError(
             f"protocol {cfg.protocol!r} trains in one env: give one train view set, not {cfg.train_views!r}"
         )
+    if cls.online and cfg.curve:
+        raise MvbenchError(
+            f"--curve evaluates policy checkpoints of offline protocols; {cfg.protocol!r} writes its learning curve "
+            f"(success and return against env steps) into every cell instead: drop --curve {cfg.curve}"
+        )
     prompts = [v.strip() for v in cfg.prompt_views.split(",") if v.strip()] if cls.needs_prompts else []
     check_views(cfg.env, prompts, "prompt view")
     for name, value in (("demos", cfg.demos), ("episodes", cfg.episodes), ("threads", cfg.threads),
