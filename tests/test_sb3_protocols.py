@@ -167,3 +167,17 @@ def test_the_docs_example_runs():
     text = (Path(__file__).parents[1] / "docs" / "rl.md").read_text()
     code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
     exec(compile(code, "docs/rl.md", "exec"), {})
+
+
+def test_ppo_bc_starts_from_the_demos_actions():
+    """``ppo-bc`` clones the demos before any env step: its initial actions are the expert's, ``ppo``'s are not."""
+    demos = _demos(n=4, t=30)
+    x = np.concatenate([np.concatenate([d.features for d in demos]), np.concatenate([d.proprio for d in demos])], 1)
+    want = np.concatenate([d.actions for d in demos])
+    errors = {}
+    for name in ("ppo", "ppo-bc"):
+        pol = policy_class(name)(6, 4, 4)
+        assert pol.config()["bc_steps"] == (1000 if name == "ppo-bc" else 0)
+        pol.fit(demos, 0, seed=0, env_fn=_Toy)  # a zero budget: the start alone
+        errors[name] = float(np.mean((pol.act(x[:, :6], x[:, 6:]) - want) ** 2))
+    assert errors["ppo-bc"] < 0.5 * errors["ppo"], errors

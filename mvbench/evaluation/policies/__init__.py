@@ -19,6 +19,7 @@ PROTOCOLS: dict[str, str] = {
     "diffusion": "mvbench.evaluation.policies.diffusion:DiffusionPolicy",
     "latent-prompt": "mvbench.evaluation.policies.latent_prompt:LatentPromptPolicy",
     "ppo": "mvbench.evaluation.policies.sb3:PPOPolicy",
+    "ppo-bc": "mvbench.evaluation.policies.sb3:PPOFromBCPolicy",
     "sac": "mvbench.evaluation.policies.sb3:SACPolicy",
 }
 

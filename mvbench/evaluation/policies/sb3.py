@@ -218,13 +218,26 @@ class PPOPolicy(SB3Policy):
         return PPO
 
     def _algo_kwargs(self, steps: int) -> dict[str, Any]:
-        per_env = -(-steps // self.n_envs)
+        per_env = max(2, -(-steps // self.n_envs))  # SB3 needs batches of 2 or more
         rollouts = -(-per_env // 1024)
         n_steps = -(-per_env // rollouts)
         return {"n_steps": n_steps, "batch_size": min(64, n_steps * self.n_envs)}
 
     def _mean_action(self, policy, obs):
         return policy.get_distribution(obs).distribution.mean
+
+
+class PPOFromBCPolicy(PPOPolicy):
+    """``ppo-bc``: :class:`PPOPolicy` whose actor first clones the demos (1000 minibatches of 256, MSE on the
+    mean action), then learns online as ``ppo`` does; the cell's ``policy_config`` records ``bc_steps``."""
+
+    name = "ppo-bc"
+    code_version = 1
+
+    def __init__(self, obs_dim: int, proprio_dim: int, action_dim: int, prompt_dim: int = 0,
+                 net_arch: tuple[int, ...] = (256, 256), learning_rate: float = 3e-4, gamma: float = 0.99,
+                 n_envs: int = 1, bc_steps: int = 1000):  # fmt: skip
+        super().__init__(obs_dim, proprio_dim, action_dim, prompt_dim, net_arch, learning_rate, gamma, n_envs, bc_steps)
 
 
 class SACPolicy(SB3Policy):
