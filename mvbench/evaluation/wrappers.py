@@ -25,7 +25,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 from gymnasium import spaces
 from gymnasium.vector import VectorEnv, VectorWrapper
 
@@ -80,6 +79,12 @@ def _setup(encoder: FrozenEncoder, views: Sequence[str] | None, space: spaces.Di
     return views, spaces.Box(-np.inf, np.inf, (dim,), dtype=np.float32)
 
 
+def _batch_features(w, obs: Mapping[str, Any], privileged: np.ndarray | None) -> np.ndarray:
+    """``(N, F [+ S])`` float32: the harness's fused features of a batch of observations, then their state."""
+    f = encode_frames(w.encoder, {v: np.asarray(obs["pixels"][v]) for v in w.views}, privileged)
+    return (np.concatenate([f, obs[STATE]], axis=1) if w.state else f).astype(np.float32)
+
+
 class _Encodes:
     """reset and step that replace the observation by ``self._features(obs, info)`` (info unchanged)."""
 
@@ -109,9 +114,8 @@ class FrozenFeatures(_Encodes, gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def _features(self, obs: Mapping[str, Any], info: Mapping[str, Any]) -> np.ndarray:
         priv = info.get("privileged_state")
-        f = encode_frames(self.encoder, {v: obs["pixels"][v][None] for v in self.views},
-                          None if priv is None else np.asarray(priv)[None])[0]  # fmt: skip
-        return np.concatenate([f, obs[STATE]]).astype(np.float32) if self.state else f.astype(np.float32)
+        batch = {"pixels": {v: obs["pixels"][v][None] for v in self.views}, STATE: obs[STATE][None]}
+        return _batch_features(self, batch, None if priv is None else np.asarray(priv)[None])[0]
 
 
 class FrozenFeaturesVector(_Encodes, VectorWrapper):
@@ -127,7 +131,4 @@ class FrozenFeaturesVector(_Encodes, VectorWrapper):
 
     def _features(self, obs: Mapping[str, Any], info: Mapping[str, Any]) -> np.ndarray:
         priv = info.get("privileged_state")
-        with torch.no_grad():
-            f = encode_frames(self.encoder, {v: np.asarray(obs["pixels"][v]) for v in self.views},
-                              None if priv is None else np.asarray(priv))  # fmt: skip
-        return np.concatenate([f, obs[STATE]], axis=1).astype(np.float32) if self.state else f.astype(np.float32)
+        return _batch_features(self, obs, None if priv is None else np.asarray(priv))
