@@ -1,144 +1,98 @@
-"""The scripted expert of the navigation env: a global path around the boxes, a local planner around people.
+"""The scripted expert of the navigation env: a reactive planner that reads the privileged state alone.
 
-Global: the shortest path on the layout's occupancy grid (:mod:`mvbench.envs.navigation.planner`),
-planned once per episode (boxes do not move). Local: a dynamic-window planner (Fox, Burgard and
-Thrun 1997) over a grid of (v, omega) commands: each command is rolled out for :data:`HORIZON` steps
-with the unicycle model while the people it can see (``info["privileged_state"]``: the nearest 8)
-keep their velocity; commands that come within :data:`PERSON_MARGIN` of a person or
-:data:`BOX_MARGIN` of a box are dropped, the rest are scored by how close they end to a carrot
-point :data:`LOOKAHEAD` metres ahead on the path, how long they stay out of people's personal space
-(0.45 m) and how fast they go. With every command dropped it turns on the spot towards the carrot.
+Each step it scores :data:`HEADINGS` candidate headings in the robot's frame by how well they point at the
+goal, how little they turn, and how far the robot's disc could drive along them before touching an
+obstacle point (:func:`clearance`): the boxes as the 16-ray range scan sees them, and the people where
+they are now and where they will be in 0.5 s and 1 s if they keep their velocity. The heading it steers
+to is the circular mean of the candidates under a softmax of their scores (:data:`TEMPERATURE`); it
+drives slower the less room there is along it, and stops turning in place once it faces it.
+
+It is a smooth function of ``info["privileged_state"]`` (Markovian, no global path, no memory): the
+input the ``state`` oracle's policy gets. An earlier expert (a dynamic-window planner on the global
+path, with a progress index and a back-off phase; in git history up to b9c51af) reached the goal as
+often but could not be cloned: a policy trained on its demos collided in 60-86% of episodes even from
+the full state (docs/experts.md, scripts/nav_bc/).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from mvbench.envs.navigation.env import DT
-from mvbench.envs.navigation.metrics import disc_box_distance
-from mvbench.envs.navigation.planner import shortest_path
-from mvbench.envs.navigation.tasks import OBSERVED_PEOPLE
+from mvbench.envs.navigation.tasks import OBSERVED_PEOPLE, SCAN_RANGE, SCAN_RAYS
 
-HORIZON = 12
-"""Steps each command is rolled out for (1.5 s at 8 Hz)."""
-LOOKAHEAD = 1.2
-PERSON_MARGIN = 0.08
-BOX_MARGIN = 0.03
-BOX_STEPS = 4
-"""Steps of a rollout checked against the boxes (0.5 s)."""
-BOX_COMFORT = 0.08
-"""Metres from a box below which a rollout pays (softly) for coming close (the global path keeps 0.15)."""
-PERSONAL_SPACE = 0.45
-V_GRID = np.array([-0.4, -0.2, 0.0, 0.2, 0.4, 0.6, 0.8, 1.0])  # backwards only to get out of a corner
-STALL_STEPS = 16
-"""Steps (2 s) without progress along the path after which the robot backs away from the boxes..."""
-RECOVERY = 8
-"""...for this many steps (1 s), then follows the path again."""
-W_GRID = np.linspace(-1.0, 1.0, 11)
+HEADINGS = np.linspace(-np.pi, np.pi, 72, endpoint=False)
+"""Candidate headings in the robot's frame (every 5 degrees; 0 = straight ahead)."""
+_UNIT = np.stack([np.cos(HEADINGS), np.sin(HEADINGS)], axis=1)
+_RAYS = 2 * np.pi * np.arange(SCAN_RAYS) / SCAN_RAYS
+_RAY_UNIT = np.stack([np.cos(_RAYS), np.sin(_RAYS)], axis=1)
+
+REACH = 2.0
+"""Metres of free driving beyond which a heading counts as fully clear."""
+BOX_POINT_RADIUS = 0.12
+"""Each scan hit is treated as a disc of this radius (fills the gaps between rays near the robot)."""
+PERSON_MARGIN = 0.25
+"""Metres added to a person's radius: the expert keeps the robot's disc this far from people's."""
+PREDICT = (0.0, 0.5, 1.0)
+"""Seconds ahead at which people (constant velocity) block headings."""
+TEMPERATURE = 0.8
+"""Softmax temperature over heading scores: higher is smoother (easier to clone), lower is greedier."""
+W_GOAL, W_STRAIGHT, W_CLEAR, W_BLOCKED = 2.0, 0.6, 3.0, 4.0
+"""Score weights: cos(angle to the goal), cos(turn), clearance / REACH, and a penalty below 0.3 m of room."""
+TURN_GAIN = 1.2
+"""omega (action units) per radian of heading error."""
+SLOW_DISTANCE = 0.8
+"""Metres of room over which the speed ramps from 0 (0.1 m of room) to full."""
 
 
-SPACING = 0.05
-"""Metres between the points the global path is resampled to."""
+def clearance(points: np.ndarray, radii: np.ndarray, robot_radius: float) -> np.ndarray:
+    """(len(HEADINGS),) metres the robot's disc (at the origin) can drive along each heading before it touches
+    one of the discs at ``points`` (P, 2) in the robot's frame with ``radii`` (P,), capped at REACH."""
+    if not len(points):
+        return np.full(len(HEADINGS), REACH)
+    ahead = _UNIT @ points.T  # (H, P) how far along each heading each point is
+    side = np.abs(_UNIT[:, :1] * points[None, :, 1] - _UNIT[:, 1:] * points[None, :, 0])
+    reach = radii[None] + robot_radius
+    in_path = (side < reach) & (ahead > -0.1)
+    free = ahead - np.sqrt(np.clip(reach**2 - side**2, 0.0, None))
+    return np.clip(np.where(in_path, free, REACH), 0.0, REACH).min(axis=1)
 
 
-def resample(polyline: np.ndarray) -> np.ndarray:
-    """Points every SPACING metres along a polyline (its two ends included)."""
-    seg = np.linalg.norm(np.diff(polyline, axis=0), axis=1)
-    arc = np.concatenate([[0.0], np.cumsum(seg)])
-    at = np.append(np.arange(0.0, arc[-1], SPACING), arc[-1])
-    return np.stack([np.interp(at, arc, polyline[:, k]) for k in range(2)], axis=1)
+def expert_action(privileged: np.ndarray, robot_radius: float, person_radius: float) -> np.ndarray:
+    """The (v, omega) action in [-1, 1] for one privileged state (95,) of the navigation env."""
+    s = np.asarray(privileged, dtype=float)
+    pose, goal = s[:3], s[5:7]
+    to_goal = goal - pose[:2]
+    distance = float(np.hypot(*to_goal))
+    bearing = math.remainder(math.atan2(to_goal[1], to_goal[0]) - pose[2], 2 * math.pi)
+    scan = s[-SCAN_RAYS:]
+    hit = scan < SCAN_RANGE - 1e-6
+    boxes = (scan[hit] + robot_radius)[:, None] * _RAY_UNIT[hit]
+    room = clearance(boxes, np.full(len(boxes), BOX_POINT_RADIUS), robot_radius)
+    present = s[7 : 7 + 5 * OBSERVED_PEOPLE].reshape(OBSERVED_PEOPLE, 5)[:, 4] > 0
+    mine = s[7 + 5 * OBSERVED_PEOPLE : 7 + 9 * OBSERVED_PEOPLE].reshape(OBSERVED_PEOPLE, 4)[present]
+    if len(mine):
+        people = np.concatenate([mine[:, :2] + t * mine[:, 2:] for t in PREDICT])
+        room = np.minimum(room, clearance(people, np.full(len(people), person_radius + PERSON_MARGIN), robot_radius))
+    score = (W_GOAL * np.cos(HEADINGS - bearing) + W_STRAIGHT * np.cos(HEADINGS)
+             + W_CLEAR * np.minimum(room, min(distance, REACH)) / REACH - W_BLOCKED * (room < 0.3))  # fmt: skip
+    weight = np.exp((score - score.max()) / TEMPERATURE)
+    heading = math.atan2(weight @ np.sin(HEADINGS), weight @ np.cos(HEADINGS))
+    room_ahead = float(np.interp(heading, HEADINGS, room, period=2 * np.pi))
+    v = max(math.cos(heading), 0.0) ** 2 * min(1.0, max(room_ahead - 0.1, 0.0) / SLOW_DISTANCE)
+    v = min(v, 0.3 + distance)  # slow down on the last metre
+    return np.array([np.clip(v, 0.0, 1.0), np.clip(TURN_GAIN * heading, -1.0, 1.0)], dtype=np.float32)
 
 
 class SocialNavExpert:
     """``expert(obs, info) -> action`` for one episode of a :class:`~mvbench.envs.navigation.env.MultiViewSocialNavEnv`."""
 
     def __init__(self, env) -> None:
-        self.env = env
-        self.path = resample(shortest_path(env.grid, env.robot[:2].copy(), env.goal.copy())[0])
-        self.commands = np.array([(v, w) for v in V_GRID for w in W_GRID])  # (K, 2) in action units
-        self._along = 0  # index of the path point reached so far (the carrot never moves back)
-        self._best, self._since = 0, 0  # the furthest index reached, and steps since it was
-
-    def carrot(self, xy: np.ndarray) -> np.ndarray:
-        """The path point LOOKAHEAD metres on from the path point closest to ``xy`` (never moving back)."""
-        self._along += int(np.argmin(np.linalg.norm(self.path[self._along :] - xy, axis=1)))
-        return self.path[min(self._along + int(round(LOOKAHEAD / SPACING)), len(self.path) - 1)]
-
-    def _stalled(self) -> bool:
-        """Whether the robot is in a recovery phase: RECOVERY steps after STALL_STEPS without progress."""
-        if self._along > self._best:
-            self._best, self._since = self._along, 0
-        else:
-            self._since += 1
-        if self._since >= STALL_STEPS + RECOVERY:
-            self._since = 0  # recovered or not: follow the path again
-        return self._since >= STALL_STEPS
-
-    def rollouts(self, pose: np.ndarray) -> np.ndarray:
-        """(K, HORIZON, 3) poses of every command held for the horizon."""
-        env = self.env
-        v = self.commands[:, 0] * env.max_speed
-        w = self.commands[:, 1] * env.max_turn
-        x, y, th = (np.full(len(v), c) for c in pose)
-        out = np.empty((len(v), HORIZON, 3))
-        for t in range(HORIZON):
-            th2 = th + w * DT
-            turning = np.abs(w) > 1e-9
-            safe_w = np.where(turning, w, 1.0)
-            x = np.where(turning, x + v / safe_w * (np.sin(th2) - np.sin(th)), x + v * np.cos(th) * DT)
-            y = np.where(turning, y - v / safe_w * (np.cos(th2) - np.cos(th)), y + v * np.sin(th) * DT)
-            th = th2
-            out[:, t] = np.stack([x, y, th], axis=1)
-        return out
+        self.robot_radius, self.person_radius = float(env.robot_radius), float(env.person_radius)
 
     def __call__(self, obs, info) -> np.ndarray:
-        env = self.env
-        s = np.asarray(info["privileged_state"], dtype=float)
-        pose, goal = s[:3], s[5:7]
-        people = s[7 : 7 + 5 * OBSERVED_PEOPLE].reshape(OBSERVED_PEOPLE, 5)
-        people = people[people[:, 4] > 0]
-        target = self.carrot(pose[:2])
-        paths = self.rollouts(pose)  # (K, H, 3)
-        xy = paths[..., :2]
-        k, h = xy.shape[:2]
-        # boxes stand still and the robot stops at once: a command is safe if its first BOX_STEPS are
-        # (a closer look than the margin is allowed where the robot already is that close, so it can leave)
-        clear_box = disc_box_distance(xy.reshape(-1, 2), env.robot_radius, env.boxes).min(axis=-1).reshape(k, h)
-        clear_now = float(disc_box_distance(pose[:2], env.robot_radius, env.boxes).min())
-        ok = clear_box[:, :BOX_STEPS].min(axis=1) >= min(BOX_MARGIN, clear_now)
-        near_box = np.clip(BOX_COMFORT - clear_box, 0.0, None).sum(axis=1)
-        social = np.zeros(k)
-        if len(people):
-            times = DT * np.arange(1, h + 1)
-            future = people[None, :, :2] + times[:, None, None] * people[None, :, 2:4]  # (H, N, 2)
-            gap = np.linalg.norm(xy[:, :, None, :] - future[None], axis=-1) - env.robot_radius - env.person_radius
-            nearest = gap.min(axis=2)  # (K, H)
-            gap_now = float(np.min(np.linalg.norm(people[:, :2] - pose[:2], axis=1)) - env.robot_radius - env.person_radius)
-            ok &= nearest.min(axis=1) >= min(PERSON_MARGIN, gap_now)
-            social = np.clip(PERSONAL_SPACE - nearest, 0.0, None).sum(axis=1)
-        # progress along the path (not distance to one point on it, which a box's corner can stand in front of):
-        # how far along the path the rollout ends, less how far off it
-        window = self.path[self._along : self._along + int(3 * LOOKAHEAD / SPACING)]
-        end = paths[:, -1]
-        d = np.linalg.norm(end[:, None, :2] - window[None], axis=2)  # (K, W)
-        nearest = d.argmin(axis=1)
-        progress = nearest * SPACING - 1.5 * d[np.arange(k), nearest]
-        if np.linalg.norm(goal - pose[:2]) < LOOKAHEAD:  # near the goal: any point of the rollout may reach it
-            progress = -np.linalg.norm(xy - goal, axis=2).min(axis=1)
-        # facing the carrot at the end (so that waiting for people means waiting turned the right way, not
-        # spinning), and no needless turning
-        facing = np.abs(np.remainder(np.arctan2(target[1] - end[:, 1], target[0] - end[:, 0]) - end[:, 2] + np.pi,
-                                     2 * np.pi) - np.pi) / np.pi  # fmt: skip
-        v = self.commands[:, 0]
-        cost = (-progress + 2.0 * social + 1.0 * near_box + 0.3 * facing - 0.1 * v + 0.5 * np.abs(np.minimum(v, 0.0))
-                + 0.05 * np.abs(self.commands[:, 1]))  # fmt: skip
-        if self._stalled():  # no progress along the path for STALL_STEPS: back away from the boxes a while
-            cost = -3.0 * np.minimum(clear_box.min(axis=1), 0.3) + 2.0 * social + 0.2 * facing
-        if not ok.any():
-            bearing = np.arctan2(*(target - pose[:2])[::-1]) - pose[2]
-            return np.array([0.0, np.clip(np.remainder(bearing + np.pi, 2 * np.pi) - np.pi, -1, 1)], dtype=np.float32)
-        best = int(np.argmin(np.where(ok, cost, np.inf)))
-        return self.commands[best].astype(np.float32)
+        return expert_action(info["privileged_state"], self.robot_radius, self.person_radius)
 
 
 def expert_for_env(env) -> SocialNavExpert:
