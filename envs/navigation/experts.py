@@ -36,7 +36,7 @@ PERSON_MARGIN = 0.25
 """Metres added to a person's radius: the expert keeps the robot's disc this far from people's."""
 PREDICT = (0.0, 0.5, 1.0)
 """Seconds ahead at which people (constant velocity) block headings."""
-TEMPERATURE = 0.8
+TEMPERATURE = 1.5
 """Softmax temperature over heading scores: higher is smoother (easier to clone), lower is greedier."""
 W_GOAL, W_STRAIGHT, W_CLEAR, W_BLOCKED = 2.0, 0.6, 3.0, 4.0
 """Score weights: cos(angle to the goal), cos(turn), clearance / REACH, and a penalty below 0.3 m of room."""
