@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-HARNESS_VERSION = 2
+HARNESS_VERSION = 3
 """Version of the code between an env id and a number, outside the encoder and policy classes:
 collecting and re-rendering demos, rendering, cameras and jitter, the experts, feature extraction,
 pretraining, policy training and closed-loop evaluation (the guarded list is in tests/test_identity.py).

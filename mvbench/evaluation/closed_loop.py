@@ -1,10 +1,12 @@
 """Closed-loop evaluation: a trained policy acting on frozen features, in the env, from one view set.
 
     vs = parse_view_set("front@+30")             # the front camera turned 30 degrees in azimuth
-    outcomes = run_episodes(env_id, vs, "none", encoder, policy, seeds=eval_seeds(0, 20))
+    envs = [make_eval_env(env_id, vs, "none") for _ in range(EPISODE_BATCH)]
+    outcomes = run_episodes(envs, vs, encoder, policy, seeds=eval_seeds(0, 20))
 
 Each step renders only the evaluated views, encodes them with the frozen encoder, and asks the
-policy for an action. An episode succeeds when ``info["success"]`` is set before the env's horizon.
+policy for an action; :data:`EPISODE_BATCH` episodes run side by side, so that one encoder forward
+serves all of them. An episode succeeds when ``info["success"]`` is set before the env's horizon.
 """
 
 from __future__ import annotations
@@ -93,36 +95,67 @@ def view_shift(env_id: str, train: Sequence[ViewSet], evaluated: ViewSet, width:
                for t in train)  # fmt: skip
 
 
-def run_episodes(env: gym.Env, vs: ViewSet, encoder: FrozenEncoder, policy: Policy, seeds: Sequence[int],
-                 prompts: Callable[[int, gym.Env], np.ndarray] | None = None,
+EPISODE_BATCH = 10
+"""Episodes of a cell run side by side, one env each: every step encodes all their frames in one encoder
+forward and asks the policy for all their actions at once. Part of the harness: which episodes share a
+batch can move a number (float sums in a batched forward), so changing it needs a HARNESS_VERSION bump."""
+
+
+def run_episodes(envs: gym.Env | Sequence[gym.Env], vs: ViewSet, encoder: FrozenEncoder, policy: Policy,
+                 seeds: Sequence[int], prompts: Callable[[int, gym.Env], np.ndarray] | None = None,
                  on_episode: Callable[[dict], None] | None = None) -> list[dict]:  # fmt: skip
-    """Run one episode per seed; ``prompts(seed, env)`` gives ``(T, Z)`` latent prompts (step t uses row
-    ``min(t, T-1)``) for the latent-prompt protocol. Returns ``[{"seed", "success", "length"}, ...]``, plus
-    the task's ``episode_metrics`` at the episode's last step (navigation: collision, spl, ...)."""
+    """Run one episode per seed, ``len(envs)`` at a time in lockstep (a wave: the next starts when all of
+    them have ended). ``prompts(seed, env)`` gives ``(T, Z)`` latent prompts (step t uses row
+    ``min(t, T-1)``) for the latent-prompt protocol. Returns ``[{"seed", "success", "length"}, ...]`` in
+    the order of ``seeds``, plus the task's ``episode_metrics`` at the episode's last step (navigation:
+    collision, spl, ...); ``on_episode`` is called as each episode ends."""
+    envs = [envs] if isinstance(envs, gym.Env) else list(envs)
     out = []
-    for seed in seeds:
-        prompt = prompts(seed, env) if prompts is not None else None
-        obs, info = env.reset(seed=seed)
-        policy.reset(1)
-        success, t = bool(info["success"]), 0
-        done = False
-        while not done:
-            with timed("encode"):
-                feats = encode_frames(encoder, {v: obs["pixels"][v][None] for v in vs.views},
-                                      info["privileged_state"][None])  # fmt: skip
-            z = None if prompt is None else prompt[min(t, len(prompt) - 1)][None]
-            with timed("act"):
-                action = policy.act(feats, obs["state"][None], z)[0]
-            obs, _, term, trunc, info = env.step(action)
-            t += 1
-            success = success or bool(info["success"])
-            done = term or trunc
-        spec = env.unwrapped.task_spec
-        extra = {k: _finite_or_none(info[spec.backend][k]) for k in spec.episode_metrics}
-        out.append({"seed": int(seed), "success": success, "length": t, **extra})
-        if on_episode is not None:
-            on_episode(out[-1])
+    for start in range(0, len(seeds), len(envs)):
+        wave = [int(s) for s in seeds[start : start + len(envs)]]
+        out += _run_wave(envs[: len(wave)], vs, encoder, policy, wave, prompts, on_episode)
     return out
+
+
+def _run_wave(envs: list[gym.Env], vs: ViewSet, encoder: FrozenEncoder, policy: Policy, seeds: list[int],
+              prompts, on_episode) -> list[dict]:  # fmt: skip
+    """One wave of :func:`run_episodes`: episode i in ``envs[i]`` from ``seeds[i]``. The policy acts for
+    every env on every call (a diffusion policy's action plan is shared); ended episodes' actions are
+    dropped and their features are zeros."""
+    n = len(envs)
+    plan = [prompts(seed, env) if prompts is not None else None for seed, env in zip(seeds, envs)]
+    obs, info = map(list, zip(*(env.reset(seed=seed) for env, seed in zip(envs, seeds))))
+    policy.reset(n)
+    success = [bool(i["success"]) for i in info]
+    steps, live = [0] * n, list(range(n))
+    results: list[dict | None] = [None] * n
+    feats = None
+    while live:
+        with timed("encode"):
+            fresh = encode_frames(encoder, {v: np.stack([obs[i]["pixels"][v] for i in live]) for v in vs.views},
+                                  np.stack([info[i]["privileged_state"] for i in live]))  # fmt: skip
+        if feats is None:
+            feats = np.zeros((n, fresh.shape[1]), dtype=fresh.dtype)
+        feats[live] = fresh
+        proprio = np.stack([o["state"] for o in obs])
+        z = None if prompts is None else np.stack([p[min(t, len(p) - 1)] for p, t in zip(plan, steps)])
+        with timed("act"):
+            actions = policy.act(feats, proprio, z)
+        still = []
+        for i in live:
+            obs[i], _, term, trunc, info[i] = envs[i].step(actions[i])
+            steps[i] += 1
+            success[i] = success[i] or bool(info[i]["success"])
+            if term or trunc:
+                spec = envs[i].unwrapped.task_spec
+                extra = {k: _finite_or_none(info[i][spec.backend][k]) for k in spec.episode_metrics}
+                results[i] = {"seed": seeds[i], "success": success[i], "length": steps[i], **extra}
+                if on_episode is not None:
+                    on_episode(results[i])
+            else:
+                still.append(i)
+        live = still
+    return results
 
 
 def _finite_or_none(value) -> float | None:

@@ -31,7 +31,15 @@ from mvbench.encoders.base import LatentActionEncoder
 from mvbench.envs.registry import check_views, get_task
 from mvbench.envs.spec import expert_for
 from mvbench.errors import MvbenchError
-from mvbench.evaluation.closed_loop import ViewSet, eval_seeds, make_eval_env, parse_view_sets, run_episodes, view_shift
+from mvbench.evaluation.closed_loop import (
+    EPISODE_BATCH,
+    ViewSet,
+    eval_seeds,
+    make_eval_env,
+    parse_view_sets,
+    run_episodes,
+    view_shift,
+)
 from mvbench.evaluation.features import episode_features, episode_latents, prompt_latents
 from mvbench.evaluation.frozen import check_input, load_frozen
 from mvbench.evaluation.policies import policy_class
@@ -450,7 +458,8 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
             bar.update(cfg.episodes * len(steps))
             return
         t0 = time.perf_counter()
-        env = make_eval_env(cfg.env, cell.vs, cfg.eval_jitter, cfg.width, cfg.quality)
+        envs = [make_eval_env(cfg.env, cell.vs, cfg.eval_jitter, cfg.width, cfg.quality)
+                for _ in range(min(EPISODE_BATCH, cfg.episodes))]  # fmt: skip
         prompt_env = None
         prompts = None
         if cell.prompt_view:
@@ -466,10 +475,11 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
                     bar.set_postfix_str(f"{cell.label} seed {cell.seed}: {wins[0]} ok")
 
                 with timed("episodes"):
-                    results[step] = run_episodes(env, cell.vs, encoder, policies[step],
+                    results[step] = run_episodes(envs, cell.vs, encoder, policies[step],
                                                  eval_seeds(cell.seed, cfg.episodes), prompts, on_episode=tick)  # fmt: skip
         finally:
-            env.close()
+            for env in envs:
+                env.close()
             if prompt_env is not None:
                 prompt_env.close()
         shift = view_shift(cfg.env, p.train_sets, cell.vs, cfg.width)
