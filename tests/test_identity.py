@@ -197,7 +197,7 @@ def test_default_checkpoints_are_keyed_by_code_versions(tmp_path, monkeypatch):
         m.setattr(versions, "HARNESS_VERSION", 99, raising=False)
         assert default_checkpoint("mae", ENV, progress=False) != base
     with monkeypatch.context() as m:
-        m.setattr(mvbench.train.quick, "PRETRAIN_THREADS", 2)
+        m.setattr(mvbench.train.quick, "PRETRAIN_THREADS", 3)
         assert default_checkpoint("mae", ENV, progress=False) != base
 
 
@@ -210,7 +210,7 @@ def test_default_checkpoints_pretrain_on_a_fixed_thread_count(tmp_path, monkeypa
     monkeypatch.setattr(mvbench.data.demo_sets, "demo_set", lambda *a, **k: tmp_path / "data")
     monkeypatch.setattr(mvbench.train.pretrain, "pretrain", lambda cfg, progress=True: got.append(cfg.threads) or Path(cfg.out))
     default_checkpoint("mae", ENV, progress=False)
-    assert got == [PRETRAIN_THREADS] == [1]
+    assert got == [PRETRAIN_THREADS] == [2]
 
 
 # ------------------------------------------------------------------------------------ missing cells

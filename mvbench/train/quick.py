@@ -6,16 +6,17 @@ seen from the task's ``pretrain_views`` (manipulation: :data:`PRETRAIN_VIEWS`; n
 ``cache_dir("checkpoints")``, keyed by the encoder's defaults and code version and the harness
 version (so a code change that bumps either pretrains afresh), and by its budget where one is given
 (``steps``, a sweep's ``pretrain_steps``; none given keeps the key it had before budgets were a
-choice). It trains on :data:`PRETRAIN_THREADS` torch thread whatever the machine's cores, because
+choice). It trains on :data:`PRETRAIN_THREADS` torch threads whatever the machine's cores, because
 the weights depend on the thread count (ViPILA after 4 steps: 1 and 2 threads give different
 weights), so an unpinned default checkpoint differed between a 2-core laptop and a 16-core
-workstation under one cache key.
+workstation under one cache key. Two, not one: ViPILA's 30 steps took 19 s on two threads against 35 s
+on one on an idle 2-core machine, and two runs on two threads give identical weights.
 The exact equivalent commands are::
 
     mvbench collect --env ENV --views front,wrist --jitter small --episodes 20 --out DATA
-    mvbench pretrain --encoder ID --dataset DATA --seed 0 --threads 1 --out CKPT
+    mvbench pretrain --encoder ID --dataset DATA --seed 0 --threads 2 --out CKPT
 
-(One thread also gives the same weights on every machine only as far as its CPU's float kernels
+(A pinned thread count also gives the same weights on every machine only as far as its CPU's float kernels
 agree; a CPU with other vector instructions may still round differently.)
 
 Nothing is downloaded. Pretraining is resumable like ``mvbench pretrain`` itself.
@@ -37,7 +38,7 @@ from mvbench.versions import code_version
 PRETRAIN_DEMOS = 20
 PRETRAIN_VIEWS = ("front", "wrist")  # the manipulation tasks' pretrain_views (TaskSpec's default)
 PRETRAIN_JITTER = "small"
-PRETRAIN_THREADS = 1
+PRETRAIN_THREADS = 2
 
 
 def needs_checkpoint(encoder: str) -> bool:
