@@ -1,0 +1,65 @@
+"""Closed-loop episodes side by side (``run_episodes`` with several envs) are the same episodes as one at a time."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from mvbench.encoders.registry import build_encoder
+from mvbench.evaluation.closed_loop import eval_seeds, parse_view_set, run_episodes
+from mvbench.evaluation.features import encode_frames
+from mvbench.evaluation.policies.base import Policy
+
+ENV = "MultiView-Reach-v0"
+
+
+class Recorder(Policy):
+    """Acts from the proprioception alone (a fixed linear map, so a row's action never depends on another
+    row), and records the feature rows it was given."""
+
+    def __init__(self, action_dim):
+        super().__init__(obs_dim=1, proprio_dim=1, action_dim=action_dim)
+        self.calls = []
+
+    def reset(self, batch=1):
+        self.batch = batch
+
+    def act(self, features, proprio, prompts=None):
+        assert len(features) == len(proprio) == self.batch  # every env acts on every call
+        self.calls.append(np.array(features))
+        return np.tanh(proprio[:, : self.action_dim] * 3.0 - 0.2).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    vs = parse_view_set("front")
+    # horizons of 12, 17 and 22 steps: the episodes of a wave end at different steps
+    envs = [gym.make(ENV, views=["front"], render_threads=1, max_episode_steps=12 + 5 * i) for i in range(3)]
+    yield vs, envs, build_encoder("random-cnn")
+    for e in envs:
+        e.close()
+
+
+def test_side_by_side_gives_the_episodes_of_one_at_a_time(setup):
+    vs, envs, encoder = setup
+    seeds = eval_seeds(0, 5)  # two waves: 3 side by side, then 2
+    a = envs[0].action_space.shape[0]
+    ended = []
+    # episode i runs in env i % 3 side by side (waves of 3), so one at a time it gets that env too
+    one = [run_episodes(envs[i % 3], vs, encoder, Recorder(a), [s])[0] for i, s in enumerate(seeds)]
+    many = run_episodes(envs, vs, encoder, Recorder(a), seeds, on_episode=ended.append)
+    assert [o["seed"] for o in many] == [int(s) for s in seeds]  # in the order of the seeds
+    assert many == one
+    assert len({o["length"] for o in many}) > 1
+    assert sorted(o["seed"] for o in ended) == sorted(int(s) for s in seeds)  # each reported once
+
+
+def test_each_row_gets_its_own_env_frames(setup):
+    vs, envs, encoder = setup
+    seeds = eval_seeds(1, 3)
+    pol = Recorder(envs[0].action_space.shape[0])
+    run_episodes(envs, vs, encoder, pol, seeds)
+    for i, (env, seed) in enumerate(zip(envs, seeds)):  # the first step's features of row i: env i's reset frame
+        obs, info = env.reset(seed=int(seed))
+        want = encode_frames(encoder, {"front": obs["pixels"]["front"][None]}, info["privileged_state"][None])[0]
+        np.testing.assert_allclose(pol.calls[0][i], want, rtol=1e-5, atol=1e-6)
+    assert len({tuple(np.round(r, 5)) for r in pol.calls[0]}) == 3  # three different episodes
