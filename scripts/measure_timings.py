@@ -4,6 +4,7 @@
     python scripts/measure_timings.py blas-threads     # mvbench/diagnostics/probe.py, _one_blas_thread
     python scripts/measure_timings.py diffusion-fit    # mvbench/evaluation/policies/diffusion.py, "Sizes"
     python scripts/measure_timings.py quickstart       # README.md and docs/evaluation.md, the main job's time
+    python scripts/measure_timings.py pretrain-threads # mvbench/__init__.py and mvbench/train/quick.py, threads
 
 Each writes ``docs/evidence/timing-<name>.json`` (``--out`` to change the folder) with the machine, the load
 average before and after, and what was measured. ``--busy`` keeps the other core busy with a spinning process
@@ -35,21 +36,23 @@ def _spin(stop) -> None:
 
 
 @contextmanager
-def busy_core(enabled: bool):
-    """A process spinning on one core while the block runs (nothing when ``enabled`` is false)."""
+def busy_core(enabled: bool, cores: int = 1):
+    """``cores`` processes spinning while the block runs (nothing when ``enabled`` is false)."""
     if not enabled:
         yield
         return
     ctx = mp.get_context("spawn")
     stop = ctx.Event()
-    proc = ctx.Process(target=_spin, args=(stop,), daemon=True)
-    proc.start()
+    procs = [ctx.Process(target=_spin, args=(stop,), daemon=True) for _ in range(cores)]
+    for proc in procs:
+        proc.start()
     time.sleep(0.5)
     try:
         yield
     finally:
         stop.set()
-        proc.join(5)
+        for proc in procs:
+            proc.join(5)
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -138,7 +141,36 @@ def quickstart(args) -> dict:
             "stages": [ln for ln in stages if ln.strip() and not ln.startswith("wrote ")]}  # fmt: skip
 
 
-JOBS = {"mlp-threads": mlp_threads, "blas-threads": blas_threads, "diffusion-fit": diffusion_fit, "quickstart": quickstart}
+def pretrain_threads(args) -> dict:
+    """``mvbench pretrain --encoder vipila`` for ``--steps`` (default 20) steps on 20 paired ButtonPress demos
+    with one thread, and with two under OpenMP's PASSIVE (mvbench's default) and ACTIVE wait policies, on the
+    idle machine and with every core kept busy (a sweep with as many workers as cores); wall time of each
+    command, start-up included, and the SHA-256 of the weights (the thread count, not the policy, sets them)."""
+    import hashlib
+
+    steps = str(args.steps or 20)
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "data"
+        subprocess.run(["mvbench", "collect", "--env", "MultiView-ButtonPress-v0", "--views", "front,wrist", "--jitter",
+                        "small", "--episodes", "20", "--out", str(data)], check=True, capture_output=True)  # fmt: skip
+        runs = []
+        for busy in (False, True):
+            with busy_core(busy, cores=os.cpu_count() or 1):
+                for threads, policy in (("1", "PASSIVE"), ("2", "PASSIVE"), ("2", "ACTIVE")):
+                    out = Path(tmp) / f"ckpt-{busy}-{threads}-{policy}"
+                    cmd = ["mvbench", "pretrain", "--encoder", "vipila", "--dataset", str(data), "--steps", steps,
+                           "--threads", threads, "--out", str(out)]  # fmt: skip
+                    t0 = time.perf_counter()
+                    subprocess.run(cmd, check=True, capture_output=True, env={**os.environ, "OMP_WAIT_POLICY": policy})
+                    runs.append({"all_cores_busy": busy, "threads": int(threads), "omp_wait_policy": policy,
+                                 "wall_s": round(time.perf_counter() - t0, 2),
+                                 "weights_sha256": hashlib.sha256((out / "model.safetensors").read_bytes()).hexdigest()})  # fmt: skip
+                    print(runs[-1], flush=True)
+    return {"what": "mvbench pretrain --encoder vipila wall time by torch threads and OpenMP wait policy", "steps": int(steps),
+            "runs": runs}  # fmt: skip
+
+
+JOBS = {"pretrain-threads": pretrain_threads, "mlp-threads": mlp_threads, "blas-threads": blas_threads, "diffusion-fit": diffusion_fit, "quickstart": quickstart}
 
 
 def git_sha() -> str:
@@ -156,7 +188,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--out", default=str(ROOT / "docs" / "evidence"))
     ap.add_argument("--busy", action="store_true", help="keep the other core busy during thread comparisons")
     ap.add_argument("--repeats", type=int, default=20)
-    ap.add_argument("--steps", type=int, help="diffusion-fit: gradient steps (default: the policy's)")
+    ap.add_argument("--steps", type=int, help="diffusion-fit: gradient steps (default: the policy's); "
+                    "pretrain-threads: pretraining steps (default 20)")
     args = ap.parse_args(argv)
     load0, sha = os.getloadavg(), git_sha()  # the code that runs: read before, not after, a long job
     result = JOBS[args.job](args)
