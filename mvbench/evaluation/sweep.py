@@ -108,8 +108,14 @@ class _LocalBackend:
 
     def _new_pool(self):
         import multiprocessing
+        import os
         from concurrent.futures import ProcessPoolExecutor
 
+        if self.workers > 1:
+            # Workers share the cores, and default checkpoints pretrain on two threads: OpenMP's spinning
+            # idle threads then made pretraining 2-6x slower (docs/sweeps.md); sleeping ones
+            # cost nothing there and give the same weights. Spawned workers read this when they import torch.
+            os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
         return ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
 
     def submit(self, unit: Unit, cache: str) -> Future:
