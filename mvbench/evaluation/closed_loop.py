@@ -120,8 +120,8 @@ def run_episodes(envs: gym.Env | Sequence[gym.Env], vs: ViewSet, encoder: Frozen
 def _run_wave(envs: list[gym.Env], vs: ViewSet, encoder: FrozenEncoder, policy: Policy, seeds: list[int],
               prompts, on_episode) -> list[dict]:  # fmt: skip
     """One wave of :func:`run_episodes`: episode i in ``envs[i]`` from ``seeds[i]``. The policy acts for
-    every env on every call (a diffusion policy's action plan is shared); ended episodes' actions are
-    dropped and their features are zeros."""
+    every env on every call (a diffusion policy's action plan is shared); an ended episode's row keeps its
+    last features and observation, and its actions are dropped."""
     n = len(envs)
     plan = [prompts(seed, env) if prompts is not None else None for seed, env in zip(seeds, envs)]
     obs, info = map(list, zip(*(env.reset(seed=seed) for env, seed in zip(envs, seeds))))
