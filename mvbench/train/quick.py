@@ -9,8 +9,10 @@ version (so a code change that bumps either pretrains afresh), and by its budget
 choice). It trains on :data:`PRETRAIN_THREADS` torch threads whatever the machine's cores, because
 the weights depend on the thread count (ViPILA after 4 steps: 1 and 2 threads give different
 weights), so an unpinned default checkpoint differed between a 2-core laptop and a 16-core
-workstation under one cache key. Two, not one: ViPILA's 30 steps took 19 s on two threads against 35 s
-on one on an idle 2-core machine, and two runs on two threads give identical weights.
+workstation under one cache key. Two, not one: on the idle 2-core machine two threads pretrain faster
+(ViPILA's 10 steps 18.5 s against 21.0 s, start-up included; the quick preset's 300 steps 199 s against
+356 s), with the same weights run to run (docs/evidence/timing-pretrain-threads.json, docs/sweeps.md for
+busy machines).
 The exact equivalent commands are::
 
     mvbench collect --env ENV --views front,wrist --jitter small --episodes 20 --out DATA
