@@ -13,6 +13,7 @@ from rliable import metrics
 
 from mvbench.evaluation.results import ROW_FIELDS, wilson, write_row
 from mvbench.reports import aggregate as agg
+from mvbench.reports import verdicts
 from mvbench.reports.leaderboard import load_rows, summarise, write_leaderboard
 from mvbench.storage import stable_hash
 
@@ -262,7 +263,8 @@ def test_leaderboard_writes_aggregates_and_labels_pretrain_seeds(tmp_path):
     paths = write_leaderboard(write(tmp_path / "eval", rows), tmp_path / "out")
     names = [p.name for p in paths]
     assert names == ["results.csv", "results-summary.csv", "results.md", "results-runs.csv", "results-aggregate.csv",
-                     "results-improvement.csv", "results-profiles.csv", "results-heatmap-enc-a.png",
+                     "results-improvement.csv", "results-profiles.csv", "results-verdicts.csv",
+                     "results-verdicts.md", "results-heatmap-enc-a.png",
                      "results-heatmap-enc-b.png", "results-shift.png", "results-intervals.png",
                      "results-profiles.png"]  # fmt: skip
     heads = {p.name: next(csv.reader(io.StringIO(p.read_text()))) for p in paths if p.suffix == ".csv"}
@@ -270,7 +272,8 @@ def test_leaderboard_writes_aggregates_and_labels_pretrain_seeds(tmp_path):
     assert heads["results-aggregate.csv"] == list(agg.AGGREGATE_FIELDS)
     assert heads["results-improvement.csv"] == list(agg.IMPROVEMENT_FIELDS)
     assert heads["results-profiles.csv"] == list(agg.PROFILE_FIELDS)
-    for p in paths[7:]:
+    assert heads["results-verdicts.csv"] == list(verdicts.VERDICT_FIELDS)
+    for p in paths[9:]:
         img = matplotlib.image.imread(p)
         assert img.ndim == 3 and min(img.shape[:2]) > 100
     md = paths[2].read_text()

@@ -92,7 +92,8 @@ def test_outputs_deterministic_and_complete(tmp_path, results):
     b = write_leaderboard([results], tmp_path / "b", name="results")
     names = [p.name for p in a]
     assert names == ["results.csv", "results-summary.csv", "results.md", "results-runs.csv", "results-aggregate.csv",
-                     "results-improvement.csv", "results-profiles.csv", "results-heatmap-enc-a.png",
+                     "results-improvement.csv", "results-profiles.csv", "results-verdicts.csv",
+                     "results-verdicts.md", "results-heatmap-enc-a.png",
                      "results-heatmap-enc-b.png", "results-shift.png", "results-intervals.png",
                      "results-profiles.png"]  # fmt: skip
     for pa, pb in zip(a, b):
@@ -135,7 +136,7 @@ def test_stale_plots_are_removed_and_no_shift_plot_for_one_condition(tmp_path, r
     write_row(only, make_row("enc-b", 0, "left", 3))
     paths = write_leaderboard(only, out)
     pngs = ["results-heatmap-enc-b.png", "results-intervals.png", "results-profiles.png"]
-    assert [p.name for p in paths][7:] == pngs  # one condition: nothing to draw against shift
+    assert [p.name for p in paths][9:] == pngs  # one condition: nothing to draw against shift
     assert sorted(p.name for p in out.glob("*.png")) == sorted(pngs)
 
 

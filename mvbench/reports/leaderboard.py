@@ -31,7 +31,7 @@ from mvbench.errors import MvbenchError
 
 #: The configuration a summary row pools seeds over: everything but the seed (and the episode count)
 from mvbench.evaluation.results import CELLS, ROW_FIELDS, read_rows, wilson
-from mvbench.reports import aggregate, task_metrics
+from mvbench.reports import aggregate, task_metrics, verdicts
 from mvbench.reports.aggregate import shared as _shared
 from mvbench.reports.leaderboard_plots import _heatmap, _interval_plot, _profile_plot, _shift_plot
 from mvbench.reports.leaderboard_rows import (
@@ -386,7 +386,8 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
     ``{name}-summary.csv`` (seeds pooled, :data:`SUMMARY_FIELDS`), ``{name}.md`` (cross-view tables,
     then the aggregates over runs), the aggregates of :mod:`mvbench.reports.aggregate`: ``{name}-runs.csv``
     (:data:`~mvbench.reports.aggregate.RUN_FIELDS`), ``{name}-aggregate.csv``, ``{name}-improvement.csv``,
-    ``{name}-profiles.csv``; then the plots: ``{name}-heatmap-<encoder>.png`` per encoder,
+    ``{name}-profiles.csv``, and :mod:`mvbench.reports.verdicts`' ``{name}-verdicts.csv`` and
+    ``{name}-verdicts.md`` (which differences are significant); then the plots: ``{name}-heatmap-<encoder>.png`` per encoder,
     ``{name}-shift.png`` when a setting has two or more conditions, ``{name}-intervals.png`` when some
     aggregate has a value, and ``{name}-profiles.png`` when some encoder has a success profile. Every
     file is written atomically; the CSV and Markdown files are byte-identical for the same input (the
@@ -419,9 +420,12 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
     aggs = aggregate.aggregate(matrices)
     profs = aggregate.profiles(matrices)
     text(out / f"{name}.md", to_markdown(summary, len(cells)) + "\n" + aggregate.to_markdown(aggs, name))
-    for suffix, frame in (("runs", runs), ("aggregate", aggs), ("improvement", aggregate.improvement(matrices)),
-                          ("profiles", profs)):  # fmt: skip
+    improvement = aggregate.improvement(matrices)
+    judged = verdicts.verdicts(improvement, aggs)
+    for suffix, frame in (("runs", runs), ("aggregate", aggs), ("improvement", improvement), ("profiles", profs),
+                          ("verdicts", judged)):  # fmt: skip
         text(out / f"{name}-{suffix}.csv", frame.to_csv(index=False, lineterminator="\n"))
+    text(out / f"{name}-verdicts.md", verdicts.to_markdown(judged, name))
 
     recs = _records(summary)
     encoders = sorted({_s(r["encoder"]) for r in recs})
