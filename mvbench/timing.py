@@ -56,6 +56,25 @@ def timed(name: str) -> Iterator[None]:
             entry[1] += 1
 
 
+def path() -> tuple[str, ...]:
+    """The stages enclosing the caller, outermost first (hand them to a worker thread with :func:`under`)."""
+    return tuple(_stack())
+
+
+@contextmanager
+def under(stages: Iterable[str]) -> Iterator[None]:
+    """Time this thread's blocks as nested in ``stages`` (another thread's :func:`path`): a worker thread's
+    ``render`` then counts as ``episodes/render``, as on the thread that asked for it. Stages timed on
+    several threads at once add up each thread's time, so children can sum to more than their parent."""
+    stack = _stack()
+    saved = stack[:]
+    stack[:] = list(stages)
+    try:
+        yield
+    finally:
+        stack[:] = saved
+
+
 def reset() -> None:
     with _lock:
         _totals.clear()

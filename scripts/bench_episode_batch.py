@@ -1,11 +1,15 @@
-"""Closed-loop episodes one at a time against EPISODE_BATCH side by side, in one run.
+"""Closed-loop episodes one at a time, side by side, and side by side on threads, in one run.
 
     python scripts/bench_episode_batch.py --encoder vipila --episodes 20 --json docs/evidence/bench-episode-batch.json
+    python scripts/bench_episode_batch.py --settings 10x1,10x2 --json docs/evidence/bench-episode-threads.json
 
-Runs the same evaluation episodes (seeds of run seed 0) with one env and with ``--batch`` envs in
-lockstep, both with the same untrained encoder and an untrained BC policy (its actions are arbitrary, so
-most episodes run to the horizon: the cost of a failing cell), alternating the two settings ``--repeats``
-times, and prints the wall time of each with mvbench's stage split (render, physics, encode, act).
+Runs the same evaluation episodes (seeds of run seed 0) in each setting ``BxT`` of ``--settings``: B envs
+in lockstep stepped on T threads (``1x1``: one env; ``10x1``: EPISODE_BATCH envs on the calling thread;
+``10x2``: the same on two :class:`~mvbench.evaluation.env_threads.EnvThreads` workers), all with the same
+untrained encoder and an untrained BC policy (its actions are arbitrary, so most episodes run to the
+horizon: the cost of a failing cell), alternating the settings ``--repeats`` times, and prints the wall
+time of each with mvbench's stage split (render, physics, encode, act; a stage timed on several threads
+adds up their time). The first setting is the baseline of the ratios.
 """
 
 from __future__ import annotations
@@ -23,28 +27,35 @@ import mvbench  # noqa: F401 - registers the envs
 from mvbench import timing
 from mvbench.encoders.registry import build_encoder
 from mvbench.evaluation.closed_loop import EPISODE_BATCH, eval_seeds, make_eval_env, parse_view_set, run_episodes
+from mvbench.evaluation.env_threads import EnvGroup, EnvThreads
 from mvbench.evaluation.features import encode_frames
 from mvbench.evaluation.policies.bc import BCPolicy
 from mvbench.evaluation.results import git_sha
 
 
-def run(env_id: str, encoder_id: str, view: str, episodes: int, batch: int) -> dict:
+def run(env_id: str, encoder_id: str, view: str, episodes: int, batch: int, threads: int) -> dict:
     vs = parse_view_set(view)
     encoder = build_encoder(encoder_id)
-    envs = [make_eval_env(env_id, vs, "none") for _ in range(batch)]
-    obs, info = envs[0].reset(seed=0)
+    t0 = time.perf_counter()  # the envs are made inside the timed run, as a cell makes them
+    if threads == 1:
+        group = EnvGroup([make_eval_env(env_id, vs, "none") for _ in range(batch)])
+    else:
+        group = EnvThreads(lambda: make_eval_env(env_id, vs, "none"), batch, threads)
+    obs, info = group.call(lambda env, seed: env.reset(seed=seed), [(0, 0)])[0]
     dim = encode_frames(encoder, {v: obs["pixels"][v][None] for v in vs.views}, info["privileged_state"][None]).shape[1]
     torch.manual_seed(0)
-    policy = BCPolicy(dim, obs["state"].shape[0], envs[0].action_space.shape[0])
+    policy = BCPolicy(dim, obs["state"].shape[0], group.envs[0].action_space.shape[0])
     timing.reset()
-    t0 = time.perf_counter()
-    out = run_episodes(envs, vs, encoder, policy, eval_seeds(0, episodes))
-    wall = time.perf_counter() - t0
+    out = run_episodes(group, vs, encoder, policy, eval_seeds(0, episodes))
     snap = timing.snapshot()
-    for env in envs:
-        env.close()
-    return {"batch": batch, "wall_s": round(wall, 2), "steps": int(sum(o["length"] for o in out)),
-            "stages_s": {k: round(v["s"], 2) for k, v in snap.items()}}  # fmt: skip
+    if threads == 1:
+        for env in group.envs:
+            env.close()
+    else:
+        group.close()
+    wall = time.perf_counter() - t0
+    return {"batch": batch, "threads": threads, "wall_s": round(wall, 2), "steps": int(sum(o["length"] for o in out)),
+            "successes": int(sum(o["success"] for o in out)), "stages_s": {k: round(v["s"], 2) for k, v in snap.items()}}  # fmt: skip
 
 
 def main() -> None:
@@ -53,27 +64,35 @@ def main() -> None:
     ap.add_argument("--encoder", default="vipila")
     ap.add_argument("--view", default="front")
     ap.add_argument("--episodes", type=int, default=20)
-    ap.add_argument("--batch", type=int, default=EPISODE_BATCH)
+    ap.add_argument(
+        "--settings",
+        default=f"1x1,{EPISODE_BATCH}x1",
+        help="comma-separated BxT: B envs side by side on T threads; the first is the baseline",
+    )
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     torch.set_num_threads(1)
+    settings = [tuple(int(x) for x in item.split("x")) for item in args.settings.split(",")]
     runs = []
     for _ in range(args.repeats):
-        for batch in (1, args.batch):
-            runs.append(run(args.env, args.encoder, args.view, args.episodes, batch))
+        for batch, threads in settings:
+            runs.append(run(args.env, args.encoder, args.view, args.episodes, batch, threads))
             print(runs[-1], flush=True)
-    one = np.median([r["wall_s"] for r in runs if r["batch"] == 1])
-    many = np.median([r["wall_s"] for r in runs if r["batch"] == args.batch])
-    print(f"{args.episodes} episodes of {args.encoder} on {args.env}: {one:.1f} s one at a time, {many:.1f} s "
-          f"{args.batch} side by side: {one / many:.2f}x")  # fmt: skip
+    median = {f"{b}x{t}": float(np.median([r["wall_s"] for r in runs if (r["batch"], r["threads"]) == (b, t)]))
+              for b, t in settings}  # fmt: skip
+    base = next(iter(median))
+    ratios = {k: round(median[base] / v, 3) for k, v in median.items()}
+    print(
+        f"{args.episodes} episodes of {args.encoder} on {args.env}, median wall s: {median}; speed-up over {base}: {ratios}"
+    )
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"command": "python scripts/bench_episode_batch.py " + " ".join(
                 f"--{k} {v}" for k, v in vars(args).items() if k != "json" and v is not None),
                 "git_sha": git_sha(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "cpus": os.cpu_count(),
                 "machine": platform.machine(), "loadavg": os.getloadavg(), "runs": runs,
-                "median_wall_s": {"1": one, str(args.batch): many}, "ratio": round(one / many, 3)}, f, indent=2)  # fmt: skip
+                "median_wall_s": median, "ratio_over_first": ratios}, f, indent=2)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -63,3 +63,53 @@ def test_each_row_gets_its_own_env_frames(setup):
         want = encode_frames(encoder, {"front": obs["pixels"]["front"][None]}, info["privileged_state"][None])[0]
         np.testing.assert_allclose(pol.calls[0][i], want, rtol=1e-5, atol=1e-6)
     assert len({tuple(np.round(r, 5)) for r in pol.calls[0]}) == 3  # three different episodes
+
+
+def test_threaded_envs_give_the_same_episodes_and_frames(setup):
+    """EnvThreads steps the envs on two worker threads (each env made, stepped and closed on its own): the
+    episodes and every feature row the policy saw equal those of the same envs on the calling thread."""
+    from mvbench import timing
+    from mvbench.evaluation.env_threads import EnvThreads
+
+    vs, envs, encoder = setup
+    seeds = eval_seeds(2, 5)
+    a = envs[0].action_space.shape[0]
+    serial, threaded = Recorder(a), Recorder(a)
+    want = run_episodes(envs, vs, encoder, serial, seeds)
+    horizons = iter([12, 17, 22])
+    group = EnvThreads(lambda: gym.make(ENV, views=["front"], render_threads=1, max_episode_steps=next(horizons)), 3,
+                       threads=2)  # fmt: skip
+    try:
+        assert [e.spec.max_episode_steps for e in group.envs] == [12, 17, 22]  # made in order: env i is envs[i]
+        timing.reset()
+        with timing.timed("episodes"):
+            got = run_episodes(group, vs, encoder, threaded, seeds)
+        snap = timing.snapshot()
+    finally:
+        group.close()
+    assert got == want
+    assert len(threaded.calls) == len(serial.calls)
+    for x, y in zip(threaded.calls, serial.calls):
+        np.testing.assert_array_equal(x, y)
+    assert snap["episodes/render"]["calls"] > 0 and "render" not in snap  # worker threads' stages nest
+
+
+def test_threaded_envs_close_the_made_envs_when_one_fails():
+    from mvbench.evaluation.env_threads import EnvThreads
+
+    made, closed = [], []
+
+    class Env(gym.Env):
+        def close(self):
+            closed.append(self)
+
+    def make():
+        if len(made) == 2:
+            made.append(None)
+            raise ValueError("bad env")
+        made.append(Env())
+        return made[-1]
+
+    with pytest.raises(ValueError, match="bad env"):
+        EnvThreads(make, 4, threads=1)
+    assert len(closed) == 3 and None not in closed  # the three that were made, none twice

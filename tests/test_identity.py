@@ -312,7 +312,7 @@ GUARDED = {
 }
 _NOT_NUMBERS = {"encoders/__init__.py", "encoders/registry.py", "encoders/check.py", "encoders/weights.py",
                 "mvbench/evaluation/policies/__init__.py"}  # fmt: skip
-_HARNESS = ["mvbench/" + m + ".py" for m in ("sim/cameras", "evaluation/closed_loop", "data/collect", "data/dataset",
+_HARNESS = ["mvbench/" + m + ".py" for m in ("sim/cameras", "evaluation/closed_loop", "evaluation/env_threads", "data/collect", "data/dataset",
                                              "data/demos", "data/demo_sets", "evaluation/evaluate", "evaluation/features", "evaluation/frozen",
                                              "sim/jitter", "train/pretrain", "train/quick", "sim/render",
                                              "sim/render_model")] + sorted(  # every env's code, whatever the backend

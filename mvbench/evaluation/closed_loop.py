@@ -6,7 +6,9 @@
 
 Each step renders only the evaluated views, encodes them with the frozen encoder, and asks the
 policy for an action; :data:`EPISODE_BATCH` episodes run side by side, so that one encoder forward
-serves all of them. An episode succeeds when ``info["success"]`` is set before the env's horizon.
+serves all of them, and their envs can step on a few threads at once
+(:class:`~mvbench.evaluation.env_threads.EnvThreads`: ``run_episodes(EnvThreads(make, 10), ...)``).
+An episode succeeds when ``info["success"]`` is set before the env's horizon.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 
 from mvbench.encoders.base import FrozenEncoder
 from mvbench.errors import MvbenchError
+from mvbench.evaluation.env_threads import EnvGroup
 from mvbench.evaluation.features import encode_frames
 from mvbench.evaluation.policies.base import Policy
 from mvbench.sim.cameras import angular_distance
@@ -101,30 +104,40 @@ forward and asks the policy for all their actions at once. Part of the harness: 
 batch can move a number (float sums in a batched forward), so changing it needs a HARNESS_VERSION bump."""
 
 
-def run_episodes(envs: gym.Env | Sequence[gym.Env], vs: ViewSet, encoder: FrozenEncoder, policy: Policy,
+def run_episodes(envs: gym.Env | Sequence[gym.Env] | EnvGroup, vs: ViewSet, encoder: FrozenEncoder, policy: Policy,
                  seeds: Sequence[int], prompts: Callable[[int, gym.Env], np.ndarray] | None = None,
                  on_episode: Callable[[dict], None] | None = None) -> list[dict]:  # fmt: skip
     """Run one episode per seed, ``len(envs)`` at a time in lockstep (a wave: the next starts when all of
-    them have ended). ``prompts(seed, env)`` gives ``(T, Z)`` latent prompts (step t uses row
+    them have ended). ``envs`` stepped on the calling thread, or an :class:`EnvThreads` group stepped on
+    its threads (the same episodes). ``prompts(seed, env)`` gives ``(T, Z)`` latent prompts (step t uses row
     ``min(t, T-1)``) for the latent-prompt protocol. Returns ``[{"seed", "success", "length"}, ...]`` in
     the order of ``seeds``, plus the task's ``episode_metrics`` at the episode's last step (navigation:
     collision, spl, ...); ``on_episode`` is called as each episode ends."""
-    envs = [envs] if isinstance(envs, gym.Env) else list(envs)
+    group = envs if isinstance(envs, EnvGroup) else EnvGroup([envs] if isinstance(envs, gym.Env) else envs)
     out = []
-    for start in range(0, len(seeds), len(envs)):
-        wave = [int(s) for s in seeds[start : start + len(envs)]]
-        out += _run_wave(envs[: len(wave)], vs, encoder, policy, wave, prompts, on_episode)
+    for start in range(0, len(seeds), len(group)):
+        wave = [int(s) for s in seeds[start : start + len(group)]]
+        out += _run_wave(group, vs, encoder, policy, wave, prompts, on_episode)
     return out
 
 
-def _run_wave(envs: list[gym.Env], vs: ViewSet, encoder: FrozenEncoder, policy: Policy, seeds: list[int],
+def _reset(env: gym.Env, seed: int):
+    return env.reset(seed=seed)
+
+
+def _step(env: gym.Env, action: np.ndarray):
+    return env.step(action)
+
+
+def _run_wave(group: EnvGroup, vs: ViewSet, encoder: FrozenEncoder, policy: Policy, seeds: list[int],
               prompts, on_episode) -> list[dict]:  # fmt: skip
-    """One wave of :func:`run_episodes`: episode i in ``envs[i]`` from ``seeds[i]``. The policy acts for
+    """One wave of :func:`run_episodes`: episode i in ``group.envs[i]`` from ``seeds[i]``. The policy acts for
     every env on every call (a diffusion policy's action plan is shared); an ended episode's row keeps its
     last features and observation, and its actions are dropped."""
-    n = len(envs)
+    n = len(seeds)
+    envs = group.envs[:n]
     plan = [prompts(seed, env) if prompts is not None else None for seed, env in zip(seeds, envs)]
-    obs, info = map(list, zip(*(env.reset(seed=seed) for env, seed in zip(envs, seeds))))
+    obs, info = map(list, zip(*group.call(_reset, list(enumerate(seeds)))))
     policy.reset(n)
     success = [bool(i["success"]) for i in info]
     steps, live = [0] * n, list(range(n))
@@ -142,8 +155,9 @@ def _run_wave(envs: list[gym.Env], vs: ViewSet, encoder: FrozenEncoder, policy: 
         with timed("act"):
             actions = policy.act(feats, proprio, z)
         still = []
-        for i in live:
-            obs[i], _, term, trunc, info[i] = envs[i].step(actions[i])
+        stepped = group.call(_step, [(i, actions[i]) for i in live])
+        for i, (o, _, term, trunc, inf) in zip(live, stepped):
+            obs[i], info[i] = o, inf
             steps[i] += 1
             success[i] = success[i] or bool(info[i]["success"])
             if term or trunc:

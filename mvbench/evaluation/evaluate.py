@@ -40,6 +40,7 @@ from mvbench.evaluation.closed_loop import (
     run_episodes,
     view_shift,
 )
+from mvbench.evaluation.env_threads import EnvThreads
 from mvbench.evaluation.features import episode_features, episode_latents, prompt_latents
 from mvbench.evaluation.frozen import check_input, load_frozen
 from mvbench.evaluation.policies import policy_class
@@ -458,8 +459,8 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
             bar.update(cfg.episodes * len(steps))
             return
         t0 = time.perf_counter()
-        envs = [make_eval_env(cfg.env, cell.vs, cfg.eval_jitter, cfg.width, cfg.quality)
-                for _ in range(min(EPISODE_BATCH, cfg.episodes))]  # fmt: skip
+        envs = EnvThreads(lambda: make_eval_env(cfg.env, cell.vs, cfg.eval_jitter, cfg.width, cfg.quality),
+                          min(EPISODE_BATCH, cfg.episodes))  # fmt: skip
         prompt_env = None
         prompts = None
         if cell.prompt_view:
@@ -478,8 +479,7 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
                     results[step] = run_episodes(envs, cell.vs, encoder, policies[step],
                                                  eval_seeds(cell.seed, cfg.episodes), prompts, on_episode=tick)  # fmt: skip
         finally:
-            for env in envs:
-                env.close()
+            envs.close()
             if prompt_env is not None:
                 prompt_env.close()
         shift = view_shift(cfg.env, p.train_sets, cell.vs, cfg.width)

@@ -1,0 +1,99 @@
+"""A cell's envs stepped side by side on a few threads: the closed loop's rendering on every core.
+
+    group = EnvThreads(lambda: make_eval_env(env_id, vs, "none"), n=10)   # 10 envs on default_threads(10)
+    obs_info = group.call(lambda env, seed: env.reset(seed=seed), [(0, 7), (1, 8)])
+    group.close()
+
+A closed-loop step renders each live env's views, and software GL renders on the calling thread, so
+one thread leaves every other core idle. :class:`EnvThreads` gives each env to one of a few worker
+threads, which makes it, steps it and closes it: a GL context belongs to the thread that made it.
+MuJoCo releases the GIL while it renders, so the envs' frames render in parallel. Each env's calls
+run in the order they were made and results come back in the order asked, so episodes are the same
+whatever the number of threads (tests/test_episode_batch.py). :class:`EnvGroup` is the same interface
+on the calling thread, for envs made elsewhere.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor, wait
+from typing import Any
+
+import gymnasium as gym
+
+from mvbench import timing
+
+MAX_THREADS = 4
+"""Most worker threads :func:`default_threads` gives (beyond a few, the GIL-held Python of a step dominates)."""
+
+
+def default_threads(n_envs: int) -> int:
+    """Worker threads for ``n_envs`` envs: one per usable core, at most one per env and :data:`MAX_THREADS`."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(n_envs, cores, MAX_THREADS))
+
+
+class EnvGroup:
+    """Envs called on the calling thread (the caller made them and closes them)."""
+
+    def __init__(self, envs: Sequence[gym.Env]):
+        self.envs = list(envs)
+
+    def __len__(self) -> int:
+        return len(self.envs)
+
+    def call(self, fn: Callable[[gym.Env, Any], Any], items: Sequence[tuple[int, Any]]) -> list[Any]:
+        """``[fn(envs[i], arg) for i, arg in items]``."""
+        return [fn(self.envs[i], arg) for i, arg in items]
+
+    def close(self) -> None:
+        """Nothing: the caller owns these envs."""
+
+
+class EnvThreads(EnvGroup):
+    """``n`` envs from ``make()``, env ``i`` made, called and closed on worker thread ``i % threads``.
+
+    Args:
+        make: builds one env (called on the worker thread that will own it).
+        n: number of envs.
+        threads: worker threads (default :func:`default_threads`).
+    """
+
+    def __init__(self, make: Callable[[], gym.Env], n: int, threads: int | None = None):
+        threads = default_threads(n) if threads is None else max(1, min(int(threads), n))
+        self._pools = [ThreadPoolExecutor(max_workers=1, thread_name_prefix="mvbench-env") for _ in range(threads)]
+        self._owner = [i % threads for i in range(n)]
+        made: list[Future] = [self._pools[self._owner[i]].submit(make) for i in range(n)]
+        self.envs = []
+        error: BaseException | None = None
+        for f in made:  # every env that was made is kept, so that close() frees it even when another failed
+            try:
+                self.envs.append(f.result())
+            except BaseException as exc:  # noqa: BLE001 - re-raised once the others are closed
+                error = error or exc
+        if error is not None:
+            self._owner = [self._owner[i] for i, f in enumerate(made) if f.exception() is None]
+            self.close()
+            raise error
+
+    def call(self, fn: Callable[[gym.Env, Any], Any], items: Sequence[tuple[int, Any]]) -> list[Any]:
+        stages = timing.path()
+
+        def run(env: gym.Env, arg: Any) -> Any:
+            with timing.under(stages):
+                return fn(env, arg)
+
+        futures = [self._pools[self._owner[i]].submit(run, self.envs[i], arg) for i, arg in items]
+        wait(futures)  # every call has ended before an error is raised
+        return [f.result() for f in futures]
+
+    def close(self) -> None:
+        """Close every env on its own thread, then end the threads."""
+        try:
+            for f in [self._pools[o].submit(env.close) for o, env in zip(self._owner, self.envs)]:
+                f.exception()
+        finally:
+            self.envs = []
+            for pool in self._pools:
+                pool.shutdown(wait=True)
