@@ -455,12 +455,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+INLINE_RASTER_COMMANDS = ("collect", "rerender", "pretrain", "evaluate", "probe", "sweep")
+"""Commands that render many small frames, where llvmpipe draws faster on the rendering thread
+(:func:`mvbench.sim.gl.rasterize_inline`)."""
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         try:
             args = build_parser().parse_args(argv)  # builds from config defaults: imports mvbench's modules
         except SystemExit as exc:  # --help (0) or a bad argument (2, already printed): a status, not an exit
             return exc.code if isinstance(exc.code, int) else 2
+        if args.command in INLINE_RASTER_COMMANDS:
+            from mvbench.sim.gl import rasterize_inline
+
+            rasterize_inline()
         return args.fn(args)
     except MvbenchError as exc:  # also a bad MUJOCO_GL, raised when the renderer is first imported
         print(f"mvbench: error: {exc}", file=sys.stderr)

@@ -1,14 +1,15 @@
 """Closed-loop episodes one at a time, side by side, and side by side on threads, in one run.
 
     python scripts/bench_episode_batch.py --encoder vipila --episodes 20 --json docs/evidence/bench-episode-batch.json
-    python scripts/bench_episode_batch.py --settings 10x1,10x2 --json docs/evidence/bench-episode-threads.json
+    python scripts/bench_episode_batch.py --settings 10x1,10x2,10x1/lp0,10x2/lp0 --json docs/evidence/bench-episode-threads.json
 
 Runs the same evaluation episodes (seeds of run seed 0) in each setting ``BxT`` of ``--settings``: B envs
 in lockstep stepped on T threads (``1x1``: one env; ``10x1``: EPISODE_BATCH envs on the calling thread;
 ``10x2``: the same on two :class:`~mvbench.evaluation.env_threads.EnvThreads` workers), all with the same
 untrained encoder and an untrained BC policy (its actions are arbitrary, so most episodes run to the
-horizon: the cost of a failing cell), alternating the settings ``--repeats`` times, and prints the wall
-time of each with mvbench's stage split (render, physics, encode, act; a stage timed on several threads
+horizon: the cost of a failing cell), alternating the settings ``--repeats`` times, each run in a process
+of its own (``/lp0``: with ``LP_NUM_THREADS=0``, llvmpipe drawing on the rendering thread, as mvbench's
+commands set it; without, the driver's default), and prints the wall time of each with mvbench's stage split (render, physics, encode, act; a stage timed on several threads
 adds up their time). The first setting is the baseline of the ratios.
 """
 
@@ -18,6 +19,8 @@ import argparse
 import json
 import os
 import platform
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -58,38 +61,52 @@ def run(env_id: str, encoder_id: str, view: str, episodes: int, batch: int, thre
             "successes": int(sum(o["success"] for o in out)), "stages_s": {k: round(v["s"], 2) for k, v in snap.items()}}  # fmt: skip
 
 
+def _in_process(args, setting: str) -> dict:
+    """One run of ``setting`` (``BxT`` or ``BxT/lp0``) in a fresh process: llvmpipe reads LP_NUM_THREADS once."""
+    shape, _, lp = setting.partition("/")
+    env = {k: v for k, v in os.environ.items() if k != "LP_NUM_THREADS"}
+    if lp:
+        if lp != "lp0":
+            raise SystemExit(f"bad setting {setting!r}: BxT or BxT/lp0")
+        env["LP_NUM_THREADS"] = "0"
+    cmd = [sys.executable, __file__, "--one", shape, "--env", args.env, "--encoder", args.encoder, "--view", args.view,
+           "--episodes", str(args.episodes)]  # fmt: skip
+    res = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True)
+    return {"setting": setting, **json.loads(res.stdout.strip().splitlines()[-1])}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--env", default="MultiView-ButtonPress-v0")
     ap.add_argument("--encoder", default="vipila")
     ap.add_argument("--view", default="front")
     ap.add_argument("--episodes", type=int, default=20)
-    ap.add_argument(
-        "--settings",
-        default=f"1x1,{EPISODE_BATCH}x1",
-        help="comma-separated BxT: B envs side by side on T threads; the first is the baseline",
-    )
+    ap.add_argument("--settings", default=f"1x1,{EPISODE_BATCH}x1",
+                    help="comma-separated BxT (B envs side by side on T threads) or BxT/lp0 (the same with "
+                    "LP_NUM_THREADS=0); the first is the baseline")  # fmt: skip
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--one", help=argparse.SUPPRESS)  # internal: one run of BxT in this process, as JSON
     args = ap.parse_args()
     torch.set_num_threads(1)
-    settings = [tuple(int(x) for x in item.split("x")) for item in args.settings.split(",")]
+    if args.one:
+        batch, threads = (int(x) for x in args.one.split("x"))
+        print(json.dumps(run(args.env, args.encoder, args.view, args.episodes, batch, threads)))
+        return
+    settings = args.settings.split(",")
     runs = []
     for _ in range(args.repeats):
-        for batch, threads in settings:
-            runs.append(run(args.env, args.encoder, args.view, args.episodes, batch, threads))
+        for setting in settings:
+            runs.append(_in_process(args, setting))
             print(runs[-1], flush=True)
-    median = {f"{b}x{t}": float(np.median([r["wall_s"] for r in runs if (r["batch"], r["threads"]) == (b, t)]))
-              for b, t in settings}  # fmt: skip
-    base = next(iter(median))
-    ratios = {k: round(median[base] / v, 3) for k, v in median.items()}
-    print(
-        f"{args.episodes} episodes of {args.encoder} on {args.env}, median wall s: {median}; speed-up over {base}: {ratios}"
-    )
+    median = {s: float(np.median([r["wall_s"] for r in runs if r["setting"] == s])) for s in settings}
+    ratios = {k: round(median[settings[0]] / v, 3) for k, v in median.items()}
+    print(f"{args.episodes} episodes of {args.encoder} on {args.env}, median wall s: {median}; "
+          f"speed-up over {settings[0]}: {ratios}")  # fmt: skip
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"command": "python scripts/bench_episode_batch.py " + " ".join(
-                f"--{k} {v}" for k, v in vars(args).items() if k != "json" and v is not None),
+                f"--{k} {v}" for k, v in vars(args).items() if k not in ("json", "one") and v is not None),
                 "git_sha": git_sha(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "cpus": os.cpu_count(),
                 "machine": platform.machine(), "loadavg": os.getloadavg(), "runs": runs,
                 "median_wall_s": median, "ratio_over_first": ratios}, f, indent=2)  # fmt: skip

@@ -113,3 +113,17 @@ def test_threaded_envs_close_the_made_envs_when_one_fails():
     with pytest.raises(ValueError, match="bad env"):
         EnvThreads(make, 4, threads=1)
     assert len(closed) == 3 and None not in closed  # the three that were made, none twice
+
+
+def test_default_threads_follow_cores_envs_and_the_cap(monkeypatch):
+    from mvbench.errors import MvbenchError
+    from mvbench.evaluation import env_threads
+
+    monkeypatch.setattr(env_threads.os, "sched_getaffinity", lambda pid: set(range(8)), raising=False)
+    monkeypatch.delenv(env_threads.THREADS_VARIABLE, raising=False)
+    assert env_threads.default_threads(10) == env_threads.MAX_THREADS and env_threads.default_threads(2) == 2
+    monkeypatch.setenv(env_threads.THREADS_VARIABLE, "1")  # what a sweep unit sets
+    assert env_threads.default_threads(10) == 1
+    monkeypatch.setenv(env_threads.THREADS_VARIABLE, "two")
+    with pytest.raises(MvbenchError, match="MVBENCH_EPISODE_THREADS='two'"):
+        env_threads.default_threads(10)

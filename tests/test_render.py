@@ -1,5 +1,7 @@
 """The renderer: threads do not change pixels, the fast preset stays faithful, qualities are valid."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -22,6 +24,47 @@ def test_threads_do_not_change_pixels(make_env):
         r.close()
     for v, img in zip(one, three):
         assert np.array_equal(one[v], img)
+
+
+_FRAMES = """
+import sys, numpy as np, gymnasium as gym, mvbench
+env = gym.make("MultiView-PickPlace-v0", views=["front", "wrist"], jitter="small", render_threads=2)
+obs, _ = env.reset(seed=4)
+frames = [np.stack(list(obs["pixels"].values()))]
+for a in np.random.default_rng(0).uniform(-1, 1, (5, 4)).astype(np.float32):
+    frames.append(np.stack(list(env.step(a)[0]["pixels"].values())))
+np.save(sys.argv[1], np.stack(frames))
+"""
+
+
+@pytest.mark.parametrize("threads", ["0", "1"])
+def test_llvmpipe_thread_count_does_not_change_pixels(tmp_path, threads):
+    """mvbench's commands set LP_NUM_THREADS=0 (mvbench.sim.gl.rasterize_inline): their pixels must be the
+    driver default's. Each setting renders in a process of its own (llvmpipe reads it once)."""
+    import subprocess
+    import sys
+
+    out = {}
+    for lp in (None, threads):
+        env = {k: v for k, v in os.environ.items() if k != "LP_NUM_THREADS"} | (
+            {} if lp is None else {"LP_NUM_THREADS": lp}
+        )
+        subprocess.run([sys.executable, "-c", _FRAMES, str(tmp_path / f"{lp}.npy")], env=env, check=True)
+        out[lp] = np.load(tmp_path / f"{lp}.npy")
+    assert out[None].shape == (6, 2, 64, 64, 3) and out[None].std() > 10
+    assert np.array_equal(out[None], out[threads])
+
+
+def test_small_render_commands_rasterize_inline_and_bench_does_not(monkeypatch, tmp_path):
+    from mvbench import cli
+
+    out = ["--out", str(tmp_path / "x")]
+    for argv, expected in ((["bench"], None), (["collect", *out], "0")):
+        monkeypatch.delenv("LP_NUM_THREADS", raising=False)
+        assert cli.main([*argv, "--env", "Nope-v0"]) == 2  # the unknown env fails inside the command
+        assert os.environ.get("LP_NUM_THREADS") == expected, argv
+    monkeypatch.setenv("LP_NUM_THREADS", "3")  # the user's own value wins
+    assert cli.main(["collect", *out, "--env", "Nope-v0"]) == 2 and os.environ["LP_NUM_THREADS"] == "3"
 
 
 def test_fast_preset_is_faithful_to_the_full_mesh_render():

@@ -23,14 +23,25 @@ from typing import Any
 import gymnasium as gym
 
 from mvbench import timing
+from mvbench.errors import MvbenchError
 
 MAX_THREADS = 4
 """Most worker threads :func:`default_threads` gives (beyond a few, the GIL-held Python of a step dominates)."""
 
 
+THREADS_VARIABLE = "MVBENCH_EPISODE_THREADS"
+"""Caps :func:`default_threads` (``mvbench sweep`` sets it to 1 in its units, which get one core each)."""
+
+
 def default_threads(n_envs: int) -> int:
-    """Worker threads for ``n_envs`` envs: one per usable core, at most one per env and :data:`MAX_THREADS`."""
+    """Worker threads for ``n_envs`` envs: one per usable core, at most one per env, :data:`MAX_THREADS` and
+    ``$MVBENCH_EPISODE_THREADS``."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cap = os.environ.get(THREADS_VARIABLE, "")
+    if cap:
+        if not cap.isdigit() or int(cap) < 1:
+            raise MvbenchError(f"{THREADS_VARIABLE}={cap!r} must be a positive whole number of threads")
+        cores = min(cores, int(cap))
     return max(1, min(n_envs, cores, MAX_THREADS))
 
 

@@ -68,6 +68,7 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
     """Run one unit to the end in this process (a pool worker or a Ray task): its default checkpoint, then
     every EvalConfig. Never raises: a failure is returned with its error line."""
     os.environ["MVBENCH_CACHE"] = cache  # the driver's: every worker shares one cache of demos and checkpoints
+    os.environ["MVBENCH_EPISODE_THREADS"] = "1"  # a unit has one core (a Ray task's num_cpus=1), as torch below
     import torch
 
     torch.set_num_threads(1)

@@ -50,6 +50,20 @@ def choose_backend() -> str | None:
     return backend
 
 
+def rasterize_inline() -> None:
+    """Have Mesa's software rasterizer (llvmpipe) draw on the thread that renders (``LP_NUM_THREADS=0``),
+    unless the user set ``LP_NUM_THREADS``. Call before the process's first GL context.
+
+    llvmpipe hands every frame to a pool of rasterizer threads and waits for them; a 64x64 view is one of
+    its 64x64 tiles, so the hand-off is pure cost. On this 2-core machine a one-thread closed loop ran 1.37x
+    faster with it (docs/evidence/bench-episode-threads.json), and the pixels are identical (llvmpipe's
+    output does not depend on its thread count: tests/test_render.py). mvbench's commands that render
+    many small frames call it (``collect``, ``rerender``, ``pretrain``, ``evaluate``, ``probe``,
+    ``sweep``); ``bench`` and ``render`` do not, so the bench's baseline draws as the backend does by
+    default. Other GL drivers ignore the variable."""
+    os.environ.setdefault("LP_NUM_THREADS", "0")
+
+
 _LIBRARIES = {"egl": "EGL", "osmesa": "OSMesa"}
 
 
