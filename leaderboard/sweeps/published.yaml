@@ -3,7 +3,9 @@
 # features trained from `front` with `small` jitter. mv-mae encodes only the views it is pretrained on (front,
 # wrist), so it has its own config without `left` (published-mv-mae.yaml), writing into the same `out`.
 #
-# NOT YET RUN. The pretraining budgets (`pretrain_steps`) come from the budget study (docs/evidence/budget.*:
+# RUNNING (not yet published): from a clean checkout of abad845 since 2026-12-16 23:43 UTC, resumed each
+# session, one or two workers beside other work; the published files will name the commit and the wall time.
+# The pretraining budgets (`pretrain_steps`) come from the budget study (docs/evidence/budget.*:
 # in-view success on ButtonPress against 0.5x, 1x, 2x, 4x each encoder's CPU default, 3 pretraining seeds, 20
 # episodes each, one draw of the policy): the budget with the highest mean, the cheaper one where two are within
 # 0.02 of each other. vanp 800 (0.98 against 0.87 at the default 400), tcn 600 (0.68 against 0.60), mae 1500
