@@ -19,9 +19,9 @@ from collections import Counter
 import numpy as np
 import torch
 
-from encoders.language import embed
-from encoders.pseudo_pairs import motion_profile, pseudo_pair, split_episodes
 from mvbench.data.demos import DemoData
+from mvbench.encoders.language import embed
+from mvbench.encoders.pseudo_pairs import motion_profile, pseudo_pair, split_episodes
 from mvbench.evaluation.results import git_sha
 
 
