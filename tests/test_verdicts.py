@@ -82,3 +82,17 @@ def test_leaderboard_writes_the_verdicts(tmp_path):
     assert "not significant (1): `twin`–`weak`" in line
     assert "no verdict, one draw each (1): `one-a`–`one-b`" in line
     assert "10 pairs were compared (3 between encoders with several runs each)" in md
+
+
+def test_leaderboard_draws_a_one_run_encoder_with_no_successes(tmp_path):
+    """wilson(0, 50)'s lower bound is 1.7e-18, not 0: the shift plot's error bar for a one-run encoder that
+    never succeeds must not come out negative (matplotlib refused it, and `mvbench leaderboard` crashed)."""
+    from mvbench.evaluation.results import wilson
+
+    assert wilson(0, 50)[0] > 0  # the rounding this test is about; if wilson is made exact, it is moot
+    rows = [row("never", env, v, 0, n=50) for env in TASKS for v in ("front", "front@+10")]
+    rows += [row("strong", env, v, 40, n=50, pretrain_seed=s) for env in TASKS for v in ("front", "front@+10")
+             for s in (0, 1)]  # fmt: skip
+    write(tmp_path / "eval", rows)
+    paths = write_leaderboard(tmp_path / "eval", tmp_path / "lb", name="t")
+    assert tmp_path / "lb" / "t-shift.png" in paths

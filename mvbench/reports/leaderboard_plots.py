@@ -172,8 +172,10 @@ def _shift_plot(runs: pd.DataFrame, aggregates: pd.DataFrame, path: Path) -> Pat
             lo = [float(mine[conds[i]]["mean_low"]) for i in xs]
             hi = [float(mine[conds[i]]["mean_high"]) for i in xs]
             ax.plot(xs, y, color=c, linewidth=2)
-            ax.errorbar(xs, y, yerr=[[a - b for a, b in zip(y, lo)], [b - a for a, b in zip(y, hi)]], fmt="none",
-                        ecolor=c, capsize=3, linewidth=1.2)  # fmt: skip
+            # clipped at 0: a percentile interval need not contain its point estimate, and float rounding
+            # can put a bound a hair on the wrong side of it (matplotlib refuses negative error bars)
+            ax.errorbar(xs, y, yerr=[[max(0.0, a - b) for a, b in zip(y, lo)], [max(0.0, b - a) for a, b in zip(y, hi)]],
+                        fmt="none", ecolor=c, capsize=3, linewidth=1.2)  # fmt: skip
             for i, v in zip(xs, y):
                 face = "white" if meta[conds[i]]["heldout"] else c  # hollow: held-out eval jitter
                 ax.plot(i, v, marker="o", markersize=6, color=c, markerfacecolor=face)
@@ -184,8 +186,9 @@ def _shift_plot(runs: pd.DataFrame, aggregates: pd.DataFrame, path: Path) -> Pat
                     here = [r for r in cells if r["condition"] == conds[i]]
                     k, n = sum(int(r["successes"]) for r in here), sum(int(r["n"]) for r in here)
                     a, b = wilson(k, n)
-                    ax.errorbar(i + 0.15, k / n, yerr=[[k / n - a], [b - k / n]], fmt="none", ecolor="0.45",
-                                capsize=2, linewidth=0.8)  # fmt: skip
+                    # wilson(0, 50)'s lower bound is 1.7e-18, not 0: clip, as above
+                    ax.errorbar(i + 0.15, k / n, yerr=[[max(0.0, k / n - a)], [max(0.0, b - k / n)]], fmt="none",
+                                ecolor="0.45", capsize=2, linewidth=0.8)  # fmt: skip
             draw_note = " · one draw" if n_runs == 1 else ""
             ax.set_title(f"{label}\n{n_runs} run(s) × {n_tasks} task(s){draw_note}", fontsize=8)
             ticks = [_tick(meta[cond]).replace("\n", " · ") for cond in conds]
