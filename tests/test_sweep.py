@@ -285,3 +285,28 @@ def test_a_pretrainable_unit_evaluates_the_default_checkpoint_of_its_seed(tmp_pa
     (row,) = cells(tmp_path / "out").values()
     assert row["encoder"] == "mae" and row["pretrain_seed"] == 3 and row["checkpoint"] == str(tmp_path / "mae-s3")
     assert row["pretrain_steps"] == 2  # the budget the unit asked for, as the checkpoint records it
+
+
+def test_an_interrupted_sweep_records_its_cost_so_far(tmp_path, monkeypatch):
+    """A sweep stopped by SIGTERM (a session or a scheduler ending it) or Ctrl-C appends its wall time and the
+    units that ended in it to sweep-cost.jsonl before it stops, so a sweep resumed over days keeps its cost."""
+    from mvbench.evaluation import sweep as sweep_module
+
+    config = write_config(tmp_path / "sweep.yaml")
+
+    def stopped_after_one_unit(sweep, backend, workers, address, on_result=None):
+        on_result(sweep_module.UnitResult("state on it", True, cells=1, seconds=1.0,
+                                          timing={"episodes": {"s": 2.0, "calls": 1}}))  # fmt: skip
+        os.kill(os.getpid(), signal.SIGTERM)  # becomes a KeyboardInterrupt in cmd_sweep
+        time.sleep(5)
+        raise AssertionError("SIGTERM did not interrupt the sweep")
+
+    monkeypatch.setattr(sweep_module, "run_sweep", stopped_after_one_unit)
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt), contextlib.redirect_stdout(io.StringIO()):
+        cmd_sweep(sweep_args(config))
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler is only the sweep's
+    (line,) = (tmp_path / "out" / "sweep-cost.jsonl").read_text().splitlines()
+    cost = json.loads(line)
+    assert cost["interrupted"] is True and cost["units"] == 1 and cost["stages"]["episodes"]["s"] == 2.0
+    assert cost["wall_s"] > 0

@@ -25,6 +25,7 @@ import traceback
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -185,10 +186,11 @@ def check_backend(backend: str, workers: int | None, address: str | None) -> Non
 
 # ------------------------------------------------------------------------------------ the run
 def run_sweep(sweep: Sweep, backend: str = "local", workers: int | None = None, address: str | None = None,
-              progress: bool = True) -> list[UnitResult]:  # fmt: skip
+              progress: bool = True, on_result=None) -> list[UnitResult]:  # fmt: skip
     """Run every unit of ``sweep`` (finishing what an earlier run left); returns one result per unit, in order.
 
-    ``workers``: units run at once (default: local, one per core; Ray, the cluster's CPUs)."""
+    ``workers``: units run at once (default: local, one per core; Ray, the cluster's CPUs). ``on_result``
+    is called with each :class:`UnitResult` as its unit ends (so an interrupted run knows what it did)."""
     from mvbench.storage import cache_root
 
     check_backend(backend, workers, address)
@@ -211,6 +213,8 @@ def run_sweep(sweep: Sweep, backend: str = "local", workers: int | None = None, 
 
     def record(i: int, r: UnitResult) -> None:
         results[i] = r
+        if on_result is not None:
+            on_result(r)
         show(refresh=False)
         bar.update(1)
         if not r.ok and progress:
@@ -278,21 +282,46 @@ COST_LOG = "sweep-cost.jsonl"
 """One JSON line per sweep run in ``OUT``: its wall time and where the units' time went."""
 
 
-def record_cost(sweep: Sweep, results: list[UnitResult], wall: float, backend: str, workers: int | None) -> dict:
-    """Append this run's cost to ``OUT/sweep-cost.jsonl`` (a resumed sweep adds a line: nothing is lost)."""
+def record_cost(sweep: Sweep, results: list[UnitResult], wall: float, backend: str, workers: int | None,
+                interrupted: bool = False) -> dict:  # fmt: skip
+    """Append this run's cost to ``OUT/sweep-cost.jsonl`` (a resumed sweep adds a line: nothing is lost).
+
+    An ``interrupted`` run (Ctrl-C, SIGTERM) records its wall time so far and the units that ended in it;
+    the time of the units it was running is in ``wall_s`` but in no stage."""
     import json
 
     from mvbench import timing
     from mvbench.evaluation.results import provenance
 
     entry = {**provenance(), "config": str(sweep.path), "backend": backend, "workers": workers, "wall_s": wall,
-             "units": len(results), "failed": sum(not r.ok for r in results),
+             "units": len(results), "failed": sum(not r.ok for r in results), "interrupted": interrupted,
              "stages": timing.merge(r.timing or {} for r in results)}  # fmt: skip
     path = Path(sweep.out) / COST_LOG
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a") as f:
         f.write(json.dumps(entry) + "\n")
     return entry
+
+
+@contextmanager
+def _sigterm_interrupts():
+    """Within the block, SIGTERM (a session or job scheduler ending the process) raises KeyboardInterrupt, as
+    Ctrl-C does, so that the run's cost is recorded before it stops (on the main thread only)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def cmd_sweep(args) -> int:
@@ -305,7 +334,13 @@ def cmd_sweep(args) -> int:
     if args.dry_run:
         return 0
     t0 = time.perf_counter()
-    results = run_sweep(sweep, args.backend, args.workers, args.address)
+    ended: list[UnitResult] = []
+    with _sigterm_interrupts():
+        try:
+            results = run_sweep(sweep, args.backend, args.workers, args.address, on_result=ended.append)
+        except KeyboardInterrupt:  # a sweep that runs for days is stopped and resumed: keep its cost so far
+            record_cost(sweep, ended, time.perf_counter() - t0, args.backend, args.workers, interrupted=True)
+            raise
     cost = record_cost(sweep, results, time.perf_counter() - t0, args.backend, args.workers)
     print("where the time went (summed over workers; cached work costs nothing):")
     print(timing.format_report(cost["stages"], wall=cost["wall_s"]))
