@@ -55,7 +55,7 @@ def rasterize_inline() -> None:
     unless the user set ``LP_NUM_THREADS``. Call before the process's first GL context.
 
     llvmpipe hands every frame to a pool of rasterizer threads and waits for them; a 64x64 view is one of
-    its 64x64 tiles, so the hand-off is pure cost. On this 2-core machine a one-thread closed loop ran 1.37x
+    its 64x64 tiles, so the hand-off is pure cost. On this 2-core machine a one-thread closed loop ran 1.31x
     faster with it (docs/evidence/bench-episode-threads.json), and the pixels are identical (llvmpipe's
     output does not depend on its thread count: tests/test_render.py). mvbench's commands that render
     many small frames call it (``collect``, ``rerender``, ``pretrain``, ``evaluate``, ``probe``,
