@@ -127,3 +127,25 @@ def test_default_threads_follow_cores_envs_and_the_cap(monkeypatch):
     monkeypatch.setenv(env_threads.THREADS_VARIABLE, "two")
     with pytest.raises(MvbenchError, match="MVBENCH_EPISODE_THREADS='two'"):
         env_threads.default_threads(10)
+
+
+def test_one_env_thread_is_the_calling_thread():
+    """With one thread (what a sweep unit gets) there is no worker: envs are made and stepped right here."""
+    import threading
+
+    from mvbench.evaluation.env_threads import EnvThreads
+
+    where = []
+
+    class Env(gym.Env):
+        def __init__(self):
+            where.append(threading.get_ident())
+
+        def step(self, action):
+            where.append(threading.get_ident())
+            return action
+
+    group = EnvThreads(Env, 3, threads=1)
+    assert group.call(lambda env, a: env.step(a), [(2, "a"), (0, "b")]) == ["a", "b"]
+    group.close()
+    assert set(where) == {threading.get_ident()} and len(where) == 5

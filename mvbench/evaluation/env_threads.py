@@ -63,7 +63,8 @@ class EnvGroup:
 
 
 class EnvThreads(EnvGroup):
-    """``n`` envs from ``make()``, env ``i`` made, called and closed on worker thread ``i % threads``.
+    """``n`` envs from ``make()``, env ``i`` made, called and closed on worker thread ``i % threads`` (with
+    one thread, on the calling thread: the same envs and calls, without a hand-off per step).
 
     Args:
         make: builds one env (called on the worker thread that will own it).
@@ -73,11 +74,13 @@ class EnvThreads(EnvGroup):
 
     def __init__(self, make: Callable[[], gym.Env], n: int, threads: int | None = None):
         threads = default_threads(n) if threads is None else max(1, min(int(threads), n))
-        self._pools = [ThreadPoolExecutor(max_workers=1, thread_name_prefix="mvbench-env") for _ in range(threads)]
+        # one thread: the calling thread is it (every call comes from there), so no hand-off per step
+        self._pools = [] if threads == 1 else [ThreadPoolExecutor(max_workers=1, thread_name_prefix="mvbench-env")
+                                               for _ in range(threads)]  # fmt: skip
         self._owner = [i % threads for i in range(n)]
-        made: list[Future] = [self._pools[self._owner[i]].submit(make) for i in range(n)]
         self.envs = []
         error: BaseException | None = None
+        made: list[Future] = [self._submit(i, make) for i in range(n)]
         for f in made:  # every env that was made is kept, so that close() frees it even when another failed
             try:
                 self.envs.append(f.result())
@@ -88,21 +91,34 @@ class EnvThreads(EnvGroup):
             self.close()
             raise error
 
+    def _submit(self, i: int, fn: Callable, *args) -> Future:
+        """``fn(*args)`` on env ``i``'s thread (now, on this thread, when there is only one)."""
+        if self._pools:
+            return self._pools[self._owner[i]].submit(fn, *args)
+        f: Future = Future()
+        try:
+            f.set_result(fn(*args))
+        except BaseException as exc:  # noqa: BLE001 - kept in the future, as a worker thread would
+            f.set_exception(exc)
+        return f
+
     def call(self, fn: Callable[[gym.Env, Any], Any], items: Sequence[tuple[int, Any]]) -> list[Any]:
+        if not self._pools:
+            return super().call(fn, items)
         stages = timing.path()
 
         def run(env: gym.Env, arg: Any) -> Any:
             with timing.under(stages):
                 return fn(env, arg)
 
-        futures = [self._pools[self._owner[i]].submit(run, self.envs[i], arg) for i, arg in items]
+        futures = [self._submit(i, run, self.envs[i], arg) for i, arg in items]
         wait(futures)  # every call has ended before an error is raised
         return [f.result() for f in futures]
 
     def close(self) -> None:
         """Close every env on its own thread, then end the threads."""
         try:
-            for f in [self._pools[o].submit(env.close) for o, env in zip(self._owner, self.envs)]:
+            for f in [self._submit(i, env.close) for i, env in enumerate(self.envs)]:
                 f.exception()
         finally:
             self.envs = []
