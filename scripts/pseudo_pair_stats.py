@@ -44,8 +44,9 @@ def main() -> None:
     v = video(exo_only, args.exo) @ video(ego_only, args.ego).T
     lang = embed([task[i] for i in exo_only]) @ embed([task[i] for i in ego_only]).T
     same = torch.as_tensor(np.array([[task[x] == task[g] for g in ego_only] for x in exo_only]))
-    by_key = {}
-    for name, score in (("video and language (ViPILA's)", (v + lang) / 2), ("video only", v), ("language only", lang)):
+    # ViPILA's own matches are pseudo_pair's; the single keys are the comparison it does not make
+    by_key = {"video and language (ViPILA's)": sum(task[p.exo] == task[p.ego] for p in pairs)}
+    for name, score in (("video only", v), ("language only", lang)):
         best = score.argmax(dim=1)
         by_key[name] = int(sum(bool(same[a, int(j)]) for a, j in enumerate(best)))
     out = {"command": "python scripts/pseudo_pair_stats.py " + " ".join(f"--{k} {w}" for k, w in vars(args).items()
