@@ -30,7 +30,7 @@ import mvbench  # noqa: F401 - registers the envs
 from mvbench import timing
 from mvbench.encoders.registry import build_encoder
 from mvbench.evaluation.closed_loop import EPISODE_BATCH, eval_seeds, make_eval_env, parse_view_set, run_episodes
-from mvbench.evaluation.env_threads import EnvGroup, EnvThreads
+from mvbench.evaluation.env_threads import EnvThreads
 from mvbench.evaluation.features import encode_frames
 from mvbench.evaluation.policies.bc import BCPolicy
 from mvbench.evaluation.results import git_sha
@@ -40,10 +40,7 @@ def run(env_id: str, encoder_id: str, view: str, episodes: int, batch: int, thre
     vs = parse_view_set(view)
     encoder = build_encoder(encoder_id)
     t0 = time.perf_counter()  # the envs are made inside the timed run, as a cell makes them
-    if threads == 1:
-        group = EnvGroup([make_eval_env(env_id, vs, "none") for _ in range(batch)])
-    else:
-        group = EnvThreads(lambda: make_eval_env(env_id, vs, "none"), batch, threads)
+    group = EnvThreads(lambda: make_eval_env(env_id, vs, "none"), batch, threads)  # 1: on this thread
     obs, info = group.call(lambda env, seed: env.reset(seed=seed), [(0, 0)])[0]
     dim = encode_frames(encoder, {v: obs["pixels"][v][None] for v in vs.views}, info["privileged_state"][None]).shape[1]
     torch.manual_seed(0)
@@ -51,11 +48,7 @@ def run(env_id: str, encoder_id: str, view: str, episodes: int, batch: int, thre
     timing.reset()
     out = run_episodes(group, vs, encoder, policy, eval_seeds(0, episodes))
     snap = timing.snapshot()
-    if threads == 1:
-        for env in group.envs:
-            env.close()
-    else:
-        group.close()
+    group.close()
     wall = time.perf_counter() - t0
     return {"batch": batch, "threads": threads, "wall_s": round(wall, 2), "steps": int(sum(o["length"] for o in out)),
             "successes": int(sum(o["success"] for o in out)), "stages_s": {k: round(v["s"], 2) for k, v in snap.items()}}  # fmt: skip
