@@ -3,8 +3,10 @@
 # features trained from `front` with `small` jitter. mv-mae encodes only the views it is pretrained on (front,
 # wrist), so it has its own config without `left` (published-mv-mae.yaml), writing into the same `out`.
 #
-# RUNNING (not yet published): from a clean checkout of abad845 since 2026-12-16 23:43 UTC, resumed each
-# session, one or two workers beside other work; the published files will name the commit and the wall time.
+# RUNNING (not yet published), by scripts/run_published_sweep.sh from a clean checkout, resumed each session:
+# finished cells and cost lines are kept in docs/evidence/published-sweep/ (a first run from abad845, 2026-12-16
+# 23:43 to 2026-12-17 07:05, reached 26 units, but its cells were lost with that machine and it started again on
+# 2026-12-17). The published files will name the commit of every row and the wall time.
 # The pretraining budgets (`pretrain_steps`) come from the budget study (docs/evidence/budget.*:
 # in-view success on ButtonPress against 0.5x, 1x, 2x, 4x each encoder's CPU default, 3 pretraining seeds, 20
 # episodes each, one draw of the policy): the budget with the highest mean, the cheaper one where two are within
@@ -15,8 +17,7 @@
 # significant optimum. Run from a clean checkout, resumable across sessions:
 #
 #   mvbench sweep leaderboard/sweeps/published.yaml --dry-run
-#   mvbench sweep leaderboard/sweeps/published.yaml --workers 2
-#   mvbench sweep leaderboard/sweeps/published-mv-mae.yaml --workers 2
+#   scripts/run_published_sweep.sh run     # both configs, --workers 2, after restoring the kept cells
 #   mvbench leaderboard runs/published --out leaderboard --name published
 out: runs/published
 encoders: [mv-mae]

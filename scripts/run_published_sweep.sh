@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# The published leaderboard's sweep (leaderboard/sweeps/published*.yaml), run over several sessions on
+# machines that keep nothing but the repository: the finished cells and the sweep's cost lines are kept in
+# docs/evidence/published-sweep/ and committed, and each session restores them before it resumes.
+#
+#   scripts/run_published_sweep.sh run        # in a clean checkout: restore kept cells, run both configs
+#   scripts/run_published_sweep.sh keep DEST  # copy finished cells and cost lines into DEST/docs/evidence/published-sweep
+#   scripts/run_published_sweep.sh stop       # SIGTERM the running sweep: it writes its cost line ("interrupted")
+#
+# WORKERS (default 2) sets --workers. A unit still running when the sweep stops is redone next time (its
+# finished cells are kept; its pretraining is not). The sweep's wall time is the sum of the cost lines' wall_s.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+kept=docs/evidence/published-sweep
+out=runs/published
+configs=(leaderboard/sweeps/published.yaml leaderboard/sweeps/published-mv-mae.yaml)
+
+case "${1:-}" in
+  run)
+    if [ -n "$(git status --porcelain --untracked-files=no)" ]; then
+      echo "run_published_sweep.sh: the checkout has uncommitted changes; run from a clean one" >&2
+      exit 2
+    fi
+    mkdir -p "$out/cells"
+    if [ -d "$kept/cells" ]; then
+      cp -n "$kept"/cells/*.json "$out/cells/" 2>/dev/null || true
+    fi
+    if [ -f "$kept/sweep-cost.jsonl" ] && [ ! -f "$out/sweep-cost.jsonl" ]; then
+      cp "$kept/sweep-cost.jsonl" "$out/sweep-cost.jsonl"
+    fi
+    echo "restored $(ls "$out/cells" | wc -l) cells; running at $(git rev-parse --short HEAD)"
+    for config in "${configs[@]}"; do
+      mvbench sweep "$config" --workers "${WORKERS:-2}"
+    done
+    ;;
+  keep)
+    dest="${2:?usage: run_published_sweep.sh keep DEST (a checkout to copy the cells into)}/$kept"
+    mkdir -p "$dest/cells"
+    cp "$out"/cells/*.json "$dest/cells/"
+    [ -f "$out/sweep-cost.jsonl" ] && cp "$out/sweep-cost.jsonl" "$dest/sweep-cost.jsonl"
+    echo "kept $(ls "$dest/cells" | wc -l) cells in $dest"
+    ;;
+  stop)
+    pkill -TERM -f "mvbench sweep leaderboard/sweeps/published" || echo "no sweep running"
+    ;;
+  *)
+    echo "usage: run_published_sweep.sh run | keep DEST | stop" >&2
+    exit 2
+    ;;
+esac
