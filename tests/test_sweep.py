@@ -38,7 +38,7 @@ def write_config(path: Path, **changes) -> Path:
 
 def sweep_args(config, **kw) -> argparse.Namespace:
     return argparse.Namespace(**{"config": str(config), "backend": "local", "address": None, "workers": None,
-                                 "dry_run": False, **kw})  # fmt: skip
+                                 "dry_run": False, "cost": False, **kw})  # fmt: skip
 
 
 def cells(out: Path) -> dict[str, dict]:
@@ -310,3 +310,28 @@ def test_an_interrupted_sweep_records_its_cost_so_far(tmp_path, monkeypatch):
     cost = json.loads(line)
     assert cost["interrupted"] is True and cost["units"] == 1 and cost["stages"]["episodes"]["s"] == 2.0
     assert cost["wall_s"] > 0
+
+
+def test_sweep_cost_sums_the_runs_of_a_resumed_sweep(tmp_path, capsys):
+    """`mvbench sweep CONFIG --cost` adds up the runs a sweep took (one line each in sweep-cost.jsonl), runs
+    nothing, and says so when nothing is logged."""
+    from mvbench.evaluation.sweep import COST_LOG
+
+    config = write_config(tmp_path / "sweep.yaml")
+    assert cmd_sweep(sweep_args(config, cost=True)) == 0
+    assert capsys.readouterr().out.strip() == "no runs logged"
+    runs = [{"date": "2026-12-17T07:45:00+00:00", "git_sha": "56cbd96aaaa", "config": "sweep.yaml", "workers": 2,
+             "wall_s": 3600.0, "units": 3, "interrupted": True,
+             "stages": {"episodes": {"s": 5000.0, "calls": 3}, "episodes/render": {"s": 3000.0, "calls": 90}}},
+            {"date": "2026-12-18T07:45:00+00:00", "git_sha": "77aa00bbbbb", "config": "sweep.yaml", "workers": 2,
+             "wall_s": 1800.0, "units": 2, "interrupted": False,
+             "stages": {"episodes": {"s": 2000.0, "calls": 2}, "pretraining": {"s": 1000.0, "calls": 1}}}]  # fmt: skip
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / COST_LOG).write_text("".join(json.dumps(r) + "\n" for r in runs))
+    assert cmd_sweep(sweep_args(config, cost=True)) == 0
+    out = capsys.readouterr().out
+    assert "56cbd96a" in out and "(interrupted)" in out and "77aa00bb" in out
+    assert "2 runs, 5400 s (1.50 h) of wall time in all" in out
+    assert re.search(r"^episodes\s+7000\.0\s+88%\s+5$", out, re.M)  # 7000 of 8000 timed seconds
+    assert re.search(r"^  render\s+3000\.0", out, re.M) and re.search(r"^pretraining\s+1000\.0", out, re.M)
+    assert not (tmp_path / "out" / "cells").exists()  # nothing ran

@@ -269,6 +269,8 @@ def add_parser(subparsers) -> None:
     sp.add_argument("--workers", type=int, default=None,
                     help="units run at once (default: local, one per core; ray, the cluster's CPUs)")  # fmt: skip
     sp.add_argument("--dry-run", action="store_true", help="print the units and cells, run nothing")
+    sp.add_argument("--cost", action="store_true",
+                    help="print what every run logged in OUT/sweep-cost.jsonl cost, and their sum; run nothing")  # fmt: skip
     sp.set_defaults(fn=cmd_sweep)
 
 
@@ -303,6 +305,34 @@ def record_cost(sweep: Sweep, results: list[UnitResult], wall: float, backend: s
     return entry
 
 
+def read_costs(out: str | Path) -> list[dict]:
+    """The cost lines of every run logged in ``OUT/sweep-cost.jsonl`` (none when there is no log)."""
+    import json
+
+    path = Path(out) / COST_LOG
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def format_costs(costs: list[dict]) -> str:
+    """A sweep resumed over several runs: each run's line, then their summed wall time and stages."""
+    from mvbench import timing
+
+    if not costs:
+        return "no runs logged"
+    lines = [f"{'date':<27}{'commit':<10}{'workers':>8}{'wall s':>10}{'units':>7}  config"]
+    for c in costs:
+        stop = " (interrupted)" if c.get("interrupted") else ""
+        lines.append(f"{c['date']:<27}{c['git_sha'][:8]:<10}{c['workers'] or '-'!s:>8}{c['wall_s']:>10.0f}"
+                     f"{c['units']:>7}  {c['config']}{stop}")  # fmt: skip
+    wall = sum(c["wall_s"] for c in costs)
+    lines.append(f"{len(costs)} runs, {wall:.0f} s ({wall / 3600:.2f} h) of wall time in all; where the time of the "
+                 f"units that ended went (summed over workers):")  # fmt: skip
+    lines.append(timing.format_report(timing.merge(c["stages"] for c in costs), wall=wall))
+    return "\n".join(lines)
+
+
 @contextmanager
 def _sigterm_interrupts():
     """Within the block, SIGTERM (a session or job scheduler ending the process) raises KeyboardInterrupt, as
@@ -330,6 +360,9 @@ def cmd_sweep(args) -> int:
 
     check_backend(args.backend, args.workers, args.address)
     sweep = load_sweep(args.config)
+    if args.cost:
+        print(format_costs(read_costs(sweep.out)))
+        return 0
     print(format_plan(sweep))
     if args.dry_run:
         return 0
