@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# The published leaderboard's sweep (leaderboard/sweeps/published*.yaml), run over several sessions on
+# The published leaderboard's sweep (leaderboard/sweeps/published.yaml), run over several sessions on
 # machines that keep nothing but the repository: the finished cells and the sweep's cost lines are kept in
 # docs/evidence/published-sweep/ and committed, and each session restores them before it resumes.
 #
-#   scripts/run_published_sweep.sh run        # in a clean checkout: restore kept cells, run both configs
+#   scripts/run_published_sweep.sh run        # in a clean checkout: restore the kept cells, resume the sweep
 #   scripts/run_published_sweep.sh keep DEST  # copy finished cells and cost lines into DEST/docs/evidence/published-sweep
 #   scripts/run_published_sweep.sh stop       # SIGTERM the running sweep: it writes its cost line ("interrupted")
 #
@@ -13,7 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 kept=docs/evidence/published-sweep
 out=runs/published
-configs=(leaderboard/sweeps/published.yaml leaderboard/sweeps/published-mv-mae.yaml)
+config=leaderboard/sweeps/published.yaml
 
 case "${1:-}" in
   run)
@@ -29,9 +29,7 @@ case "${1:-}" in
       cp "$kept/sweep-cost.jsonl" "$out/sweep-cost.jsonl"
     fi
     echo "restored $(ls "$out/cells" | wc -l) cells; running at $(git rev-parse --short HEAD)"
-    for config in "${configs[@]}"; do
-      mvbench sweep "$config" --workers "${WORKERS:-2}"
-    done
+    mvbench sweep "$config" --workers "${WORKERS:-2}"
     ;;
   keep)
     dest="${2:?usage: run_published_sweep.sh keep DEST (a checkout to copy the cells into)}/$kept"

@@ -89,6 +89,12 @@ BAD = {  # name: (config text or changes to TINY, what the one line must name)
     "float budget": ({"encoders": ["mae"], "pretrain_steps": {"mae": [300, 2.5]}}, "pretrain_steps.mae must be an "
                      "integer >= 1 or a list of them, e.g. 600 or [300, 600]; got 2.5"),
     "repeated budget": ({"encoders": ["mae"], "pretrain_steps": {"mae": [300, 300]}}, "pretrain_steps.mae repeats 300"),
+    "evaluation of an encoder not swept": ({"evaluations": [{"encoders": ["state", "tcn"]}]},
+                                           "evaluations[0].encoders: unknown encoder 'tcn'"),
+    "evaluation encoders not a list": ({"evaluations": [{"encoders": "state"}]},
+                                       "evaluations[0].encoders must be a non-empty list, e.g. [state]; got 'state'"),
+    "encoder in no evaluation": ({"evaluations": [{"encoders": ["state"]}]},
+                                 "encoder 'random-cnn' is in no entry of evaluations"),
 }  # fmt: skip
 
 
@@ -162,10 +168,26 @@ def test_the_documented_example_and_the_smoke_config_are_valid(tmp_path, monkeyp
     config = tmp_path / "example.yaml"
     config.write_text(example.replace("out: runs/my-sweep", f"out: {tmp_path / 'out'}"))
     sweep = load_sweep(config)
-    assert (len(sweep.units), sweep.cells) == (14, 140)  # what docs/sweeps.md says it is
+    assert (len(sweep.units), sweep.cells) == (14, 136)  # what docs/sweeps.md says it is
     assert {u.pretrain_steps for u in sweep.units if u.encoder == "vipila"} == {300, 600}
     smoke = load_sweep(root / "leaderboard" / "sweeps" / "smoke.yaml")
     assert [u.name for u in smoke.units] == [f"state on {ENV}", f"random-cnn on {ENV}"] and smoke.cells == 8
+    assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
+
+
+def test_an_evaluation_limited_to_some_encoders_gives_only_their_units_its_cells(tmp_path, monkeypatch):
+    """The published config: mv-mae, which encodes only the views it was pretrained on, has an entry of its
+    own without `left`; its cells are planned as a config of its own would plan them."""
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    root = Path(__file__).resolve().parents[1]
+    sweep = load_sweep(root / "leaderboard" / "sweeps" / "published.yaml")
+    assert (len(sweep.units), sweep.cells) == (4 * 3 + 5 * 5 * 3, (4 * 3 + 4 * 5 * 3) * 6 + 5 * 3 * 5)  # mv-mae: 5 each
+    for u in sweep.units:
+        views = [(c.eval_views, c.eval_jitter) for c in u.configs]
+        if u.encoder == "mv-mae":
+            assert views == [("front,front@+10,front@+20,front@+30", "none"), ("front", "small-heldout")]
+        else:
+            assert views == [("front,front@+10,front@+20,front@+30,left", "none"), ("front", "small-heldout")]
     assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
 
 

@@ -1,7 +1,7 @@
 # The published leaderboard (issue "credible verdicts"): every encoder x 3 Meta-World tasks x (in view, +10, +20,
 # +30, left at 60 deg, randomised held-out viewpoints) x 5 pretraining seeds x 50 episodes per cell, BC on frozen
 # features trained from `front` with `small` jitter. mv-mae encodes only the views it is pretrained on (front,
-# wrist), so it has its own config without `left` (published-mv-mae.yaml), writing into the same `out`.
+# wrist), so it has an evaluation entry of its own, without `left`: 87 units, 507 cells.
 #
 # RUNNING (not yet published), by scripts/run_published_sweep.sh from a clean checkout, resumed each session:
 # finished cells and cost lines are kept in docs/evidence/published-sweep/ (a first run from abad845, 2026-12-16
@@ -17,13 +17,13 @@
 # significant optimum. Run from a clean checkout, resumable across sessions:
 #
 #   mvbench sweep leaderboard/sweeps/published.yaml --dry-run
-#   scripts/run_published_sweep.sh run     # both configs, --workers 2, after restoring the kept cells
+#   scripts/run_published_sweep.sh run     # --workers 2, after restoring the kept cells
 #   mvbench leaderboard runs/published --out leaderboard --name published
 out: runs/published
-encoders: [state, blind, pixels, random-cnn, tcn, vanp, mae, vipila]
+encoders: [state, blind, pixels, random-cnn, tcn, vanp, mae, vipila, mv-mae]
 envs: [MultiView-ButtonPress-v0, MultiView-PickPlace-v0, MultiView-DrawerOpen-v0]
 pretrain_seeds: [0, 1, 2, 3, 4]
-pretrain_steps: {tcn: 600, vanp: 800, mae: 1500, vipila: 600}
+pretrain_steps: {tcn: 600, vanp: 800, mae: 1500, vipila: 600, mv-mae: 750}
 seeds: [0]
 protocols: [bc]
 evaluations:
@@ -31,6 +31,12 @@ evaluations:
     eval_views: front,front@+10,front@+20,front@+30,left
     train_jitter: small
     eval_jitter: none
+    encoders: [state, blind, pixels, random-cnn, tcn, vanp, mae, vipila]
+  - train_views: front
+    eval_views: front,front@+10,front@+20,front@+30
+    train_jitter: small
+    eval_jitter: none
+    encoders: [mv-mae]
   - train_views: front
     eval_views: front
     train_jitter: small

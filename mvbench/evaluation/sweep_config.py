@@ -28,8 +28,10 @@ LIST_KEYS = ("encoders", "envs", "pretrain_seeds", "seeds", "protocols", "evalua
 SETTING_KEYS = ("demos", "episodes", "budget", "curve", "width", "quality", "prompt_views", "prompt_k")
 TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", *SETTING_KEYS)
 REQUIRED_KEYS = ("out", "encoders", "envs")
-#: Keys of one entry of ``evaluations``: what the policy is trained on and what it is evaluated on.
-EVALUATION_KEYS = ("train_views", "eval_views", "train_jitter", "eval_jitter")
+#: Keys of one entry of ``evaluations``: what the policy is trained on and what it is evaluated on, and for
+#: which of the sweep's encoders (``encoders``, default all: an encoder that cannot encode a view, like
+#: mv-mae a view it was not pretrained on, gets an entry of its own without it).
+EVALUATION_KEYS = ("train_views", "eval_views", "train_jitter", "eval_jitter", "encoders")
 
 
 @dataclass
@@ -182,9 +184,9 @@ def _settings(data: dict) -> dict:
     return s
 
 
-def _evaluations(value) -> list[dict]:
+def _evaluations(value, encoders: list[str]) -> list[dict]:
     """Each entry with the EvalConfig defaults filled in for the keys it leaves out (views left out: each
-    env's own, ``TaskSpec.train_views`` / ``eval_views``)."""
+    env's own, ``TaskSpec.train_views`` / ``eval_views``; ``encoders`` left out: all of the sweep's)."""
 
     def check(entry):
         if not isinstance(entry, dict):
@@ -197,13 +199,20 @@ def _evaluations(value) -> list[dict]:
             _keys(entry, EVALUATION_KEYS)
         except MvbenchError as exc:
             raise MvbenchError(f"{where}: {exc}") from None
-        ev = {k: entry.get(k, getattr(d, k)) for k in EVALUATION_KEYS}
+        ev = {k: entry.get(k, getattr(d, k)) for k in EVALUATION_KEYS if k != "encoders"}
+        ev["encoders"] = entry.get("encoders", encoders)
+        for e in _names(f"{where}.encoders", ev["encoders"], f"[{encoders[0]}]"):
+            if e not in encoders:
+                raise MvbenchError(f"{where}.encoders: {unknown('encoder', e, encoders)} (the sweep's encoders)")
         for k in ("train_views", "eval_views"):  # left out: the task's own (plan() resolves it per env)
             if k in entry:
                 ev[k] = _views(f"{where}.{k}", ev[k])
         for k in ("train_jitter", "eval_jitter"):
             _string(f"{where}.{k}", ev[k])
         out.append(ev)
+    for e in encoders:
+        if not any(e in ev["encoders"] for ev in out):
+            raise MvbenchError(f"encoder {e!r} is in no entry of evaluations; add it to one entry's encoders")
     return out
 
 
@@ -211,7 +220,10 @@ def _unit(encoder: str, pretrain_seed: int | None, pretrain_steps: int | None, e
           evaluations: list[dict], settings: dict) -> Unit:  # fmt: skip
     """The unit's EvalConfigs, each validated by plan(); two evaluations may not share a cell."""
     configs, cells, seen = [], 0, {}
-    for i, ev in enumerate(evaluations):
+    for i, entry in enumerate(evaluations):
+        if encoder not in entry["encoders"]:
+            continue
+        ev = {k: v for k, v in entry.items() if k != "encoders"}
         for protocol in data["protocols"]:
             cfg = EvalConfig(encoder=encoder, checkpoint=None, env=env, protocol=protocol, seeds=list(data["seeds"]),
                              out=data["out"], threads=1, **ev, **settings)  # fmt: skip
@@ -261,7 +273,7 @@ def _parse(path: str, data: dict) -> Sweep:
     _seeds("seeds", data["seeds"])
     pretrained = [e for e in data["encoders"] if needs_checkpoint(e)]
     budgets = _pretrain_steps(data["pretrain_steps"], data["encoders"], pretrained) if "pretrain_steps" in data else {}
-    evaluations, settings = _evaluations(data["evaluations"]), _settings(data)
+    evaluations, settings = _evaluations(data["evaluations"], data["encoders"]), _settings(data)
     units = [
         _unit(encoder, ps, steps, env, data, evaluations, settings)
         for encoder in data["encoders"]
