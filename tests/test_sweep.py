@@ -153,12 +153,26 @@ def test_each_pretraining_budget_is_a_unit(tmp_path, monkeypatch):
     config = write_config(tmp_path / "sweep.yaml", encoders=["state", "tcn", "mae"], pretrain_seeds=[0, 1],
                           pretrain_steps={"tcn": [300, 600], "mae": 50})  # fmt: skip
     units = load_sweep(config).units
-    assert [(u.encoder, u.pretrain_seed, u.pretrain_steps) for u in units] == [
-        ("state", None, None), ("tcn", 0, 300), ("tcn", 0, 600), ("tcn", 1, 300), ("tcn", 1, 600), ("mae", 0, 50),
+    assert [(u.encoder, u.pretrain_seed, u.pretrain_steps) for u in units] == [  # seed-major: see the next test
+        ("state", None, None), ("tcn", 0, 300), ("tcn", 0, 600), ("mae", 0, 50), ("tcn", 1, 300), ("tcn", 1, 600),
         ("mae", 1, 50)]  # fmt: skip
     assert units[2].name == f"tcn (pretrain seed 0, 600 steps) on {ENV}"
     assert len({u.name for u in units}) == len(units)  # names are failure-log file names: one each
     assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
+
+
+def test_units_run_pretraining_seed_by_seed(tmp_path, monkeypatch):
+    """A sweep stopped part-way (it runs over days) has every encoder at the same number of pretraining seeds:
+    the encoders with nothing to pretrain come first, then every pretrained encoder's units of seed 0, then of
+    seed 1, in the config's order of encoders and envs."""
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    envs = [ENV, "MultiView-ButtonPress-v0"]
+    config = write_config(tmp_path / "sweep.yaml", encoders=["tcn", "state", "mae"], envs=envs, pretrain_seeds=[3, 1])
+    units = load_sweep(config).units
+    assert [(u.encoder, u.pretrain_seed, u.env) for u in units] == [
+        ("state", None, envs[0]), ("state", None, envs[1]), ("tcn", 3, envs[0]), ("tcn", 3, envs[1]),
+        ("mae", 3, envs[0]), ("mae", 3, envs[1]), ("tcn", 1, envs[0]), ("tcn", 1, envs[1]), ("mae", 1, envs[0]),
+        ("mae", 1, envs[1])]  # fmt: skip
 
 
 def test_the_documented_example_and_the_smoke_config_are_valid(tmp_path, monkeypatch):

@@ -274,10 +274,14 @@ def _parse(path: str, data: dict) -> Sweep:
     pretrained = [e for e in data["encoders"] if needs_checkpoint(e)]
     budgets = _pretrain_steps(data["pretrain_steps"], data["encoders"], pretrained) if "pretrain_steps" in data else {}
     evaluations, settings = _evaluations(data["evaluations"], data["encoders"]), _settings(data)
+    # Seed-major order: the encoders with nothing to pretrain first, then every pretrained encoder's units of
+    # the first pretraining seed, then of the next, so that a sweep stopped part-way (it runs over days) has
+    # every encoder at the same number of pretraining seeds, and its table is a fair, smaller one.
     units = [
         _unit(encoder, ps, steps, env, data, evaluations, settings)
+        for ps in [None, *data["pretrain_seeds"]]
         for encoder in data["encoders"]
-        for ps in (data["pretrain_seeds"] if encoder in pretrained else [None])  # nothing to pretrain: one unit
+        if (ps is None) != (encoder in pretrained)  # nothing to pretrain: one unit, with no seed
         for steps in budgets.get(encoder, [None])  # None: the encoder's CPU default
         for env in data["envs"]
     ]
