@@ -275,6 +275,42 @@ def test_a_resumed_sweep_redoes_only_the_missing_cell(local_sweep, tmp_path, mvb
     assert sorted(now) == sorted(before) and len(now) == sweep.cells
 
 
+def test_an_interrupted_local_sweep_ends_its_workers():
+    """Ctrl-C or SIGTERM ends the units in progress at once instead of waiting (up to an hour) for them to end;
+    the next run redoes them (the test above)."""
+    from mvbench.evaluation.sweep import _LocalBackend
+
+    backend = _LocalBackend(1)
+    running = backend.pool.submit(time.sleep, 120)  # a unit that would run for two minutes
+    deadline = time.monotonic() + 60
+    while not running.running() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    (worker,) = multiprocessing.active_children()
+    t0 = time.monotonic()
+    backend.close(interrupted=True)
+    worker.join(timeout=10)
+    assert not worker.is_alive() and time.monotonic() - t0 < 10
+
+
+def test_an_interrupted_ray_sweep_cancels_its_tasks():
+    """On a cluster that outlives the driver, the tasks of an interrupted sweep would run on: they are cancelled."""
+    ray = pytest.importorskip("ray")
+    from mvbench.evaluation.sweep import _RayBackend
+
+    backend = _RayBackend(1, None)
+    try:
+        backend.task = ray.remote(num_cpus=1)(lambda seconds, cache: time.sleep(seconds))
+        backend.submit(120, "")  # a unit that would run for two minutes
+        backend.started = False  # keep this Ray up after close(), to ask it about the task
+        t0 = time.monotonic()
+        backend.close(interrupted=True)
+        with pytest.raises(ray.exceptions.TaskCancelledError):
+            ray.get(backend.refs[0], timeout=30)
+        assert time.monotonic() - t0 < 30
+    finally:
+        ray.shutdown()
+
+
 @pytest.mark.slow
 def test_a_killed_worker_has_its_unit_redone_without_recomputing_its_finished_cells(tmp_path, mvbench_cache):
     config = write_config(tmp_path / "sweep.yaml", encoders=["state"], seeds=[0, 1, 2])

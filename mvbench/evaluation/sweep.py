@@ -131,6 +131,11 @@ class _LocalBackend:
         self.pool = self._new_pool()
 
     def close(self, interrupted: bool) -> None:
+        if interrupted:  # stop the running units now: shutdown() alone lets them run to their end, and the
+            # interpreter's exit waits for them (a unit can take an hour). Their finished cells are kept; the
+            # cell in progress is redone by the next run. No public API for this before Python 3.14.
+            for process in list((self.pool._processes or {}).values()):
+                process.terminate()
         self.pool.shutdown(wait=not interrupted, cancel_futures=True)
 
 
@@ -154,9 +159,12 @@ class _RayBackend:
                 ray.init(address="local", num_cpus=workers or os.cpu_count() or 1, include_dashboard=False)
         self.workers = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
         self.task = ray.remote(num_cpus=1, max_retries=MAX_ATTEMPTS - 1)(run_unit)
+        self.refs: list = []  # every task submitted, to cancel those still running when interrupted
 
     def submit(self, unit: Unit, cache: str) -> Future:
-        return self.task.remote(unit, cache).future()
+        ref = self.task.remote(unit, cache)
+        self.refs.append(ref)
+        return ref.future()
 
     def worker_died(self, exc: BaseException) -> bool:
         return False  # Ray has already retried it MAX_ATTEMPTS times
@@ -165,6 +173,9 @@ class _RayBackend:
         pass
 
     def close(self, interrupted: bool) -> None:
+        if interrupted:  # on a cluster that outlives this driver the tasks would run on
+            for ref in self.refs:
+                self.ray.cancel(ref, force=True)  # a finished task's cancel does nothing
         if self.started:
             self.ray.shutdown()
 
