@@ -112,8 +112,8 @@ def test_outputs_deterministic_and_complete(tmp_path, results):
     assert list(summary_rows[0]) == list(SUMMARY_FIELDS) and len(summary_rows) == 8
     md = a[2].read_text()
     header = next(line for line in md.splitlines() if line.startswith("| encoder"))
-    assert header == "| encoder | front (0°) | left (90°) | front@+30 (30°) | front@+60 (60°) |"
-    assert "| enc-a | 0.80 [0.49, 0.94] | 0.10 [0.02, 0.40] |" in md
+    assert header == "| encoder | front (0°) | front@+30 (30°) | front@+60 (60°) | left (90°) |"  # by shift
+    assert "| enc-a | 0.80 [0.49, 0.94] | 0.70 [0.40, 0.89] | 0.30 [0.11, 0.60] | 0.10 [0.02, 0.40] |" in md
     assert f"## {ENV} · bc · train `front`" in md
 
 

@@ -2,8 +2,8 @@
 
 :mod:`mvbench.reports.leaderboard` writes the tables and :mod:`mvbench.reports.leaderboard_plots` draws the plots from
 the same summary rows, so both take from here the order of rows (:func:`_row_key`, total: the cell hash
-breaks every tie), the order of eval-view columns (:func:`_view_key`: train views first, then the other
-named views, then the azimuth-shifted ones), the fields that tell rows of one table or panel apart
+breaks every tie), the order of eval-view columns (:func:`_columns`: by angular shift from the train
+cameras, ties by :func:`_view_key`), the fields that tell rows of one table or panel apart
 (:func:`_varying`) and one reading of a missing value (None, NaN and ``pd.NA`` alike, :func:`_isna`).
 Nothing here reads or writes a file.
 """
@@ -91,16 +91,20 @@ def _isna(v: Any) -> bool:
 
 
 def _columns(recs: Sequence[Mapping[str, Any]]) -> list[str]:
-    """The eval views of some summary rows, in :func:`_view_key` order."""
+    """The eval views of some summary rows by angular shift from the train cameras (their rows' mean
+    ``shift_deg``; views without one last), ties in :func:`_view_key` order."""
     train: list[str] = []
     for r in recs:
         for s in _train_sets(r["train_views"]):
             if s not in train:
                 train.append(s)
-    keys = {}
+    keys, shifts = {}, {}
     for r in recs:
         keys.setdefault(r["eval_view"], _view_key(train, r["eval_view"], r["azimuth_offset"]))
-    return sorted(keys, key=lambda v: keys[v])
+        if not _isna(r.get("shift_deg")):
+            shifts.setdefault(r["eval_view"], []).append(float(r["shift_deg"]))
+    shift = {v: math.fsum(s) / len(s) for v, s in shifts.items()}
+    return sorted(keys, key=lambda v: (v not in shift, round(shift.get(v, 0.0), 6), keys[v]))
 
 
 def _varying(recs: Sequence[Mapping[str, Any]], fields: Iterable[str]) -> list[str]:
