@@ -7,8 +7,9 @@
 #   scripts/run_published_sweep.sh keep DEST  # copy finished cells and cost lines into DEST/docs/evidence/published-sweep
 #   scripts/run_published_sweep.sh stop       # SIGTERM the running sweep: it writes its cost line ("interrupted")
 #
-# WORKERS (default 2) sets --workers. A unit still running when the sweep stops is redone next time (its
-# finished cells are kept; its pretraining is not). The sweep's wall time is the sum of the cost lines' wall_s.
+# WORKERS (default 2) sets --workers. A unit whose cells are all kept is not pretrained again (docs/sweeps.md,
+# "Resume on another machine"). A unit still running when the sweep stops is redone next time: its finished
+# cells are kept, its pretraining is not. The sweep's wall time is the sum of the cost lines' wall_s.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 kept=docs/evidence/published-sweep

@@ -43,7 +43,8 @@ def _hashes(tmp_path, **kw) -> list[str]:
     from mvbench.evaluation.frozen import load_frozen
 
     cfg = _tiny(tmp_path, **kw)
-    return [c.hash for c in cells(plan(cfg), load_frozen(cfg.encoder))]
+    encoder = load_frozen(cfg.encoder)
+    return [c.hash for c in cells(plan(cfg), type(encoder), encoder.weights_hash)]
 
 
 def _with_default(monkeypatch, cls, name, value) -> None:
@@ -219,7 +220,8 @@ def test_a_planned_cell_without_a_result_is_reported(tmp_path):
     from mvbench.evaluation.frozen import load_frozen
     from mvbench.evaluation.results import ROW_FIELDS, write_row
 
-    planned = cells(plan(_tiny(tmp_path)), load_frozen("state"))
+    encoder = load_frozen("state")
+    planned = cells(plan(_tiny(tmp_path)), type(encoder), encoder.weights_hash)
     assert [c.label for c in planned] == ["front", "front@+30"]
     write_row(tmp_path, {**dict.fromkeys(ROW_FIELDS), "cell_hash": planned[0].hash})
     # front@+30's process died before writing: no result file, and its lock is free.

@@ -359,6 +359,43 @@ def test_a_pretrainable_unit_evaluates_the_default_checkpoint_of_its_seed(tmp_pa
     assert row["pretrain_steps"] == 2  # the budget the unit asked for, as the checkpoint records it
 
 
+def test_a_new_machine_given_the_kept_cells_does_not_pretrain_again(tmp_path, mvbench_cache, tiny_demos,
+                                                                   monkeypatch):  # fmt: skip
+    """The published sweep runs over sessions on machines that keep only the repository: its cells, not its
+    checkpoints. A unit whose cells are all kept is done without pretraining; one with a cell missing pretrains
+    (the same weights: the same cell hashes) and computes only that cell."""
+    from mvbench.train.pretrain import PretrainConfig, pretrain
+    from mvbench.train.quick import checkpoint_path
+
+    asked = []
+
+    def fake_default_checkpoint(encoder, env, width, quality, progress, seed, steps):  # tiny, at the cache's path
+        asked.append(seed)
+        out = checkpoint_path(encoder, env, width, quality, seed, steps)
+        return pretrain(PretrainConfig("mae", str(tiny_demos), str(out), steps=steps, batch_size=4, seed=seed,
+                                       threads=1), progress=False)  # fmt: skip
+
+    monkeypatch.setattr("mvbench.train.quick.default_checkpoint", fake_default_checkpoint)
+    config = write_config(tmp_path / "sweep.yaml", encoders=["mae"], pretrain_seeds=[3], pretrain_steps={"mae": 2},
+                          evaluations=[{"train_views": "front", "eval_views": ["front", "wrist"]}])  # fmt: skip
+    (unit,) = load_sweep(config).units
+    assert run_unit(unit, str(mvbench_cache)).ok and asked == [3]
+    before, out = cells(tmp_path / "out"), tmp_path / "out"
+    assert len(before) == 2
+    c = unit.configs[0]
+    shutil.rmtree(checkpoint_path("mae", ENV, c.width, c.quality, 3, 2))  # the new machine: no checkpoint
+
+    result = run_unit(unit, str(mvbench_cache))
+    assert result.ok and result.cells == 2 and asked == [3]  # every cell kept: not pretrained again
+    assert cells(out) == before
+
+    gone = sorted((out / "cells").glob("*.json"))[0]
+    gone.unlink()
+    result = run_unit(unit, str(mvbench_cache))
+    assert result.ok and result.cells == 2 and asked == [3, 3]  # a cell missing: pretrained again
+    assert cells(out) == before  # same weights, so the same cell hashes; the missing cell is back
+
+
 def test_an_interrupted_sweep_records_its_cost_so_far(tmp_path, monkeypatch):
     """A sweep stopped by SIGTERM (a session or a scheduler ending it) or Ctrl-C appends its wall time and the
     units that ended in it to sweep-cost.jsonl before it stops, so a sweep resumed over days keeps its cost."""

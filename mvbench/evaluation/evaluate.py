@@ -168,13 +168,13 @@ def plan(cfg: EvalConfig) -> Plan:
 
 
 # ------------------------------------------------------------------------------------ cells
-def _train_identity(p: Plan, encoder, seed: int) -> dict:
+def _train_identity(p: Plan, encoder_cls: type, weights_hash: str, seed: int) -> dict:
     """Everything that fixes the seed's trained policy: the data, the encoder's weights *and code*, the
     policy's class, settings and code, and the harness version (so a code change that bumps a version
     trains and evaluates afresh instead of reusing a stale policy or cell)."""
     c = p.cfg
-    return {"env": c.env, "encoder": c.encoder, "weights_hash": encoder.weights_hash,
-            "encoder_version": code_version(type(encoder)), "protocol": c.protocol, "policy": p.policy_cls.__name__,
+    return {"env": c.env, "encoder": c.encoder, "weights_hash": weights_hash,
+            "encoder_version": code_version(encoder_cls), "protocol": c.protocol, "policy": p.policy_cls.__name__,
             "policy_config": p.policy_cls.default_config(), "policy_version": code_version(p.policy_cls),
             "harness_version": versions.HARNESS_VERSION, "train_views": [vs.label for vs in p.train_sets],
             "train_jitter": c.train_jitter, "demos": c.demos, "budget": p.budget, "curve": c.curve, "seed": seed,
@@ -198,11 +198,12 @@ class Cell:
         return self.vs.label + (f"[prompt:{self.prompt_view}]" if self.prompt_view else "")
 
 
-def cells(p: Plan, encoder) -> list[Cell]:
-    """Every cell of the plan for this (loaded) encoder, each with its identity and hash."""
+def cells(p: Plan, encoder_cls: type, weights_hash: str) -> list[Cell]:
+    """Every cell of the plan for an encoder of this class and weights, each with its identity and hash (the
+    encoder need not be loaded: ``mvbench sweep`` finds a unit's kept cells before it pretrains)."""
     out = []
     for seed in p.cfg.seeds:
-        train = _train_identity(p, encoder, seed)
+        train = _train_identity(p, encoder_cls, weights_hash, seed)
         for vs in p.eval_sets:
             for pv in p.prompt_views or [None]:
                 ident = {**train, "eval_view": vs.label, "eval_jitter": p.cfg.eval_jitter, "episodes": p.cfg.episodes,
@@ -246,7 +247,7 @@ def trained_policy(p: Plan, encoder, seed: int, demos_fn, progress: bool) -> dic
     from safetensors.torch import load_file, save_file
 
     c = p.cfg
-    ident = _train_identity(p, encoder, seed)
+    ident = _train_identity(p, type(encoder), encoder.weights_hash, seed)
     weights, meta = _policy_files(Path(c.out), stable_hash(ident, 20))
     steps = cell_steps(p) if c.curve else []
     with file_lock(weights.with_suffix(".lock")):
@@ -426,7 +427,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
     if p.prompt_views and not isinstance(encoder, LatentActionEncoder):
         raise MvbenchError(f"protocol 'latent-prompt' needs a latent-action encoder; {cfg.encoder!r} is not one")
     out = Path(cfg.out)
-    planned = cells(p, encoder)
+    planned = cells(p, type(encoder), encoder.weights_hash)
     todo = [c for c in planned if read_row(cell_path(out, c.hash)) is None]
     demos_cache: list = []
 

@@ -82,6 +82,10 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
     t0 = time.perf_counter()
     log = _failure_log(unit.configs[0].out, unit)
     try:
+        kept = _kept_cells(unit)
+        if kept is not None:
+            log.unlink(missing_ok=True)
+            return UnitResult(unit.name, True, kept, time.perf_counter() - t0, timing=timing.snapshot())
         checkpoint = None
         if unit.pretrain_seed is not None:
             c = unit.configs[0]
@@ -95,6 +99,37 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
                           timing=timing.snapshot())  # fmt: skip
     log.unlink(missing_ok=True)
     return UnitResult(unit.name, True, cells, time.perf_counter() - t0, timing=timing.snapshot())
+
+
+def _kept_cells(unit: Unit) -> int | None:
+    """The number of the unit's cells when every one is already in its ``out`` although its checkpoint is not
+    in the cache (a new machine given the kept cells of an earlier one); None when the unit has work to do.
+
+    A cell's hash holds its checkpoint's weights hash, known only once the checkpoint exists. Rather than
+    pretrain again, take it from the kept rows made with a checkpoint of the same cache name: that name
+    hashes everything that fixes the weights (:func:`mvbench.train.quick.checkpoint_path`), which is what
+    the checkpoint cache itself relies on. Any cell missing, or two weights hashes for one name: None."""
+    if unit.pretrain_seed is None:
+        return None  # nothing to pretrain: evaluate finds the finished cells at once
+    from mvbench.encoders.registry import encoder_class
+    from mvbench.evaluation.evaluate import cells, plan
+    from mvbench.evaluation.results import cell_path, read_row, read_rows
+    from mvbench.train.quick import checkpoint_path
+
+    c = unit.configs[0]
+    checkpoint = checkpoint_path(unit.encoder, unit.env, c.width, c.quality, unit.pretrain_seed, unit.pretrain_steps)
+    if checkpoint.exists():
+        return None  # cached (or part-trained, to be resumed): the unit runs as usual
+    rows = read_rows([c.out])
+    hashes = {r["weights_hash"] for r in rows if r.get("checkpoint") and Path(r["checkpoint"]).name == checkpoint.name}
+    if len(hashes) != 1:
+        return None
+    (weights_hash,) = hashes
+    cls = encoder_class(unit.encoder)
+    planned = [(cfg.out, cell) for cfg in unit.configs for cell in cells(plan(cfg), cls, weights_hash)]
+    if all(read_row(cell_path(out, cell.hash)) is not None for out, cell in planned):
+        return len(planned)
+    return None
 
 
 # ------------------------------------------------------------------------------------ backends

@@ -49,6 +49,26 @@ def needs_checkpoint(encoder: str) -> bool:
     return issubclass(encoder_class(encoder), Pretrainable)
 
 
+def checkpoint_path(encoder: str, env: str, width: int = 64, quality: str = "fast", seed: int = 0,
+                    steps: int | None = None) -> Path:  # fmt: skip
+    """Where :func:`default_checkpoint` caches this checkpoint (nothing is rendered or pretrained).
+
+    Its name ends in a hash of everything that fixes the weights: the encoder's settings and code version, the
+    pretraining data, seed and threads, and the harness version. Seed 0 and the default budget keep the name
+    they had before seeds and budgets were a choice; another seed adds ``-s<seed>``, a budget ``-n<steps>``."""
+    from mvbench.data.demo_sets import demo_set_paths
+
+    cls = encoder_class(encoder)
+    _, data = demo_set_paths(env, PRETRAIN_DEMOS, list(get_task(env).pretrain_views), PRETRAIN_JITTER, width, quality)
+    init = {k: repr(v.default) for k, v in inspect.signature(cls.__init__).parameters.items() if k != "self"}
+    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": str(data), "seed": seed,
+           "threads": PRETRAIN_THREADS, "encoder_version": code_version(cls), "harness_version": versions.HARNESS_VERSION}  # fmt: skip
+    if steps is not None:
+        key["steps"] = steps
+    suffix = ("" if seed == 0 else f"-s{seed}") + ("" if steps is None else f"-n{steps}")
+    return cache_dir("checkpoints") / f"{cls.id}-{env}-{stable_hash(key, 10)}{suffix}"
+
+
 def default_checkpoint(encoder: str, env: str, width: int = 64, quality: str = "fast", progress: bool = True,
                        seed: int = 0, steps: int | None = None) -> Path:
     """The cached default checkpoint of ``encoder`` for ``env`` pretrained with ``seed`` (now, if missing).
@@ -56,26 +76,17 @@ def default_checkpoint(encoder: str, env: str, width: int = 64, quality: str = "
     The pretraining seed is the unit of replication (``mvbench evaluate --pretrain-seeds``): the demos
     are the same for every seed, the initial weights and the batches drawn are not. ``steps`` is the
     pretraining budget (None: the encoder's CPU default); another budget is another checkpoint, cached
-    under its own key and a name ending ``-n<steps>``."""
+    under its own key (:func:`checkpoint_path`)."""
     checks.seed("--pretrain-seeds", seed)
     if steps is not None:
         checks.positive_int("pretrain steps", steps)
     from mvbench.data.demo_sets import demo_set
     from mvbench.train.pretrain import PretrainConfig, pretrain
 
-    cls = encoder_class(encoder)
     with timed("demos"):
         data = demo_set(env, PRETRAIN_DEMOS, list(get_task(env).pretrain_views), PRETRAIN_JITTER, width, quality,
                         progress)  # fmt: skip
-    init = {k: repr(v.default) for k, v in inspect.signature(cls.__init__).parameters.items() if k != "self"}
-    # The code versions too: a checkpoint pretrained by older encoder or training code is not reused.
-    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": str(data), "seed": seed,
-           "threads": PRETRAIN_THREADS, "encoder_version": code_version(cls), "harness_version": versions.HARNESS_VERSION}  # fmt: skip
-    # seed 0 and the default budget keep the key and name they had before seeds and budgets were a choice
-    if steps is not None:
-        key["steps"] = steps
-    suffix = ("" if seed == 0 else f"-s{seed}") + ("" if steps is None else f"-n{steps}")
-    out = cache_dir("checkpoints") / f"{cls.id}-{env}-{stable_hash(key, 10)}{suffix}"
+    out = checkpoint_path(encoder, env, width, quality, seed, steps)
     with file_lock(out.with_suffix(".lock")):
         if progress and not (out / "config.json").exists():
             budget = "" if steps is None else f", {steps} steps"
