@@ -118,8 +118,8 @@ def _kept_cells(unit: Unit) -> int | None:
 
     c = unit.configs[0]
     checkpoint = checkpoint_path(unit.encoder, unit.env, c.width, c.quality, unit.pretrain_seed, unit.pretrain_steps)
-    if checkpoint.exists():
-        return None  # cached (or part-trained, to be resumed): the unit runs as usual
+    if (checkpoint / "config.json").exists():
+        return None  # cached: evaluate finds the cells at once (a part-trained one is not worth finishing)
     rows = read_rows([c.out])
     hashes = {r["weights_hash"] for r in rows if r.get("checkpoint") and Path(r["checkpoint"]).name == checkpoint.name}
     if len(hashes) != 1:
