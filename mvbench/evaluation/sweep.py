@@ -119,7 +119,7 @@ def _kept_cells(unit: Unit) -> int | None:
     c = unit.configs[0]
     checkpoint = checkpoint_path(unit.encoder, unit.env, c.width, c.quality, unit.pretrain_seed, unit.pretrain_steps)
     if (checkpoint / "config.json").exists():
-        return None  # cached: evaluate finds the cells at once (a part-trained one is not worth finishing)
+        return None  # finished and cached: evaluate finds the cells at once (a part-trained one does not count)
     rows = read_rows([c.out])
     hashes = {r["weights_hash"] for r in rows if r.get("checkpoint") and Path(r["checkpoint"]).name == checkpoint.name}
     if len(hashes) != 1:
