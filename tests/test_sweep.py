@@ -288,7 +288,10 @@ def test_an_interrupted_local_sweep_ends_its_workers():
     (worker,) = multiprocessing.active_children()
     t0 = time.monotonic()
     backend.close(interrupted=True)
-    worker.join(timeout=10)
+    # Not worker.join(): the pool's own thread reaps a dead worker too, and the loser of that race sees
+    # waitpid fail and reports the worker alive until the winner has stored its exit code (CI saw this).
+    while worker.is_alive() and time.monotonic() - t0 < 10:
+        time.sleep(0.05)
     assert not worker.is_alive() and time.monotonic() - t0 < 10
 
 
