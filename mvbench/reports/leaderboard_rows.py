@@ -63,9 +63,10 @@ def _n(v: Any) -> float:
 
 
 def _row_key(r: Mapping[str, Any]) -> tuple:
-    """A total, deterministic order of cell rows (the cell hash breaks every tie)."""
+    """A total, deterministic order of cell rows (the cell hash breaks every tie); an encoder's checkpoints
+    in the order of their pretraining seeds."""
     return (_s(r.get("env")), _s(r.get("protocol")), _s(r.get("train_views")), _s(r.get("encoder")),
-            _s(r.get("weights_hash")), _s(r.get("encoder_version")), _s(r.get("train_jitter")),
+            _n(r.get("pretrain_seed")), _s(r.get("weights_hash")), _s(r.get("encoder_version")), _s(r.get("train_jitter")),
             _s(r.get("eval_jitter")), _n(r.get("demos")), _n(r.get("budget")), _n(r.get("width")),
             _s(r.get("quality")), _s(r.get("policy_version")), _n(r.get("harness_version")),
             _view_key(_train_sets(r.get("train_views")), r.get("eval_view"), r.get("azimuth_offset")),
