@@ -204,3 +204,22 @@ def test_no_result_cells_is_one_clear_error(tmp_path, kind):
     assert str(root) in msg and "\n" not in msg
     assert ("does not exist" if kind == "missing" else "no finished result cells under") in msg
     assert not (tmp_path / "out").exists()
+
+
+def test_a_heatmap_has_a_row_per_env_and_checkpoint_and_a_column_per_condition():
+    """Checkpoints over pretraining seeds and two envs become rows of one matrix, named by env and seed;
+    a held-out eval jitter is a column beside its view's `none`, and columns go by shift."""
+    from mvbench.reports.leaderboard_plots import _heatmap_grid
+
+    rows = []
+    for env in ("MultiView-DrawerOpen-v0", ENV):
+        for ps in (1, 0):
+            w = f"w-{env}-{ps}"
+            rows += [make_row("enc-a", 0, "front@+30", ps, env=env, weights_hash=w, pretrain_seed=ps),
+                     make_row("enc-a", 0, "front", 2 + ps, env=env, weights_hash=w, pretrain_seed=ps),
+                     make_row("enc-a", 0, "front", 4, env=env, weights_hash=w, pretrain_seed=ps,
+                              eval_jitter="small-heldout")]  # fmt: skip
+    labels, cols, grid = _heatmap_grid(summarise(rows).to_dict("records"))
+    assert labels == ["ButtonPress · seed 0", "ButtonPress · seed 1", "DrawerOpen · seed 0", "DrawerOpen · seed 1"]
+    assert [c.split("\n")[:2] for c in cols] == [["front", "0°"], ["front", "small-heldout"], ["front@+30", "30°"]]
+    assert grid[1] == [3 / N, 4 / N, 1 / N] and grid[2] == [2 / N, 4 / N, 0.0]

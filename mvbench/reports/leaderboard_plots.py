@@ -4,8 +4,8 @@
 its path, or writes nothing and returns None where it has nothing to draw. The *Files* tables of
 leaderboard/README.md say what each shows:
 
-- :func:`_heatmap`: one per encoder, pooled success by train view set × eval view, one panel per env,
-  protocol and whatever else splits a table;
+- :func:`_heatmap`: one per encoder, pooled success of each (env, train view set, checkpoint) in each
+  condition, one matrix per protocol and whatever else splits a setting;
 - :func:`_shift_plot`: success against viewpoint shift, one panel per encoder, every condition of a
   setting in order of ``shift_deg``;
 - :func:`_interval_plot`: rliable's interval estimates, IQM and mean of success and relative success;
@@ -60,45 +60,72 @@ def _save_png(fig, path: Path) -> Path:
 
 
 def _heatmap(encoder: str, recs: list[dict[str, Any]], path: Path) -> Path:
-    """Train view set x eval view of pooled success, one panel per (env, protocol, ...)."""
+    """Pooled success of one encoder as one matrix per setting (protocol, train jitter, demos, budget, image,
+    code versions): a row per (env, train view set, checkpoint), a column per condition (eval view in order
+    of shift, then its eval jitters, `none` first), each cell annotated with its value."""
     panels: dict[tuple, list[dict[str, Any]]] = {}
     for r in sorted(recs, key=_row_key):
-        key = (_s(r["env"]), _s(r["protocol"]), *(_s(r.get(k)) for k in (*_PER_ENCODER, *_TABLE_EXTRAS)))
-        panels.setdefault(key, []).append(r)
-    sizes = []
-    for rs in panels.values():
-        sizes.append((len(_columns(rs)), len({r["train_views"] for r in rs})))
-    w = max(4.0, 1.2 + 1.15 * max(c for c, _ in sizes))
-    h = sum(1.6 + 0.75 * t for _, t in sizes)
-    fig = _figure(w, h)
-    axes = fig.subplots(len(panels), 1, squeeze=False, height_ratios=[1.6 + 0.75 * t for _, t in sizes])[:, 0]
-    varying = _varying([dict(zip(("env", "protocol", *_PER_ENCODER, *_TABLE_EXTRAS), k)) for k in panels],
-                       (*_PER_ENCODER, "width", "quality", "policy_version", "harness_version"))  # fmt: skip
+        panels.setdefault(tuple(_s(r.get(k)) for k in _HEATMAP_PANEL), []).append(r)
+    grids = [_heatmap_grid(rs) for rs in panels.values()]
+    w = max(5.0, 2.4 + 0.9 * max(len(cols) for _, cols, _ in grids))
+    heights = [1.5 + 0.32 * len(rows) for rows, _, _ in grids]
+    fig = _figure(w, sum(heights) + 0.4)
+    axes = fig.subplots(len(panels), 1, squeeze=False, height_ratios=heights)[:, 0]
+    varying = _varying([dict(zip(_HEATMAP_PANEL, k)) for k in panels], _HEATMAP_PANEL)
     image = None
-    for ax, (_key, rs) in zip(axes, panels.items()):
-        cols = _columns(rs)
-        trains = sorted({_s(r["train_views"]) for r in rs})
-        grid = [[math.nan] * len(cols) for _ in trains]
-        for r in rs:
-            if not _isna(r["success"]):
-                grid[trains.index(_s(r["train_views"]))][cols.index(r["eval_view"])] = float(r["success"])
+    for ax, rs, (rows, cols, grid) in zip(axes, panels.values(), grids):
         image = ax.imshow(grid, vmin=0.0, vmax=1.0, cmap="viridis", aspect="auto")
         for i, row in enumerate(grid):
             for j, v in enumerate(row):
                 if not math.isnan(v):
-                    ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=9,
+                    ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=7,
                             color="black" if v > 0.6 else "white")  # fmt: skip
-        ax.set_xticks(range(len(cols)), cols, rotation=30, ha="right", fontsize=8)
-        ax.set_yticks(range(len(trains)), trains, fontsize=8)
-        ax.set_xlabel("eval view", fontsize=8)
-        ax.set_ylabel("train views", fontsize=8)
+        ax.set_xticks(range(len(cols)), cols, fontsize=7)
+        ax.set_yticks(range(len(rows)), rows, fontsize=7)
+        ax.tick_params(length=0)
         r = rs[0]
-        title = (f"{_s(r['env'])} · {_s(r['protocol'])} · jitter {_s(r['train_jitter'])}→{_s(r['eval_jitter'])} · "
-                 f"{_s(r['demos'])} demos · {_s(r['budget'])} steps")  # fmt: skip
-        ax.set_title(title + "".join(f" · {f} {_short(f, r.get(f))}" for f in varying), fontsize=8)
-    fig.suptitle(f"{encoder}: success (episodes pooled over seeds)", fontsize=10)
-    fig.colorbar(image, ax=list(axes), shrink=0.8, label="success")
+        title = (f"{_s(r['protocol'])} · train jitter {_s(r['train_jitter'])} · {_s(r['demos'])} demos · "
+                 f"{_s(r['budget'])} steps")  # fmt: skip
+        ax.set_title(title + "".join(f" · {f} {_s(r.get(f))}" for f in varying if f not in _IN_TITLE), fontsize=8)
+    fig.suptitle(f"{encoder}: success per cell, episodes pooled over policy seeds († in distribution)", fontsize=9)
+    fig.colorbar(image, ax=list(axes), shrink=min(0.8, 4.0 / sum(heights) + 0.3), label="success")
     return _save_png(fig, path)
+
+
+# What splits an encoder's heatmap into several matrices; the eval jitter is a column, the env and the
+# checkpoint are rows.
+_HEATMAP_PANEL = ("protocol", *(k for k in _TABLE_EXTRAS if k != "eval_jitter"))
+_IN_TITLE = ("protocol", "train_jitter", "demos", "budget")
+
+
+def _heatmap_grid(rs: list[dict[str, Any]]) -> tuple[list[str], list[str], list[list[float]]]:
+    """Row labels, column labels and values of one heatmap matrix (NaN where a cell is missing)."""
+    conds: list[tuple[str, str]] = []
+    for view in _columns(rs):
+        jitters = {_s(r["eval_jitter"]) for r in rs if r["eval_view"] == view}
+        conds += [(view, j) for j in sorted(jitters, key=lambda j: (j not in ("", "none"), j))]
+    first = {(r["eval_view"], _s(r["eval_jitter"])): r for r in reversed(rs)}
+    cols = [_tick(first[c]) for c in conds]
+    shown = [f for f in ("train_views", "pretrain_seed", *_PER_ENCODER) if len({_s(r.get(f)) for r in rs}) > 1]
+    if "pretrain_seed" in shown:  # one checkpoint per seed in each env: the seed names it
+        per_seed: dict[tuple, set[str]] = {}
+        for r in rs:
+            key = (_s(r["env"]), _s(r.get("train_views")), _s(r.get("pretrain_seed")), _s(r.get("encoder_version")))
+            per_seed.setdefault(key, set()).add(_s(r.get("weights_hash")))
+        if all(len(h) == 1 for h in per_seed.values()):
+            shown = [f for f in shown if f != "weights_hash"]
+
+    def label(r: Mapping[str, Any]) -> str:
+        parts = [_s(r["env"]).removeprefix("MultiView-").removesuffix("-v0")]
+        parts += [f"seed {_s(r.get(f)) or '?'}" if f == "pretrain_seed" else _short(f, r.get(f)) for f in shown]
+        return " · ".join(parts)
+
+    rows = list(dict.fromkeys(label(r) for r in rs))
+    grid = [[math.nan] * len(conds) for _ in rows]
+    for r in rs:
+        if not _isna(r["success"]):
+            grid[rows.index(label(r))][conds.index((r["eval_view"], _s(r["eval_jitter"])))] = float(r["success"])
+    return rows, cols, grid
 
 
 def _colours(labels: Sequence[str]) -> dict[str, Any]:
