@@ -251,7 +251,8 @@ def cmd_evaluate(args) -> int:
         what = "pretraining seed and one policy seed" if seeds or args.checkpoint else "policy seed"
         print(f"note: one draw (one {what}): a ranking from one draw is not a verdict; replicate with "
               f"{'--pretrain-seeds 0,1,2 and ' if seeds or args.checkpoint else ''}--seeds 0,1,2, "
-              "or run mvbench sweep (docs/sweeps.md)")  # fmt: skip
+              "or run mvbench sweep (docs/sweeps.md); the published leaderboard over 5 pretraining seeds is "
+              "leaderboard/published.md")  # fmt: skip
     print("where the time went (this process; cached work costs nothing):")
     print(timing.format_report(timing.snapshot(), wall=time.perf_counter() - t0))
     paths = write_leaderboard([cfg.out], cfg.out)

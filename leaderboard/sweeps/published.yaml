@@ -3,10 +3,11 @@
 # features trained from `front` with `small` jitter. mv-mae encodes only the views it is pretrained on (front,
 # wrist), so it has an evaluation entry of its own, without `left`: 87 units, 507 cells.
 #
-# RUNNING (not yet published), by scripts/run_published_sweep.sh from a clean checkout, resumed each session:
-# finished cells and cost lines are kept in docs/evidence/published-sweep/ (a first run from abad845, 2026-12-16
-# 23:43 to 2026-12-17 07:05, reached 26 units, but its cells were lost with that machine and it started again on
-# 2026-12-17). The published files will name the commit of every row and the wall time.
+# PUBLISHED as leaderboard/published.md (leaderboard/README.md reads it): run by scripts/run_published_sweep.sh
+# from clean checkouts, resumed across sessions from 2026-12-17 to 2026-12-24, 10 runs on 2 workers, 53,340 s
+# (14.8 h) of wall time in all (the cost lines in docs/evidence/published-sweep/, with the 507 cells; a first
+# run from abad845, 2026-12-16 23:43 to 2026-12-17 07:05, reached 26 units, but its cells were lost with that
+# machine and it is not in that sum). Every row names its commit (`git_sha`).
 # The pretraining budgets (`pretrain_steps`) come from the budget study (docs/evidence/budget.*:
 # in-view success on ButtonPress against 0.5x, 1x, 2x, 4x each encoder's CPU default, 3 pretraining seeds, 20
 # episodes each, one draw of the policy): the budget with the highest mean, the cheaper one where two are within
