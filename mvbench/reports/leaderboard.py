@@ -37,6 +37,7 @@ from mvbench.reports.leaderboard_plots import _heatmap, _interval_plot, _profile
 from mvbench.reports.leaderboard_rows import (
     _PER_ENCODER,
     _TABLE_EXTRAS,
+    _checkpoint_fields,
     _columns,
     _isna,
     _n,
@@ -219,16 +220,7 @@ def _labels(recs: Sequence[Mapping[str, Any]]) -> list[str]:
     mine: dict[str, list[Mapping[str, Any]]] = {}
     for r in recs:
         mine.setdefault(_s(r["encoder"]), []).append(r)
-    fields = {}
-    for enc, rs in mine.items():
-        fs = [f for f in ("pretrain_seed", *_PER_ENCODER) if len({_s(r.get(f)) for r in rs}) > 1]
-        per_seed: dict[tuple, set[str]] = {}
-        for r in rs:
-            per_seed.setdefault((_s(r.get("pretrain_seed")), _s(r.get("encoder_version"))), set()).add(
-                _s(r.get("weights_hash")))
-        if "pretrain_seed" in fs and all(len(h) == 1 for h in per_seed.values()):
-            fs = [f for f in fs if f != "weights_hash"]
-        fields[enc] = fs
+    fields = {enc: _checkpoint_fields(rs) for enc, rs in mine.items()}
 
     def part(r: Mapping[str, Any], f: str) -> str:
         return f"pretrain seed {_s(r.get(f)) or '?'}" if f == "pretrain_seed" else _short(f, r.get(f))

@@ -29,8 +29,8 @@ import pandas as pd
 from mvbench.evaluation.results import wilson
 from mvbench.reports import aggregate
 from mvbench.reports.leaderboard_rows import (
-    _PER_ENCODER,
     _TABLE_EXTRAS,
+    _checkpoint_fields,
     _columns,
     _isna,
     _records,
@@ -106,14 +106,8 @@ def _heatmap_grid(rs: list[dict[str, Any]]) -> tuple[list[str], list[str], list[
         conds += [(view, j) for j in sorted(jitters, key=lambda j: (j not in ("", "none"), j))]
     first = {(r["eval_view"], _s(r["eval_jitter"])): r for r in reversed(rs)}
     cols = [_tick(first[c]) for c in conds]
-    shown = [f for f in ("train_views", "pretrain_seed", *_PER_ENCODER) if len({_s(r.get(f)) for r in rs}) > 1]
-    if "pretrain_seed" in shown:  # one checkpoint per seed in each env: the seed names it
-        per_seed: dict[tuple, set[str]] = {}
-        for r in rs:
-            key = (_s(r["env"]), _s(r.get("train_views")), _s(r.get("pretrain_seed")), _s(r.get("encoder_version")))
-            per_seed.setdefault(key, set()).add(_s(r.get("weights_hash")))
-        if all(len(h) == 1 for h in per_seed.values()):
-            shown = [f for f in shown if f != "weights_hash"]
+    several_train_sets = len({_s(r["train_views"]) for r in rs}) > 1
+    shown = (["train_views"] if several_train_sets else []) + _checkpoint_fields(rs)
 
     def label(r: Mapping[str, Any]) -> str:
         parts = [_s(r["env"]).removeprefix("MultiView-").removesuffix("-v0")]

@@ -124,6 +124,21 @@ def _varying(recs: Sequence[Mapping[str, Any]], fields: Iterable[str]) -> list[s
     return out
 
 
+def _checkpoint_fields(recs: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Which of pretraining seed, weights hash and encoder code version tell one encoder's rows apart: those
+    that differ, the weights hash left out where each pretraining seed names one checkpoint (per env, train
+    view set and code version)."""
+    fs = [f for f in ("pretrain_seed", *_PER_ENCODER) if len({_s(r.get(f)) for r in recs}) > 1]
+    if "pretrain_seed" in fs and "weights_hash" in fs:
+        hashes: dict[tuple, set[str]] = {}
+        for r in recs:
+            key = tuple(_s(r.get(k)) for k in ("env", "train_views", "pretrain_seed", "encoder_version"))
+            hashes.setdefault(key, set()).add(_s(r.get("weights_hash")))
+        if all(len(h) == 1 for h in hashes.values()):
+            fs.remove("weights_hash")
+    return fs
+
+
 def _short(field: str, value: Any) -> str:
     """A value as a label shows it (a weights hash by its first 8 digits)."""
     return _s(value)[:8] if field == "weights_hash" else _s(value)
