@@ -16,7 +16,10 @@
     mvbench probe --encoder random-cnn --views front,left,wrist
 
 Every subcommand builds a typed config and calls a library function, so tests call those without
-argv. Bad input prints one line (``mvbench: error: ...``) and exits with status 2.
+argv. A config's fields are its command's options (:mod:`mvbench.cli_args`: one line in the dataclass
+is the flag, its help, its default and its conversion); the few options that are not config fields
+are written out below, each with a comment. Bad input prints one line (``mvbench: error: ...``) and
+exits with status 2.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import time
 from pathlib import Path
 
 from mvbench import checks
+from mvbench.cli_args import INTS, NAMES, add_options, to_config
 from mvbench.errors import MvbenchError
 
 
@@ -44,7 +48,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _views(text: str | None) -> list[str] | None:
-    return None if text is None else [v.strip() for v in text.split(",") if v.strip()]
+    return None if text is None else NAMES.parse(text)
 
 
 def _json_path(path: str | None) -> None:
@@ -67,37 +71,37 @@ def cmd_ls(args) -> int:
     if args.what == "encoders":
         from mvbench.encoders.registry import BUILTIN, known_encoders
 
-        for name, target in known_encoders().items():
-            print(f"{name:14s} {'built-in' if name in BUILTIN else 'plugin  '} {target}")
-        return 0
-    if args.what == "envs":
-        for spec in TASKS.values():
-            print(f"{spec.env_id:28s} {spec.backend:10s} {spec.task:18s} {spec.instruction}")
+        rows = [(name, "built-in" if name in BUILTIN else "plugin", to) for name, to in known_encoders().items()]
+    elif args.what == "envs":
+        rows = [(s.env_id, s.backend, s.task, s.instruction) for s in TASKS.values()]
     elif args.what == "views":
-        for v in get_task(args.env).views.values():
-            print(f"{v.name:8s} {json.dumps(v.to_dict())}")
+        rows = [(v.name, json.dumps(v.to_dict())) for v in get_task(args.env).views.values()]
     elif args.what == "jitter":
-        for name, j in PRESETS.items():
-            print(f"{name:16s} {json.dumps(j.to_dict())}")
+        rows = [(name, json.dumps(j.to_dict())) for name, j in PRESETS.items()]
     else:
-        for name, q in QUALITIES.items():
-            print(f"{name:6s} {q}")
+        rows = [(name, str(q)) for name, q in QUALITIES.items()]
+    for line in _columns(rows):
+        print(line)
     return 0
+
+
+def _columns(rows: list[tuple[str, ...]]) -> list[str]:
+    """Rows of cells as lines, each column but the last as wide as its longest cell (plus one space)."""
+    widths = [max(len(cell) for cell in column) for column in zip(*rows)]
+    return [" ".join(cell.ljust(w) for cell, w in zip(row[:-1], widths)) + " " + row[-1] for row in rows]
 
 
 def cmd_render(args) -> int:
     from mvbench.diagnostics.rollout import RenderConfig, render_views_and_rollout
 
+    cfg = to_config(RenderConfig, args)
     # what rollout.py does not check itself: a video of -1 steps, a negative seed, an unwritable path
-    if args.steps is not None:
-        checks.positive_int("--steps", args.steps)
-    checks.seed("--seed", args.seed)
-    checks.out_file("--out", args.out)
-    if args.video:
-        checks.out_file("--video", args.video)
-    cfg = RenderConfig(env=args.env, views=_views(args.views), jitter=args.jitter, seed=args.seed,
-                       quality=args.quality, out=args.out, video=args.video or None, steps=args.steps,
-                       width=args.width, height=args.height)  # fmt: skip
+    if cfg.steps is not None:
+        checks.positive_int("--steps", cfg.steps)
+    checks.seed("--seed", cfg.seed)
+    checks.out_file("--out", cfg.out)
+    if cfg.video:
+        checks.out_file("--video", cfg.video)
     for path in render_views_and_rollout(cfg):
         print(f"wrote {path}")
     return 0
@@ -106,9 +110,7 @@ def cmd_render(args) -> int:
 def cmd_bench(args) -> int:
     from mvbench.diagnostics.bench import BenchConfig, run_bench
 
-    cfg = BenchConfig(env=args.env, views=_views(args.views), width=args.width, height=args.height,
-                      steps=args.steps, baseline_steps=args.baseline_steps, rounds=args.rounds,
-                      quality=args.quality, seed=args.seed, render_threads=args.threads)  # fmt: skip
+    cfg = to_config(BenchConfig, args)
     _json_path(args.json)
     res = run_bench(cfg)
     print(f"{res['env']}, {len(res['views'].split(','))} views ({res['views']}) at {res['resolution']}, "
@@ -132,10 +134,11 @@ def cmd_bench_encoders(args) -> int:
 
     _json_path(args.json)
     rows = run(_views(args.encoders), batch=args.batch, repeats=args.repeats, device=args.device)
-    print(f"{'encoder':14s} {'frames/s':>10s}  (64x64, batch {args.batch}, {rows[0]['device']}, "
+    w = max(len(r["encoder"]) for r in [*rows, {"encoder": "encoder"}])
+    print(f"{'encoder':{w}s} {'frames/s':>10s}  (64x64, batch {args.batch}, {rows[0]['device']}, "
           f"{rows[0]['torch_threads']} torch threads)")  # fmt: skip
     for r in rows:
-        print(f"{r['encoder']:14s} {r['frames_per_s']:10.0f}")
+        print(f"{r['encoder']:{w}s} {r['frames_per_s']:10.0f}")
     _write_json(args.json, rows)
     return 0
 
@@ -143,10 +146,7 @@ def cmd_bench_encoders(args) -> int:
 def cmd_collect(args) -> int:
     from mvbench.data.collect import CollectConfig, collect
 
-    cfg = CollectConfig(env=args.env, episodes=args.episodes, out=args.out, views=_views(args.views),
-                        jitter=args.jitter, mode=args.mode, seed=args.seed, width=args.width,
-                        height=args.height, quality=args.quality, shake=args.shake)  # fmt: skip
-    root = collect(cfg)
+    root = collect(to_config(CollectConfig, args))
     print(f"wrote {root / 'demos.hdf5'}")
     return 0
 
@@ -168,11 +168,8 @@ def parse_settings(items: list[str]) -> dict:
 def cmd_pretrain(args) -> int:
     from mvbench.train.pretrain import PretrainConfig, pretrain
 
-    cfg = PretrainConfig(encoder=args.encoder, dataset=args.dataset, out=args.out, steps=args.steps, seed=args.seed,
-                         device=args.device, batch_size=args.batch_size, lr=args.lr,
-                         checkpoint_every=args.checkpoint_every, preset=args.preset, threads=args.threads,
-                         snapshots=tuple(_seeds(args.snapshots, "--snapshots")),
-                         encoder_config=parse_settings(args.set))  # fmt: skip
+    cfg = to_config(PretrainConfig, args)  # --snapshots read first, then --set (as before)
+    cfg.encoder_config = parse_settings(args.set)
     out = pretrain(cfg)
     print(f"wrote {out} (model.safetensors, config.json, loss.csv, loss.png)")
     return 0
@@ -186,13 +183,6 @@ def cmd_rerender(args) -> int:
     return 0
 
 
-def _seeds(text: str, flag: str = "--seeds") -> list[int]:
-    try:
-        return [int(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        raise MvbenchError(f"{flag} must be comma-separated integers, got {text!r}") from None
-
-
 def _pretrain_seeds(encoder: str, checkpoints: list[str] | None, text: str | None) -> list[int] | None:
     """The pretraining seeds of default checkpoints to evaluate, or None (given checkpoints, or nothing to pretrain)."""
     from mvbench.train.quick import needs_checkpoint
@@ -203,7 +193,7 @@ def _pretrain_seeds(encoder: str, checkpoints: list[str] | None, text: str | Non
         raise MvbenchError("give --checkpoint or --pretrain-seeds, not both: --pretrain-seeds picks default checkpoints")
     if not needs_checkpoint(encoder):
         raise MvbenchError(f"--pretrain-seeds: encoder {encoder!r} has nothing to pretrain; leave the flag out")
-    return checks.seed_list("--pretrain-seeds", _seeds(text, "--pretrain-seeds"))
+    return checks.seed_list("--pretrain-seeds", INTS("--pretrain-seeds", text))
 
 
 def _checkpoint(encoder: str, checkpoint: str | None, env: str, width: int, quality: str) -> str | None:
@@ -228,11 +218,7 @@ def cmd_evaluate(args) -> int:
     given = args.checkpoint or [None]
     if len(set(given)) < len(given):
         raise MvbenchError(f"--checkpoint repeats a directory in {' '.join(given)}; give each once")
-    cfg = EvalConfig(encoder=args.encoder, checkpoint=given[0], env=args.env, train_views=args.train_views,
-                     eval_views=args.eval_views, train_jitter=args.train_jitter, eval_jitter=args.eval_jitter,
-                     protocol=args.protocol, demos=args.demos, episodes=args.episodes, seeds=_seeds(args.seeds),
-                     budget=args.budget, curve=args.curve, prompt_views=args.prompt_views, prompt_k=args.prompt_k, width=args.width,
-                     quality=args.quality, out=args.out, threads=args.threads)  # fmt: skip
+    cfg = to_config(EvalConfig, args, checkpoint=given[0])
     seeds = _pretrain_seeds(cfg.encoder, args.checkpoint, args.pretrain_seeds)
     runs = [dataclasses.replace(cfg, checkpoint=c) for c in given]
     for run in runs:
@@ -275,13 +261,12 @@ def _check_probe(cfg) -> None:
 def cmd_probe(args) -> int:
     from mvbench.diagnostics.probe import ProbeConfig, format_probe, run_probe
 
-    cfg = ProbeConfig(encoder=args.encoder, checkpoint=args.checkpoint, env=args.env, views=_views(args.views),
-                      episodes=args.episodes, jitter=args.jitter, seed=args.seed, frames=args.frames, out=args.json)  # fmt: skip
+    cfg = to_config(ProbeConfig, args)
     _check_probe(cfg)  # before a default checkpoint is pretrained
     cfg.checkpoint = _checkpoint(cfg.encoder, cfg.checkpoint, cfg.env, 64, "fast")
     print(format_probe(run_probe(cfg)))
-    if args.json:
-        print(f"wrote {args.json}")
+    if cfg.out:
+        print(f"wrote {cfg.out}")
     return 0
 
 
@@ -295,164 +280,88 @@ def cmd_leaderboard(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from mvbench.evaluation import sweep
+
+    return sweep.cmd_sweep(to_config(sweep.SweepOptions, args))
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The parser: a command's options are its config's fields (:func:`mvbench.cli_args.add_options`), and the
+    options that are not config fields (each marked "explicit") are added here by hand."""
+    from mvbench.data.collect import CollectConfig
+    from mvbench.diagnostics.bench import BenchConfig
+    from mvbench.diagnostics.probe import ProbeConfig
+    from mvbench.diagnostics.rollout import RenderConfig
     from mvbench.envs.registry import DEFAULT_ENV
+    from mvbench.evaluation.evaluate import EvalConfig
+    from mvbench.evaluation.sweep import SweepOptions
+    from mvbench.train.pretrain import PretrainConfig
 
     p = _Parser(prog="mvbench", description="Does your encoder still work when the camera moves?")
     sub = p.add_subparsers(dest="command", required=True)
 
-    def env_args(sp, views_help="comma-separated view names (default: all of the env's)"):
-        sp.add_argument("--env", default=DEFAULT_ENV, help=f"env id (default {DEFAULT_ENV}; see `mvbench ls envs`)")
-        sp.add_argument("--views", default=None, help=views_help)
-        sp.add_argument("--width", type=int, default=64)
-        sp.add_argument("--height", type=int, default=64)
-        sp.add_argument("--quality", default="fast", help="render quality: fast (default) or full")
-        sp.add_argument("--seed", type=int, default=0)
+    def command(name: str, help: str, fn, config=None, explicit=None) -> argparse.ArgumentParser:
+        sp = sub.add_parser(name, help=help)
+        if config is not None:
+            add_options(sp, config, explicit)
+        sp.set_defaults(fn=fn)
+        return sp
 
-    sp = sub.add_parser("ls", help="list envs, views, jitter presets, render qualities or encoders")
+    # explicit: ls, bench-encoders, rerender and leaderboard have no config dataclass
+    sp = command("ls", "list envs, views, jitter presets, render qualities or encoders", cmd_ls)
     sp.add_argument("what", choices=["envs", "views", "jitter", "quality", "encoders"])
     sp.add_argument("--env", default=DEFAULT_ENV, help=f"whose views `ls views` lists (default {DEFAULT_ENV})")
-    sp.set_defaults(fn=cmd_ls)
 
-    sp = sub.add_parser("render", help="write a labelled grid of an env's views and an expert rollout video")
-    env_args(sp)
-    sp.add_argument("--jitter", default="none", help="preset (`mvbench ls jitter`) or 'azimuth=-10:10,...'")
-    sp.add_argument("--out", default="runs/views.png", help="PNG of the views after reset")
-    sp.add_argument("--video", default="runs/rollout.mp4", help="MP4 or GIF of an expert rollout ('' to skip)")
-    sp.add_argument("--steps", type=int, default=None, help="rollout length cap (default: the env's horizon)")
-    sp.set_defaults(fn=cmd_render)
+    command("render", "write a labelled grid of an env's views and an expert rollout video", cmd_render, RenderConfig)
 
-    sp = sub.add_parser("bench", help="env steps/s against the backend's own observation path, side by side")
-    env_args(sp, "comma-separated orbit views (default front,left,right,top)")
-    sp.add_argument("--steps", type=int, default=200, help="mvbench steps per round")
-    sp.add_argument("--baseline-steps", type=int, default=20, help="baseline steps per round")
-    sp.add_argument("--rounds", type=int, default=3)
-    sp.add_argument(
-        "--threads", type=int, default=None, help="mvbench render threads (default: one per view, up to the cores)"
-    )
-    sp.add_argument("--json", default=None, help="also write the numbers to this JSON file")
-    sp.set_defaults(fn=cmd_bench)
+    sp = command("bench", "env steps/s against the backend's own observation path, side by side", cmd_bench,
+                 BenchConfig)  # fmt: skip
+    sp.add_argument("--json", default=None, help="also write the numbers to this JSON file")  # explicit: output only
 
-    sp = sub.add_parser("bench-encoders", help="frozen feature-extraction throughput of every encoder")
+    sp = command("bench-encoders", "frozen feature-extraction throughput of every encoder", cmd_bench_encoders)
     sp.add_argument("--encoders", default=None, help="comma-separated ids (default: all registered)")
     sp.add_argument("--batch", type=int, default=256)
     sp.add_argument("--repeats", type=int, default=5)
     sp.add_argument("--device", default="cpu")
     sp.add_argument("--json", default=None)
-    sp.set_defaults(fn=cmd_bench_encoders)
 
-    sp = sub.add_parser("collect", help="record expert demonstrations (robomimic HDF5 layout)")
-    env_args(sp)
-    sp.add_argument("--episodes", type=int, default=10)
-    sp.add_argument("--out", required=True)
-    sp.add_argument("--jitter", default="none")
-    sp.add_argument("--mode", default="paired", help="paired (all views every step) or unpaired (one view per episode)")
-    sp.add_argument("--shake", type=float, default=0.0, help="per-step random walk std (deg) of mounted cameras")
-    sp.set_defaults(fn=cmd_collect)
+    command("collect", "record expert demonstrations (robomimic HDF5 layout)", cmd_collect, CollectConfig)
 
-    sp = sub.add_parser("pretrain", help="train an encoder on demonstrations (resumable, seeded)")
-    sp.add_argument("--encoder", required=True, help="encoder id (`mvbench ls encoders`)")
-    sp.add_argument("--dataset", required=True, help="a directory written by mvbench collect")
-    sp.add_argument("--out", required=True, help="checkpoint directory")
-    sp.add_argument("--steps", type=int, default=None, help="default: the method's CPU default")
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--batch-size", type=int, default=None)
-    sp.add_argument("--lr", type=float, default=None)
-    sp.add_argument("--checkpoint-every", type=int, default=250)
-    sp.add_argument("--device", default="auto", help="auto (a GPU when present), cpu or cuda")
-    sp.add_argument("--preset", default="cpu", help="cpu (the defaults: minutes on 2 cores) or gpu (closer to the paper)")
-    sp.add_argument("--threads", type=int, default=None,
-                    help="torch threads (default: torch's, one per core); the weights depend on it")
-    sp.add_argument("--snapshots", default="", metavar="STEPS",
-                    help="comma-separated steps at which OUT/step-N is also written: the checkpoint an N-step run "
-                    "ends with (a pretraining-budget curve from one run)")
+    sp = command("pretrain", "train an encoder on demonstrations (resumable, seeded)", cmd_pretrain, PretrainConfig)
+    # explicit: repeatable KEY=VALUE pairs, read into PretrainConfig.encoder_config by parse_settings
     sp.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="an encoder constructor argument, e.g. --set depth=8 (repeatable; JSON values)")
-    sp.set_defaults(fn=cmd_pretrain)
+                    help="an encoder constructor argument, e.g. --set depth=8 (repeatable; JSON values)")  # fmt: skip
 
-    sp = sub.add_parser("rerender", help="re-render a dataset from its stored states, from any viewpoint")
+    sp = command("rerender", "re-render a dataset from its stored states, from any viewpoint", cmd_rerender)
     sp.add_argument("--dataset", required=True)
     sp.add_argument("--out", required=True)
     sp.add_argument("--views", default=None, help="new views (default: the dataset's own, exactly reproduced)")
     sp.add_argument("--jitter", default=None, help="jitter for the new views, sampled once per episode")
     sp.add_argument("--seed", type=int, default=0)
-    sp.set_defaults(fn=cmd_rerender)
 
-    from mvbench.evaluation.evaluate import EvalConfig
-    from mvbench.evaluation.policies import PROTOCOLS
+    def checkpoints(sp):
+        # explicit: several checkpoints (EvalConfig has one; cmd_evaluate runs one config per checkpoint)
+        sp.add_argument("--checkpoint", nargs="+", default=None, metavar="DIR",
+                        help="encoder checkpoint dir(s), each evaluated in turn (default for pretrainable encoders: "
+                        "pretrain one with the CPU defaults, cached)")  # fmt: skip
+        # explicit: not a field either; cmd_evaluate picks one default checkpoint per pretraining seed
+        sp.add_argument("--pretrain-seeds", default=None,
+                        help="comma-separated pretraining seeds of the default checkpoint, each pretrained (cached) "
+                        "and evaluated: the unit of replication (default 0)")  # fmt: skip
 
-    d = EvalConfig(encoder="")
-    sp = sub.add_parser("evaluate", help="train policies on frozen features from some views, test them on others")
-    sp.add_argument(
-        "--encoder", required=True, help="encoder id (`mvbench ls encoders`), module:Class or file.py:Class"
-    )
-    sp.add_argument(
-        "--checkpoint",
-        nargs="+",
-        default=None,
-        metavar="DIR",
-        help="encoder checkpoint dir(s), each evaluated in turn (default for pretrainable encoders: pretrain one "
-        "with the CPU defaults, cached)",
-    )
-    sp.add_argument(
-        "--pretrain-seeds",
-        default=None,
-        help="comma-separated pretraining seeds of the default checkpoint, each pretrained (cached) and evaluated: "
-        "the unit of replication (default 0)",
-    )
-    sp.add_argument("--env", default=d.env, help=f"env id (default {d.env})")
-    sp.add_argument("--train-views", default=None, help="view sets to train on (default: the task's, e.g. front)")
-    sp.add_argument(
-        "--eval-views",
-        default=None,
-        help="view sets to evaluate on, one cell each; v@+30 turns view v by 30 deg (default: the task's, e.g. "
-        "front,front@+10,front@+20,front@+30,left; navigation ego,ego@+10,ego@+20,ego@+30)",
-    )
-    sp.add_argument("--train-jitter", default=d.train_jitter)
-    sp.add_argument("--eval-jitter", default=d.eval_jitter)
-    sp.add_argument("--protocol", default=d.protocol, help=f"one of {', '.join(PROTOCOLS)} (default {d.protocol})")
-    sp.add_argument("--demos", type=int, default=d.demos, help=f"expert demos to train on (default {d.demos})")
-    sp.add_argument(
-        "--episodes", type=int, default=d.episodes, help=f"evaluation episodes per cell (default {d.episodes})"
-    )
-    sp.add_argument("--seeds", default=",".join(map(str, d.seeds)), help="comma-separated run seeds (default 0)")
-    sp.add_argument("--budget", type=int, default=None, help="policy gradient steps (default: the protocol's)")
-    sp.add_argument("--curve", type=int, default=0, help="also evaluate N policy checkpoints (AUC, max, last-4)")
-    sp.add_argument("--prompt-views", default=d.prompt_views, help="latent-prompt: prompt views (first: training)")
-    sp.add_argument("--prompt-k", type=int, default=d.prompt_k,
-                    help=f"latent-prompt: frames between the two prompt frames of a latent action (default {d.prompt_k})")
-    sp.add_argument("--width", type=int, default=d.width, help="square image size")
-    sp.add_argument("--quality", default=d.quality)
-    sp.add_argument("--threads", type=int, default=d.threads, help="torch threads (default 1)")
-    sp.add_argument("--out", default=d.out, help=f"results directory (default {d.out})")
-    sp.set_defaults(fn=cmd_evaluate)
+    command("evaluate", "train policies on frozen features from some views, test them on others", cmd_evaluate,
+            EvalConfig, explicit={"checkpoint": checkpoints})  # fmt: skip
 
-    from mvbench.diagnostics.probe import ProbeConfig
+    command("probe", "policy-free cross-view diagnostics of a frozen encoder (seconds to minutes)", cmd_probe,
+            ProbeConfig)  # fmt: skip
 
-    pd_ = ProbeConfig(encoder="")
-    sp = sub.add_parser("probe", help="policy-free cross-view diagnostics of a frozen encoder (seconds to minutes)")
-    sp.add_argument(
-        "--encoder", required=True, help="encoder id (`mvbench ls encoders`), module:Class or file.py:Class"
-    )
-    sp.add_argument("--checkpoint", default=None, help="encoder checkpoint dir (default as for evaluate)")
-    sp.add_argument("--env", default=pd_.env, help=f"env id (default {pd_.env})")
-    sp.add_argument("--views", default=None, help="comma-separated views (default: all of the env's)")
-    sp.add_argument("--episodes", type=int, default=pd_.episodes, help="paired expert episodes (cached)")
-    sp.add_argument("--jitter", default=pd_.jitter)
-    sp.add_argument("--seed", type=int, default=pd_.seed)
-    sp.add_argument("--frames", type=int, default=pd_.frames, help="frames subsampled for the metrics")
-    sp.add_argument("--json", default=None, help="also write the results to this JSON file")
-    sp.set_defaults(fn=cmd_probe)
-
-    sp = sub.add_parser("leaderboard", help="CSV, Markdown and plots from result directories")
+    sp = command("leaderboard", "CSV, Markdown and plots from result directories", cmd_leaderboard)
     sp.add_argument("dirs", nargs="+", help="results directories written by mvbench evaluate")
     sp.add_argument("--out", default="leaderboard", help="where to write the tables (default leaderboard/)")
     sp.add_argument("--name", default="results", help="file name stem (default results)")
-    sp.set_defaults(fn=cmd_leaderboard)
 
-    from mvbench.evaluation.sweep import add_parser as add_sweep_parser
-
-    add_sweep_parser(sub)
+    command("sweep", "a config of encoders x envs x views x seeds, local or on Ray", cmd_sweep, SweepOptions)
     return p
 
 
@@ -462,6 +371,11 @@ INLINE_RASTER_COMMANDS = ("collect", "rerender", "pretrain", "evaluate", "probe"
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line (``argv`` None: ``sys.argv``, as the ``mvbench`` command runs it)."""
+    if argv is None:  # the process is the mvbench command: pin the kernels before torch runs one (mvbench.host)
+        from mvbench.host import pin_dispatch
+
+        pin_dispatch()
     try:
         try:
             args = build_parser().parse_args(argv)  # builds from config defaults: imports mvbench's modules

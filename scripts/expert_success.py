@@ -1,6 +1,6 @@
 """Measure scripted-expert success per env and jitter preset.
 
-    python scripts/expert_success.py --episodes 50 --out docs/expert_success.csv
+    python scripts/expert_success.py --episodes 50 --out docs/evidence/expert_success.csv
 
 The experts read the privileged state, so cameras only cost time here: two views are rendered
 (front and wrist) to keep the run short; the jitter preset is still sampled every episode.

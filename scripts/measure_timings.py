@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mvbench.host import host_info
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -195,7 +197,7 @@ def main(argv=None) -> dict:
     result = JOBS[args.job](args)
     record = {"job": args.job, "command": "python scripts/measure_timings.py " + " ".join(argv or sys.argv[1:]),
               "git_sha": sha, "date": time.strftime("%Y-%m-%d %H:%M:%S"), "machine": platform.machine(),
-              "cpus": os.cpu_count(), "python": platform.python_version(), "busy_core": args.busy,
+              "cpus": os.cpu_count(), "python": platform.python_version(), "host": host_info(), "busy_core": args.busy,
               "loadavg_before": load0, "loadavg_after": os.getloadavg(), **result}  # fmt: skip
     path = Path(args.out) / f"timing-{args.job}.json"
     path.write_text(json.dumps(record, indent=2) + "\n")

@@ -1,6 +1,6 @@
 """Measure the fast preset's fidelity to the full-mesh reference on every env and view.
 
-    python scripts/render_fidelity.py --out docs/fidelity.csv
+    python scripts/render_fidelity.py --out docs/evidence/fidelity.csv
     python scripts/render_fidelity.py --envs MultiView-PickPlace-v0 --mesh-fraction 0.2   # explore a budget
     python scripts/render_fidelity.py --envs MultiView-Lift-v0 --reflection on             # or reflections
 

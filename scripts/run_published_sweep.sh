@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # The published leaderboard's sweep (leaderboard/sweeps/published.yaml), run over several sessions on
-# machines that keep nothing but the repository: the finished cells and the sweep's cost lines are kept in
-# docs/evidence/published-sweep/ and committed, and each session restores them before it resumes.
+# machines that keep nothing but the repository: the finished cells (packed into one archive, cells.jsonl.gz:
+# mvbench/reports/archive.py) and the sweep's cost lines are kept in docs/evidence/published-sweep/ and
+# committed, and each session restores them before it resumes.
 #
-#   scripts/run_published_sweep.sh run        # in a clean checkout: restore the kept cells, resume the sweep
-#   scripts/run_published_sweep.sh keep DEST  # copy finished cells and cost lines into DEST/docs/evidence/published-sweep
+#   scripts/run_published_sweep.sh run        # in a clean checkout: unpack the kept cells, resume the sweep
+#   scripts/run_published_sweep.sh keep DEST  # pack finished cells (with those DEST keeps already) and copy the
+#                                             # cost lines into DEST/docs/evidence/published-sweep
 #   scripts/run_published_sweep.sh stop       # SIGTERM the running sweep: it writes its cost line ("interrupted")
 #
 # WORKERS (default 2) sets --workers. A unit whose cells are all kept is not pretrained again (docs/sweeps.md,
@@ -13,6 +15,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 kept=docs/evidence/published-sweep
+archive=cells.jsonl.gz
 out=runs/published
 config=leaderboard/sweeps/published.yaml
 
@@ -23,8 +26,8 @@ case "${1:-}" in
       exit 2
     fi
     mkdir -p "$out/cells"
-    if [ -d "$kept/cells" ]; then
-      cp -n "$kept"/cells/*.json "$out/cells/" 2>/dev/null || true
+    if [ -f "$kept/$archive" ]; then  # cells already in $out/cells are kept as they are
+      python -m mvbench.reports.archive unpack "$kept/$archive" --out "$out"
     fi
     if [ -f "$kept/sweep-cost.jsonl" ] && [ ! -f "$out/sweep-cost.jsonl" ]; then
       cp "$kept/sweep-cost.jsonl" "$out/sweep-cost.jsonl"
@@ -33,11 +36,12 @@ case "${1:-}" in
     mvbench sweep "$config" --workers "${WORKERS:-2}"
     ;;
   keep)
-    dest="${2:?usage: run_published_sweep.sh keep DEST (a checkout to copy the cells into)}/$kept"
-    mkdir -p "$dest/cells"
-    cp "$out"/cells/*.json "$dest/cells/"
-    [ -f "$out/sweep-cost.jsonl" ] && cp "$out/sweep-cost.jsonl" "$dest/sweep-cost.jsonl"
-    echo "kept $(ls "$dest/cells" | wc -l) cells in $dest"
+    dest="${2:?usage: run_published_sweep.sh keep DEST (a checkout to keep the cells in)}/$kept"
+    mkdir -p "$dest"
+    sources=("$out")
+    if [ -f "$dest/$archive" ]; then sources+=("$dest/$archive"); fi  # cells kept earlier stay kept
+    if [ -f "$out/sweep-cost.jsonl" ]; then cp "$out/sweep-cost.jsonl" "$dest/sweep-cost.jsonl"; fi
+    python -m mvbench.reports.archive pack "${sources[@]}" --out "$dest/$archive"
     ;;
   stop)
     pkill -TERM -f "mvbench sweep leaderboard/sweeps/published" || echo "no sweep running"

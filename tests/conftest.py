@@ -4,9 +4,21 @@ import pytest
 import mvbench  # noqa: F401 - registers the envs
 from mvbench.envs.registry import TASKS
 
+pytest_plugins = ["no_skips"]  # tests/no_skips.py: in CI a skipped test fails
+
 ENV_IDS = list(TASKS)
 #: One id per backend (its first), for the checks every backend must pass but that cost too much per id.
 BACKEND_IDS = list({spec.backend: spec.env_id for spec in reversed(TASKS.values())}.values())[::-1]
+
+
+def per_backend(ids=ENV_IDS, keep=BACKEND_IDS):
+    """``ids`` as parameters: those in ``keep`` (one per backend) in the default lane, the rest in the
+    integration lane (``-m integration``), so the default run checks every backend and CI every id."""
+    return [pytest.param(i, marks=() if i in keep else pytest.mark.integration) for i in ids]
+
+
+#: Every registered id, one per backend in the default lane (:func:`per_backend`).
+ENV_PARAMS = per_backend()
 
 
 def view_pair(env_id: str) -> list[str]:
@@ -81,4 +93,5 @@ def run_expert():
         return info["success"], t
 
     return _run
+
 

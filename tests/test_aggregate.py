@@ -39,7 +39,8 @@ def row(encoder, env, eval_view, successes, n=20, pretrain_seed=None, seed=0, ev
         "pretrain_seed": pretrain_seed, "pretrain_steps": pretrain_steps, "successes": successes,
         "success": successes / n, "ci_low": lo, "ci_high": hi, "auc": None, "max": None, "last4": None,
         "mean_length": 100.0, "mvbench_version": "0.1.0",
-        "git_sha": "abc", "config_hash": stable_hash(config), "cell_hash": stable_hash(config),
+        "git_sha": "abc", "cpu_model": "a test CPU", "cpu_capability": "AVX2", "config_hash": stable_hash(config),
+        "cell_hash": stable_hash(config),
         "date": "2026-01-01T00:00:00+00:00", "wall_s": 1.0, "schema": 4,
     }  # fmt: skip
 

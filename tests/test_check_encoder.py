@@ -4,6 +4,8 @@ import subprocess
 import sys
 import textwrap
 
+import pytest
+
 BROKEN = textwrap.dedent("""
     import torch
     from mvbench.encoders.base import FrozenEncoder
@@ -24,6 +26,7 @@ BROKEN = textwrap.dedent("""
 """)
 
 
+@pytest.mark.integration  # a python -O process
 def test_check_encoder_refuses_a_broken_encoder_under_python_O():
     for flags in ([], ["-O"]):
         out = subprocess.run([sys.executable, *flags, "-c", BROKEN], capture_output=True, text=True, check=True)

@@ -26,19 +26,24 @@ def test_render_writes_grid_and_video(tmp_path):
     assert png.stat().st_size > 1000 and gif.stat().st_size > 1000
 
 
+# The same cases run in-process in tests/test_bad_inputs.py; here a real `python -m mvbench.cli` process shows
+# that nothing else reaches stderr (an import's warning, a traceback). One case by default, the rest in the
+# integration lane: each process imports torch and mujoco (seconds).
 @pytest.mark.parametrize(
     "args, words",
     [
         (["render", "--env", "MultiView-Nope-v0"], ["MultiView-Nope-v0", "MultiView-PickPlace-v0"]),
-        (["render", "--views", "front,back"], ["'back'", "wrist"]),
-        (["render", "--jitter", "huge"], ["'huge'", "small"]),
-        (["render", "--jitter", "azimuth=5:-5"], ["azimuth", "min > max"]),
-        (["render", "--width", "0"], ["width", "positive"]),
-        (["render", "--quality", "ultra"], ["'ultra'", "fast"]),
-        (["render", "--out", "x.bmp"], ["x.bmp", ".png"]),
-        (["collect", "--mode", "mixed", "--out", "OUT"], ["'mixed'", "paired"]),
-        (["collect", "--jitter", "distance=-3:0", "--out", "OUT"], ["distance", "<= 0"]),
-        (["collect", "--jitter", "fovy=150", "--out", "OUT"], ["fovy", "(0, 180)"]),
+        *(pytest.param(*case, marks=pytest.mark.integration) for case in [
+            (["render", "--views", "front,back"], ["'back'", "wrist"]),
+            (["render", "--jitter", "huge"], ["'huge'", "small"]),
+            (["render", "--jitter", "azimuth=5:-5"], ["azimuth", "min > max"]),
+            (["render", "--width", "0"], ["width", "positive"]),
+            (["render", "--quality", "ultra"], ["'ultra'", "fast"]),
+            (["render", "--out", "x.bmp"], ["x.bmp", ".png"]),
+            (["collect", "--mode", "mixed", "--out", "OUT"], ["'mixed'", "paired"]),
+            (["collect", "--jitter", "distance=-3:0", "--out", "OUT"], ["distance", "<= 0"]),
+            (["collect", "--jitter", "fovy=150", "--out", "OUT"], ["fovy", "(0, 180)"]),
+        ]),
     ],
 )
 def test_bad_input_is_one_line_nonzero_and_writes_nothing(tmp_path, args, words):
@@ -75,6 +80,7 @@ def test_broken_gl_backend_is_one_actionable_line(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.integration  # two renderer processes
 def test_osmesa_fallback_renders_like_egl(tmp_path):
     import ctypes.util
     import os

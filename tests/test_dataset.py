@@ -1,5 +1,7 @@
 """Collection (paired/unpaired, resume), the robomimic layout, and exact re-rendering."""
 
+import json
+import shutil
 import types
 
 import h5py
@@ -81,6 +83,11 @@ def test_rerender_reproduces_original_frames_exactly(tmp_path):
             assert np.array_equal(a.images[v], b.images[v]), v
             np.testing.assert_array_equal(a.cameras[v]["extrinsics"], b.cameras[v]["extrinsics"])
         np.testing.assert_array_equal(a.actions, b.actions)
+    # what the re-rendering holds is keyed by content, never by where the source lies (a moved cache keeps keys)
+    assert str(tmp_path) not in json.dumps(ds.load_config(out))
+    moved = shutil.copytree(src, tmp_path / "moved" / "src")
+    assert ds.content_key(moved) == ds.content_key(src)
+    assert rerender(moved, out, progress=False) == out  # resumes into the same directory: nothing left to do
 
 
 def test_rerender_from_new_viewpoints(tmp_path):

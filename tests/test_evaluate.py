@@ -5,7 +5,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -90,27 +89,33 @@ def test_curve_reports_auc_max_last4(tmp_path):
     assert row["curve"][-1]["success"] == row["success"]  # the headline is the final checkpoint
 
 
-def _cli(out, *extra, cache):
-    env = {**os.environ, "MVBENCH_CACHE": str(cache)}
-    cmd = [sys.executable, "-m", "mvbench.cli", "evaluate", "--encoder", "state", "--env", ENV, "--demos", "3",
+KILLER = f"{Path(__file__).parent / 'fakes' / 'kill_after_first_cell.py'}:KillAfterFirstCell"
+
+
+def _cli(out, *extra, cache, encoder="state", kill=False):
+    """``mvbench evaluate`` in a process of its own; ``kill``: it SIGKILLs itself right after its first cell."""
+    env = {k: v for k, v in os.environ.items() if k != "MVBENCH_TEST_KILL_AFTER_FIRST_CELL"}
+    env["MVBENCH_CACHE"] = str(cache)
+    if kill:
+        env["MVBENCH_TEST_KILL_AFTER_FIRST_CELL"] = str(out)
+    cmd = [sys.executable, "-m", "mvbench.cli", "evaluate", "--encoder", encoder, "--env", ENV, "--demos", "3",
            "--episodes", "2", "--budget", "200", "--eval-views", "front,front@+15,front@+30", "--out", str(out), *extra]  # fmt: skip
     return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.integration
+@pytest.mark.timeout(600)
 def test_kill_9_then_rerun_loses_and_duplicates_nothing(tmp_path, cache):
-    evaluate(tiny(tmp_path / "warm", eval_views="front"), progress=False)  # demos and features cached
+    """A real SIGKILL at a known point (tests/fakes/kill_after_first_cell.py: right after the first of three
+    cells is written, during the second's episodes), not a race with a watcher."""
     out = tmp_path / "run"
-    proc = _cli(out, cache=cache)
-    deadline = time.time() + 240
-    while time.time() < deadline and len(list((out / CELLS).glob("*.json"))) < 1:
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    proc = _cli(out, cache=cache, encoder=KILLER, kill=True)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == -signal.SIGKILL, stderr
     first = {p.name: p.read_text() for p in (out / CELLS).glob("*.json")}
-    assert 1 <= len(first) < 3
-    proc = _cli(out, cache=cache)
-    stdout, stderr = proc.communicate(timeout=240)
+    assert len(first) == 1
+    proc = _cli(out, cache=cache, encoder=KILLER)
+    _, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr
     files = list((out / CELLS).glob("*.json"))
     assert len(files) == 3 and not list((out / CELLS).glob("*.tmp"))
@@ -118,7 +123,8 @@ def test_kill_9_then_rerun_loses_and_duplicates_nothing(tmp_path, cache):
     assert len(list((out / "policies").glob("*.safetensors"))) == 1
 
 
-@pytest.mark.timeout(300)
+@pytest.mark.integration
+@pytest.mark.timeout(600)
 def test_two_processes_share_one_results_dir(tmp_path, cache):
     evaluate(tiny(tmp_path / "warm", eval_views="front"), progress=False)
     out = tmp_path / "shared"

@@ -1,8 +1,8 @@
-"""Every env has a scripted expert that solves it (a few episodes here; 50 per preset in the slow test)."""
+"""Every env has a scripted expert that solves it (a few episodes here; 10 per preset in the slow test)."""
 
 import gymnasium as gym
 import pytest
-from conftest import ENV_IDS, view_pair
+from conftest import ENV_IDS, ENV_PARAMS, view_pair
 
 from mvbench.envs.spec import expert_for
 from mvbench.sim.jitter import TRAIN_PRESETS
@@ -22,13 +22,18 @@ def _success_rate(env_id, episodes, jitter="none"):
     return wins / episodes
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", ENV_PARAMS)
 def test_expert_solves_env(env_id):
     assert _success_rate(env_id, 3) == 1.0
+
+
+#: Episodes per (env, preset) in the slow lane: 10 keeps the lane within CI's time (robosuite's Stack takes ~9 s an
+#: episode); the 50-episode rates of docs/experts.md come from scripts/expert_success.py (docs/evidence/).
+SLOW_EPISODES = 10
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("jitter", TRAIN_PRESETS)
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_expert_success_50_episodes(env_id, jitter):
-    assert _success_rate(env_id, 50, jitter) >= 0.9
+def test_expert_success_under_every_training_preset(env_id, jitter):
+    assert _success_rate(env_id, SLOW_EPISODES, jitter) >= 0.9

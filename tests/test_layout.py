@@ -10,7 +10,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 ORDER = ["bottom", "sim", "envs", "data", "encoders", "train", "evaluation", "reports", "diagnostics", "cli"]
-BOTTOM = {"errors", "checks", "timing", "storage", "versions"}
+BOTTOM = {"errors", "checks", "timing", "storage", "versions", "host", "cli_args"}
 FOLDERS = {"sim", "data", "train", "evaluation", "reports", "diagnostics", "envs", "encoders"}
 #: top-level modules that only re-export a layer under a short public name (``mvbench.wrappers``)
 FACADES = {"wrappers": "evaluation"}
@@ -79,3 +79,46 @@ def test_the_check_sees_an_upward_import(tmp_path):
     assert upward_imports(fake, tmp_path) == [
         "mvbench/sim/probe.py:1 (sim) imports mvbench.evaluation.results (evaluation)"
     ]
+
+
+#: What docs/ may hold: pages at its root, pictures and videos in img/, measured data in evidence/.
+DOCS_DIRS = {"img", "evidence"}
+PICTURES = {".png", ".gif", ".jpg", ".jpeg", ".svg", ".webp", ".mp4", ".webm"}
+
+
+def misplaced_docs(docs: Path) -> list[str]:
+    """Files of ``docs`` outside its layout: a root file that is not a page (.md), a root folder other than
+    img/ and evidence/, or a file in img/ that is not a picture or video (data goes in evidence/)."""
+    bad = []
+    for p in sorted(docs.iterdir()):
+        if p.is_dir() and p.name not in DOCS_DIRS or p.is_file() and p.suffix != ".md":
+            bad.append(p.name)
+    img = docs / "img"
+    if img.is_dir():
+        bad += [f"img/{p.relative_to(img)}" for p in sorted(img.rglob("*")) if p.is_file() and p.suffix.lower() not in PICTURES]
+    return bad
+
+
+def test_docs_root_holds_pages_and_pictures_only():
+    bad = misplaced_docs(REPO / "docs")
+    assert not bad, f"docs/ holds pages (*.md), img/ (pictures) and evidence/ (data); move these to docs/evidence/: {bad}"
+
+
+def test_the_docs_check_sees_data_at_the_root(tmp_path):
+    for name in ("page.md", "img/view.png", "evidence/bench.json", "bench.json", "img/table.csv", "notes/x.md"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("")
+    assert misplaced_docs(tmp_path) == ["bench.json", "notes", "img/table.csv"]
+
+
+def test_relative_links_of_the_docs_point_at_files_that_exist():
+    import re
+
+    pages = [REPO / "README.md", REPO / "leaderboard" / "README.md", *sorted((REPO / "docs").glob("*.md"))]
+    broken = []
+    for page in pages:
+        for target in re.findall(r"\]\(([^)\s]+)\)", page.read_text()):
+            path = target.split("#")[0]
+            if path and not re.match(r"[a-z]+:", path) and not (page.parent / path).exists():
+                broken.append(f"{page.relative_to(REPO)} -> {target}")
+    assert not broken, "\n".join(broken)

@@ -35,7 +35,8 @@ def make_row(encoder, seed, eval_view, successes, n=N, train_views="front", **ov
     return {"in_distribution": None, "pretrain_seed": None, "pretrain_steps": None} | config | {
         "env_version": "v0", "shift_deg": shift, "successes": successes, "success": successes / n, "ci_low": lo,
         "ci_high": hi, "auc": None, "max": None, "last4": None, "mean_length": 42.0, "mvbench_version": "0.1.0",
-        "git_sha": "abc", "config_hash": stable_hash(config), "cell_hash": stable_hash(config),
+        "git_sha": "abc", "cpu_model": "a test CPU", "cpu_capability": "AVX2", "config_hash": stable_hash(config),
+        "cell_hash": stable_hash(config),
         "date": "2025-01-01T00:00:00+00:00", "wall_s": 1.5, "schema": 1, "config": config, "curve": [0.1, 0.2],
     }  # fmt: skip
 
@@ -223,3 +224,17 @@ def test_a_heatmap_has_a_row_per_env_and_checkpoint_and_a_column_per_condition()
     assert labels == ["ButtonPress · seed 0", "ButtonPress · seed 1", "DrawerOpen · seed 0", "DrawerOpen · seed 1"]
     assert [c.split("\n")[:2] for c in cols] == [["front", "0°"], ["front", "small-heldout"], ["front@+30", "30°"]]
     assert grid[1] == [3 / N, 4 / N, 1 / N] and grid[2] == [2 / N, 4 / N, 0.0]
+
+
+@pytest.mark.parametrize("name", ["published", "socialnav"])
+def test_the_kept_cells_regenerate_the_published_tables_byte_for_byte(tmp_path, name):
+    """leaderboard/README.md: `mvbench leaderboard docs/evidence/<name>-sweep/cells.jsonl.gz --out leaderboard
+    --name <name>` regenerates the committed tables (the CSV and Markdown files; the plots are matplotlib's)."""
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    written = write_leaderboard([repo / "docs" / "evidence" / f"{name}-sweep" / "cells.jsonl.gz"], tmp_path, name=name)
+    tables = [p for p in written if p.suffix in (".csv", ".md")]
+    assert len(tables) == 9
+    differ = [p.name for p in tables if p.read_bytes() != (repo / "leaderboard" / p.name).read_bytes()]
+    assert not differ, f"regenerate them: mvbench leaderboard docs/evidence/{name}-sweep/cells.jsonl.gz --out leaderboard --name {name}"

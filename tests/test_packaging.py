@@ -48,6 +48,7 @@ def test_wheel_holds_every_package(wheel):
     assert not any(n.startswith(("envs/", "encoders/", "tests/")) for n in names), "generic top-level names installed"
 
 
+@pytest.mark.integration
 @pytest.mark.timeout(300)
 def test_wheel_installs_and_runs_outside_the_checkout(wheel, tmp_path):
     env_dir = tmp_path / "venv"

@@ -307,3 +307,21 @@ def test_cli_set_parses_json_values_and_refuses_a_bad_item():
         "depth": 8, "terms": "all", "channels": [64, 128], "residual": False}  # fmt: skip
     with pytest.raises(MvbenchError, match="--set takes KEY=VALUE, got 'depth'"):
         parse_settings(["depth"])
+
+
+def test_a_moved_dataset_resumes_its_finished_run_and_the_host_is_recorded(tiny_demos, tmp_path):
+    """A run's identity holds what its dataset holds, not where it lies: the same data under another path (a
+    moved $MVBENCH_CACHE) finds the finished checkpoint; other data is refused. The config records the host."""
+    import shutil
+
+    out = tmp_path / "mae"
+    pretrain(PretrainConfig("mae", str(tiny_demos), str(out), steps=2, batch_size=4), progress=False)
+    moved = shutil.copytree(tiny_demos, tmp_path / "moved" / "reach")
+    weights = (out / "model.safetensors").read_bytes()
+    assert pretrain(PretrainConfig("mae", str(moved), str(out), steps=2, batch_size=4), progress=False) == out
+    assert (out / "model.safetensors").read_bytes() == weights  # found finished, not trained again
+    training = json.loads((out / "config.json").read_text())["training"]
+    assert "/" not in training["identity"]["dataset"]
+    assert {"cpu_model", "cpu_capability", "blas", "torch_threads"} <= set(training["host"])
+    with pytest.raises(MvbenchError, match="another finished training run"):
+        pretrain(PretrainConfig("mae", str(moved), str(out), steps=3, batch_size=4), progress=False)

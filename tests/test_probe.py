@@ -243,6 +243,7 @@ def _probe_in_a_process(cache: str, out: str) -> None:
     run_probe(ProbeConfig(encoder="pixels", out=out, **SMALL), progress=False)
 
 
+@pytest.mark.integration  # two spawned processes, each a full probe
 def test_two_concurrent_probes_on_one_cache_both_succeed_with_the_same_result(tmp_path):
     import multiprocessing
 

@@ -11,9 +11,10 @@ spec.loader.exec_module(readme_commands)
 
 def test_quickstart_is_two_commands_and_the_first_installs_the_test_dependencies():
     install_and_run, tests = readme_commands.quickstart_commands((ROOT / "README.md").read_text())
-    assert install_and_run.startswith("pip install torch==2.13.0 ") and '-e ".[test]"' in install_and_run
+    # this machine's exact versions (the CPU build of torch among them) from the constraints file CI uses
+    assert install_and_run.startswith('pip install -c constraints.txt -e ".[test]" ')
     # tests/test_robomimic.py reads through robomimic; the robosuite envs need robosuite (docs/environments.md)
-    assert "pip install --no-deps robomimic==0.3.0 robosuite==1.5.2" in install_and_run
+    assert "pip install -c constraints.txt --no-deps robomimic==0.3.0 robosuite==1.5.2" in install_and_run
     assert install_and_run.endswith("mvbench evaluate --encoder vipila")
     assert tests == "python -m pytest -q"
 
@@ -23,3 +24,20 @@ def test_ci_runs_the_readme_commands_and_installs_nothing_else_with_pip():
     assert "readme_commands.py README.md" in ci
     code = [line for line in ci.splitlines() if not line.lstrip().startswith("#")]
     assert not any("pip install" in line for line in code), "CI must not install Python packages the README does not"
+
+
+def test_constraints_pin_what_pyproject_only_ranges():
+    """pyproject.toml has ranges (a user's torch is kept); constraints.txt pins this machine's exact set."""
+    import re
+
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    extras = {k: v for k, v in project["optional-dependencies"].items() if k != "dev"}  # dev: tools, not the suite's
+    deps = project["dependencies"] + [d for extra in extras.values() for d in extra]
+    assert not [d for d in deps if "==" in d], "exact pins belong in constraints.txt"
+    pins = dict(re.findall(r"^([A-Za-z0-9_.\-]+)==(\S+)$", (ROOT / "constraints.txt").read_text(), re.M))
+    norm = {k.lower().replace("_", "-"): v for k, v in pins.items()}
+    assert norm["torch"] == "2.13.0" and norm["robosuite"] == "1.5.2" and norm["robomimic"] == "0.3.0"
+    names = {re.split(r"[\[<>=!~; ]", d, maxsplit=1)[0].lower().replace("_", "-") for d in deps}
+    assert names - {"mvbench"} <= set(norm), sorted(names - {"mvbench"} - set(norm))

@@ -7,17 +7,17 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import BACKEND_IDS, ENV_IDS, view_pair
+from conftest import BACKEND_IDS, ENV_PARAMS, per_backend, view_pair
 from gymnasium.utils.env_checker import check_env
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", ENV_PARAMS)
 def test_check_env(env_id, make_env):
     env = make_env(env_id, render_mode="rgb_array")
     check_env(env.unwrapped, skip_render_check=False)
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", ENV_PARAMS)
 def test_observation_contract(env_id, make_env):
     env = make_env(env_id)
     spec = env.unwrapped.task_spec
@@ -114,7 +114,7 @@ def test_pickle_roundtrip_mid_episode(env_id, make_env):
         clone.close()
 
 
-@pytest.mark.parametrize("env_id", ["MultiView-Reach-v0", *BACKEND_IDS[1:]])
+@pytest.mark.parametrize("env_id", per_backend(["MultiView-Reach-v0", *BACKEND_IDS[1:]], keep=["MultiView-Reach-v0"]))
 def test_make_vec(env_id):
     envs = gym.make_vec(env_id, num_envs=2, vectorization_mode="sync", views=view_pair(env_id))
     try:

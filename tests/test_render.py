@@ -37,6 +37,7 @@ np.save(sys.argv[1], np.stack(frames))
 """
 
 
+@pytest.mark.integration  # two renderer processes per case
 @pytest.mark.parametrize("threads", ["0", "1"])
 def test_llvmpipe_thread_count_does_not_change_pixels(tmp_path, threads):
     """mvbench's commands set LP_NUM_THREADS=0 (mvbench.sim.gl.rasterize_inline): their pixels must be the

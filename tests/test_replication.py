@@ -107,7 +107,14 @@ def test_older_rows_are_read_with_the_new_columns_unrecorded(tmp_path):
     assert main(["evaluate", "--encoder", "state", *TINY, "--eval-views", "front", "--out", str(tmp_path)]) == 0
     (path,) = (tmp_path / CELLS).glob("*.json")
     row = json.loads(path.read_text())
-    assert row["schema"] == 4
+    assert row["schema"] == 5 and row["cpu_model"] and row["cpu_capability"] and row["host"]["cpu_model"]
+    for k in ("cpu_model", "cpu_capability"):
+        del row[k]
+    path.write_text(json.dumps({**row, "schema": 4}))  # as the cells written before the host was recorded
+    old = read_row(path)
+    assert old is not None and old["cpu_model"] is None and old["cpu_capability"] is None
+    path.write_text(json.dumps({**row, "schema": 5}))  # a current row without them is incomplete
+    assert read_row(path) is None
     del row["pretrain_steps"]
     path.write_text(json.dumps({**row, "schema": 3}))  # as the cells written before budgets were a column
     old = read_row(path)
@@ -150,9 +157,10 @@ def test_a_pretraining_budget_is_a_default_checkpoint_of_its_own(fake_pretrainin
     budget = mvbench.train.quick.default_checkpoint("mae", ENV, progress=False, steps=600)
     seeded = mvbench.train.quick.default_checkpoint("mae", ENV, progress=False, seed=2, steps=600)
     plain, with_steps, _ = fake_pretraining["keys"]
-    # without a budget: the key and name of the checkpoints cached before budgets were a choice
-    assert sorted(plain) == ["data", "defaults", "encoder", "encoder_version", "harness_version", "init", "seed",
-                             "threads"]  # fmt: skip
+    # without a budget: no "steps" in the key (the name of the checkpoints cached before budgets were a choice)
+    assert sorted(plain) == ["data", "defaults", "dispatch", "encoder", "encoder_version", "harness_version", "init",
+                             "seed", "threads"]  # fmt: skip
+    assert "/" not in plain["data"] and plain["dispatch"].startswith(plain["dispatch"].split("|")[0])  # no path
     assert default.name == f"mae-{ENV}-{stable_hash(plain, 10)}"
     assert with_steps == {**plain, "steps": 600} and budget.name == f"mae-{ENV}-{stable_hash(with_steps, 10)}-n600"
     assert seeded.name.endswith("-s2-n600") and len({default, budget, seeded}) == 3
@@ -164,3 +172,15 @@ def test_a_bad_pretraining_budget_is_refused_before_any_work(steps, fake_pretrai
     with pytest.raises(MvbenchError, match=f"pretrain steps must be positive.*got {steps!r}"):
         mvbench.train.quick.default_checkpoint("mae", ENV, progress=False, steps=steps)
     assert fake_pretraining == {"steps": [], "keys": [], "demos": 0}
+
+
+def test_a_default_checkpoints_key_holds_no_path(tmp_path, monkeypatch):
+    """Moving $MVBENCH_CACHE keeps every default checkpoint's name: its key holds the demo set's config hash
+    (the set's directory name), not where the set lies."""
+    names = []
+    for where in ("a", "b/deeper"):
+        monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / where))
+        path = mvbench.train.quick.checkpoint_path("mae", ENV, seed=1)
+        assert path.is_relative_to(tmp_path / where)
+        names.append(path.name)
+    assert names[0] == names[1]

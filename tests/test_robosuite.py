@@ -77,6 +77,7 @@ def test_meshes_with_texture_coordinates_but_no_texture_are_simplified(lift):
     assert int(low.mesh_facetexcoord.max()) < max(1, int(m.mesh_texcoordnum.sum()))
 
 
+@pytest.mark.integration  # robosuite's own renderer: seconds per camera
 def test_bench_baseline_draws_the_same_cameras(lift):
     """robosuite's model cameras, moved to mvbench's view poses, draw what mvbench's full quality draws."""
     import gymnasium as gym

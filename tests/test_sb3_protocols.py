@@ -25,7 +25,7 @@ def tiny(out, protocol, **kw) -> EvalConfig:
     return EvalConfig(**{**base, **kw})
 
 
-@pytest.mark.parametrize("protocol", ["ppo", "sac"])
+@pytest.mark.parametrize("protocol", ["ppo", pytest.param("sac", marks=pytest.mark.integration)])
 def test_a_tiny_cell_end_to_end_with_its_learning_curve(tmp_path, protocol):
     rows = evaluate(tiny(tmp_path / "a", protocol), progress=False)
     assert [r["eval_view"] for r in rows] == ["front", "front@+30"]
@@ -148,15 +148,13 @@ def test_kill_9_mid_training_then_rerun_resumes_from_the_save(tmp_path, mvbench_
 
     assert PPO.load(str(run / "model.zip"), device="cpu").num_timesteps >= 5000
     assert not list((out / "cells").glob("*.json"))
-    t0 = time.time()
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)  # a hang fails here
     assert done.returncode == 0, done.stderr
     (row,) = read_rows([out])
     assert row["env_steps"] == 7000 and len(list((out / "policies").glob("*.safetensors"))) == 1
     assert not list((out / "policies").glob("*.run"))
     steps = [c["env_steps"] for c in row["learning_curve"]]
     assert steps == sorted(steps) and steps[-1] <= 7000 and any(s > 5000 for s in steps)
-    assert time.time() - t0 < 600
 
 
 def test_the_docs_example_runs():

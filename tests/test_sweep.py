@@ -12,7 +12,6 @@ import os
 import re
 import shutil
 import signal
-import threading
 import time
 from pathlib import Path
 
@@ -25,6 +24,7 @@ from mvbench.evaluation.sweep_config import load_sweep
 
 ENV = "MultiView-Reach-v0"
 NAN_ENCODER = f"{Path(__file__).parent / 'fakes' / 'nan_encoder.py'}:NaNEncoder"
+KILLER = f"{Path(__file__).parent / 'fakes' / 'kill_after_first_cell.py'}:KillAfterFirstCell"
 VOLATILE = ("date", "wall_s", "git_sha")
 TINY = {"encoders": ["state", "random-cnn"], "envs": [ENV], "seeds": [0],
         "evaluations": [{"train_views": "front", "eval_views": "front"}], "demos": 1, "episodes": 1, "budget": 50}  # fmt: skip
@@ -243,8 +243,10 @@ def test_the_sweep_records_where_its_time_went(local_sweep):
     assert "where the time went" in printed and "episodes" in printed
 
 
+@pytest.mark.integration  # a local Ray: seconds to start
 def test_ray_writes_the_cells_that_local_writes(local_sweep, tmp_path, mvbench_cache):
-    ray = pytest.importorskip("ray")
+    import ray
+
     _, _, local_out = local_sweep
     config = write_config(tmp_path / "sweep.yaml", encoders=[*TINY["encoders"], NAN_ENCODER])
     t0 = time.perf_counter()
@@ -275,68 +277,65 @@ def test_a_resumed_sweep_redoes_only_the_missing_cell(local_sweep, tmp_path, mvb
     assert sorted(now) == sorted(before) and len(now) == sweep.cells
 
 
+@pytest.mark.integration
 def test_an_interrupted_local_sweep_ends_its_workers():
     """Ctrl-C or SIGTERM ends the units in progress at once instead of waiting (up to an hour) for them to end;
-    the next run redoes them (the test above)."""
+    the next run redoes them (the test above). The unit would sleep 600 s, so a close() that waited for it
+    could not see its worker dead within the 300 s this allows: no timing margin to lose on a busy machine."""
     from mvbench.evaluation.sweep import _LocalBackend
 
     backend = _LocalBackend(1)
-    running = backend.pool.submit(time.sleep, 120)  # a unit that would run for two minutes
-    deadline = time.monotonic() + 60
+    running = backend.pool.submit(time.sleep, 600)
+    deadline = time.monotonic() + 300
     while not running.running() and time.monotonic() < deadline:
         time.sleep(0.1)
     (worker,) = multiprocessing.active_children()
-    t0 = time.monotonic()
     backend.close(interrupted=True)
     # Not worker.join(): the pool's own thread reaps a dead worker too, and the loser of that race sees
     # waitpid fail and reports the worker alive until the winner has stored its exit code (CI saw this).
-    while worker.is_alive() and time.monotonic() - t0 < 10:
+    while worker.is_alive() and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not worker.is_alive() and time.monotonic() - t0 < 10
+    assert not worker.is_alive()
+    assert running.cancelled() or not running.done() or running.exception() is not None  # it never finished
 
 
+@pytest.mark.integration
 def test_an_interrupted_ray_sweep_cancels_its_tasks():
-    """On a cluster that outlives the driver, the tasks of an interrupted sweep would run on: they are cancelled."""
-    ray = pytest.importorskip("ray")
+    """On a cluster that outlives the driver, the tasks of an interrupted sweep would run on: they are cancelled.
+    The task would sleep 600 s; a cancelled one raises TaskCancelledError, an uncancelled one GetTimeoutError."""
+    import ray
+
     from mvbench.evaluation.sweep import _RayBackend
 
     backend = _RayBackend(1, None)
     try:
         backend.task = ray.remote(num_cpus=1)(lambda seconds, cache: time.sleep(seconds))
-        backend.submit(120, "")  # a unit that would run for two minutes
+        backend.submit(600, "")
         backend.started = False  # keep this Ray up after close(), to ask it about the task
-        t0 = time.monotonic()
         backend.close(interrupted=True)
         with pytest.raises(ray.exceptions.TaskCancelledError):
-            ray.get(backend.refs[0], timeout=30)
-        assert time.monotonic() - t0 < 30
+            ray.get(backend.refs[0], timeout=300)
     finally:
         ray.shutdown()
 
 
-@pytest.mark.slow
-def test_a_killed_worker_has_its_unit_redone_without_recomputing_its_finished_cells(tmp_path, mvbench_cache):
-    config = write_config(tmp_path / "sweep.yaml", encoders=["state"], seeds=[0, 1, 2])
+@pytest.mark.integration
+def test_a_killed_worker_has_its_unit_redone_without_recomputing_its_finished_cells(tmp_path, mvbench_cache,
+                                                                                   monkeypatch):  # fmt: skip
+    """The worker SIGKILLs itself right after the unit's first cell is written (tests/fakes/kill_after_first_cell.py):
+    a kill mid-unit, every time, whatever the machine's speed."""
+    out = tmp_path / "out"
+    config = write_config(tmp_path / "sweep.yaml", encoders=[KILLER], seeds=[0, 1, 2])
     sweep = load_sweep(config)
-    out, killed = tmp_path / "out", {}
-
-    def kill_the_worker_after_its_first_cell():
-        while not list((out / "cells").glob("*.json")):
-            time.sleep(0.2)
-        (worker,) = multiprocessing.active_children()  # the pool's one worker process
-        killed["t"], killed["cells"] = time.time_ns(), mtimes(out)
-        os.kill(worker.pid, signal.SIGKILL)
-
-    watcher = threading.Thread(target=kill_the_worker_after_its_first_cell, daemon=True)
-    watcher.start()
+    monkeypatch.setenv("MVBENCH_TEST_KILL_AFTER_FIRST_CELL", str(out))
     (result,) = run_sweep(sweep, workers=1, progress=False)
-    watcher.join(timeout=5)
     assert result.ok and result.cells == 3, result.error
-    assert 1 <= len(killed["cells"]) < 3  # killed mid-unit
+    killed = json.loads((out / "killed.json").read_text())  # the cells there when the worker died
+    assert len(killed) == 1  # killed mid-unit
     now = mtimes(out)
     assert len(now) == sweep.cells == 3
-    assert all(now[k] == v for k, v in killed["cells"].items())  # finished before the kill: not recomputed
-    assert all(v > killed["t"] for k, v in now.items() if k not in killed["cells"])  # the rest: by the redo
+    assert all(now[k] == v for k, v in killed.items())  # finished before the kill: not recomputed
+    assert all(v > max(killed.values()) for k, v in now.items() if k not in killed)  # the rest: by the redo
 
 
 @pytest.mark.slow

@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from conftest import BACKEND_IDS, ENV_IDS, view_pair
+from conftest import BACKEND_IDS, ENV_PARAMS, view_pair
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -19,7 +19,7 @@ from mvbench.evaluation.frozen import load_frozen
 from mvbench.wrappers import FlattenViews, FrozenFeatures, FrozenFeaturesVector
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", ENV_PARAMS)
 def test_flatten_views_passes_both_checkers_and_trains_ppo(env_id, make_env):
     env = FlattenViews(make_env(env_id, views=view_pair(env_id), render_threads=1))
     assert set(env.observation_space) == {*view_pair(env_id), "state"}  # gymnasium sorts a Dict's keys
@@ -71,7 +71,7 @@ def test_frozen_features_refuses_views_the_env_does_not_render(make_env):
         FrozenFeatures(gym.make("CartPole-v1"), load_frozen("random-cnn"))
 
 
-@pytest.mark.parametrize("mode", ["sync", "async"])
+@pytest.mark.parametrize("mode", ["sync", pytest.param("async", marks=pytest.mark.integration)])  # spawn: seconds
 def test_frozen_features_under_make_vec_batched_and_per_env(mode):
     """Async workers are started with ``spawn``: a process that has rendered holds software-GL threads, and
     a forked child of it can deadlock in Mesa (docs/wrappers.md)."""
@@ -108,6 +108,7 @@ def _flat_env():
     return FlattenViews(gym.make("MultiView-Reach-v0", views=["front"], render_threads=1))
 
 
+@pytest.mark.integration  # four spawned workers that each import torch and mujoco
 def test_sb3_subproc_vec_env_trains_on_both_wrappers():
     torch.manual_seed(0)
     for fn, policy in ((_features_env, "MlpPolicy"), (_flat_env, "MultiInputPolicy")):

@@ -11,7 +11,7 @@ It is a smooth function of ``info["privileged_state"]`` (Markovian, no global pa
 input the ``state`` oracle's policy gets. An earlier expert (a dynamic-window planner on the global
 path, with a progress index and a back-off phase; in git history up to b9c51af) reached the goal as
 often but could not be cloned: a policy trained on its demos collided in 60-86% of episodes even from
-the full state (docs/experts.md, scripts/nav_bc/).
+the full state (docs/experts.md, "Why BC failed on the first expert").
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """The robosuite backend: robosuite 1.5 tasks (``MultiView-Lift-v0``, ``MultiView-Stack-v0``), Panda with OSC.
 
-Registering needs no robosuite; building an env does (``pip install --no-deps robosuite==1.5.2``, see docs).
+Registering needs no robosuite; building an env does: ``pip install "mvbench[robosuite]"`` (what robosuite
+imports) and ``pip install --no-deps robosuite==1.5.2`` (docs/environments.md says why ``--no-deps``).
 """
 
 from mvbench.envs.registry import register_task as _register

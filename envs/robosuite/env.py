@@ -34,7 +34,8 @@ def import_robosuite():
             import robosuite
     except ImportError as exc:
         raise MvbenchError(
-            f"the robosuite envs need robosuite 1.5.2 ({exc}); install it with `pip install --no-deps robosuite==1.5.2`"
+            f"the robosuite envs need robosuite 1.5.2 ({exc}); install them with "
+            '`pip install "mvbench[robosuite]" && pip install --no-deps robosuite==1.5.2`'
         ) from None
     return robosuite
 

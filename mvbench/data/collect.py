@@ -19,6 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mvbench import checks
+from mvbench.cli_args import ENV_HELP, NAMES, QUALITY_HELP, VIEWS_HELP, not_an_option, option
 from mvbench.data import dataset as ds
 from mvbench.envs.registry import DEFAULT_ENV, TASKS, get_task
 from mvbench.envs.spec import expert_for
@@ -30,22 +31,23 @@ MODES = ("paired", "unpaired")
 
 @dataclass
 class CollectConfig:
-    """What ``mvbench collect`` records."""
+    """What ``mvbench collect`` records; each field is one of its options (:mod:`mvbench.cli_args`)."""
 
-    env: str = DEFAULT_ENV
+    env: str = field(default=DEFAULT_ENV, metadata=option(ENV_HELP))
     episodes: int = 10
-    out: str = "data/demos"
-    views: list[str] | None = None
+    out: str = field(default="data/demos", metadata=option(required=True))
+    views: list[str] | None = field(default=None, metadata=option(VIEWS_HELP, parse=NAMES))
     """Views to record (default: all of the env's)."""
     jitter: str = "none"
-    mode: str = "paired"
+    mode: str = field(default="paired", metadata=option(
+        "paired (all views every step) or unpaired (one view per episode)"))  # fmt: skip
     """paired: every view of every step; unpaired: episode i is recorded from views[i % len(views)] only."""
     seed: int = 0
     width: int = 64
     height: int = 64
-    quality: str = "fast"
-    shake: float = 0.0
-    env_kwargs: dict = field(default_factory=dict)
+    quality: str = field(default="fast", metadata=option(QUALITY_HELP))
+    shake: float = field(default=0.0, metadata=option("per-step random walk std (deg) of mounted cameras"))
+    env_kwargs: dict = field(default_factory=dict, metadata=not_an_option("gymnasium.make keywords: Python only"))
 
     def identity(self) -> dict:
         """The fields that must match to resume into an existing directory."""
@@ -177,7 +179,9 @@ def rerender(dataset: str | Path, out: str | Path, views: list[str] | None = Non
         raise unknown(f"env id in {str(src / ds.CONFIG)!r}:", env_id, TASKS)
     kwargs = dict(width=cfg["width"], height=cfg["height"], quality=cfg["quality"], **cfg.get("env_kwargs", {}))
     new_views = views is not None or jitter is not None
-    identity = {"source": str(src.resolve()), "source_config": cfg, "views": views, "jitter": jitter, "seed": seed}
+    # the source's config fixes its episodes; its path is not part of what the re-rendering holds (a moved
+    # cache, or a copy of the source, resumes into the same directory)
+    identity = {"source_config": cfg, "views": views, "jitter": jitter, "seed": seed}
     if views is not None or jitter is not None:
         probe = gym.make(env_id, views=views or cfg["views"], jitter=jitter or "none", **kwargs)  # validate first
         probe.close()

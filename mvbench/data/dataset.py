@@ -263,6 +263,14 @@ def finished_episodes(root: Path) -> list[int]:
     return sorted(int(p.stem.split("_")[1]) for p in d.glob("demo_*.hdf5"))
 
 
+def content_key(root: Path) -> str:
+    """A hash of what a dataset holds, not of where it lies: its config (the collection's identity, which fixes
+    every episode) and its finished episodes. A copied or moved dataset keeps its key; keys never hold paths."""
+    from mvbench.storage import stable_hash
+
+    return stable_hash({"config": load_config(root), "episodes": finished_episodes(root)})
+
+
 def write_index(root: Path, env_args: dict[str, Any]) -> None:
     """(Re)build ``demos.hdf5``: external links to every finished episode, robomimic's attrs."""
     root = Path(root)

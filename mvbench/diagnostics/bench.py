@@ -11,31 +11,36 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
 
 from mvbench import checks, timing
+from mvbench.cli_args import ENV_HELP, NAMES, QUALITY_HELP, option
 from mvbench.envs.registry import DEFAULT_ENV, get_task
 from mvbench.envs.spec import resolve
+from mvbench.host import host_info
 
 
 @dataclass
 class BenchConfig:
-    env: str = DEFAULT_ENV
-    views: list[str] | None = None
+    """What ``mvbench bench`` measures; each field is one of its options (:mod:`mvbench.cli_args`)."""
+
+    env: str = field(default=DEFAULT_ENV, metadata=option(ENV_HELP))
+    views: list[str] | None = field(default=None, metadata=option(
+        "comma-separated orbit views (default front,left,right,top)", parse=NAMES))  # fmt: skip
     """Default: the task's first four views."""
     width: int = 64
     height: int = 64
-    steps: int = 200
-    """mvbench steps per round."""
-    baseline_steps: int = 20
+    steps: int = field(default=200, metadata=option("mvbench steps per round"))
+    baseline_steps: int = field(default=20, metadata=option("baseline steps per round"))
     """Baseline steps per round (it is ~30x slower)."""
     rounds: int = 3
-    quality: str = "fast"
+    quality: str = field(default="fast", metadata=option(QUALITY_HELP))
     seed: int = 0
-    render_threads: int | None = None
+    render_threads: int | None = field(default=None, metadata=option(
+        "mvbench render threads (default: one per view, up to the cores)", flag="--threads"))  # fmt: skip
     """mvbench's render threads (default: the env's default, one per view up to the core count)."""
 
 
@@ -102,7 +107,7 @@ def run_bench(cfg: BenchConfig, log=print) -> dict:
         "ratio": None if baseline is None else ours / baseline, "mvbench_steps": ours_n,
         "baseline_steps": base_n if base is not None else 0, "gl_backend": _backend(),
         "baseline": None if base is None else base.description, "baseline_vs_full_mad": same, "render_threads": threads,
-        "cpu_count": os.cpu_count(), "mvbench_ms_per_step": breakdown,
+        "cpu_count": os.cpu_count(), "host": host_info(), "mvbench_ms_per_step": breakdown,
         "baseline_ms_per_step": None if baseline is None else 1e3 / baseline,
     }  # fmt: skip
 

@@ -14,6 +14,7 @@ from mvbench import checks
 from mvbench.encoders.check import sample_batch
 from mvbench.encoders.registry import build_encoder, known_encoders
 from mvbench.errors import unknown
+from mvbench.host import host_info
 
 
 def run(encoders: list[str] | None = None, batch: int = 256, repeats: int = 5, device: str = "cpu") -> list[dict]:
@@ -38,5 +39,5 @@ def run(encoders: list[str] | None = None, batch: int = 256, repeats: int = 5, d
                 enc.encode(data)
             dt = time.perf_counter() - t0
         rows.append({"encoder": name, "batch": batch, "frames_per_s": batch * repeats / dt, "device": device,
-                     "torch_threads": torch.get_num_threads()})  # fmt: skip
+                     "torch_threads": torch.get_num_threads(), "host": host_info()})  # fmt: skip
     return rows

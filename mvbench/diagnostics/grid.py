@@ -6,8 +6,8 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import cv2
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
 from mvbench.errors import MvbenchError
 
@@ -19,10 +19,8 @@ def labelled_grid(images: Mapping[str, np.ndarray], scale: int = 4, columns: int
     tiles = []
     for name in names:
         img = images[name]
-        big = cv2.resize(img, (img.shape[1] * scale, img.shape[0] * scale), interpolation=cv2.INTER_NEAREST)
-        bar = np.full((22, big.shape[1], 3), 255, np.uint8)
-        cv2.putText(bar, name, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-        tiles.append(np.concatenate([bar, big], axis=0))
+        big = np.asarray(img, np.uint8).repeat(scale, axis=0).repeat(scale, axis=1)  # nearest-neighbour upscale
+        tiles.append(np.concatenate([_label(name, big.shape[1]), big], axis=0))
     h = max(t.shape[0] for t in tiles)
     w = max(t.shape[1] for t in tiles)
     tiles = [np.pad(t, ((0, h - t.shape[0]), (0, w - t.shape[1]), (0, 0)), constant_values=255) for t in tiles]
@@ -30,6 +28,13 @@ def labelled_grid(images: Mapping[str, np.ndarray], scale: int = 4, columns: int
         tiles.append(np.full_like(tiles[0], 255))
     rows = [np.concatenate(tiles[i : i + columns], axis=1) for i in range(0, len(tiles), columns)]
     return np.concatenate(rows, axis=0)
+
+
+def _label(text: str, width: int, height: int = 22) -> np.ndarray:
+    """A white bar ``height`` x ``width`` with ``text`` in black (Pillow's built-in font, no font file needed)."""
+    bar = Image.new("RGB", (width, height), (255, 255, 255))
+    ImageDraw.Draw(bar).text((4, 3), text, fill=(0, 0, 0), font=ImageFont.load_default(size=14))
+    return np.asarray(bar)
 
 
 def _atomic_path(path: Path) -> Path:
@@ -42,8 +47,10 @@ def write_image(path: str | os.PathLike, image: np.ndarray) -> None:
     if path.suffix.lower() not in (".png", ".jpg", ".jpeg"):
         raise MvbenchError(f"image file {str(path)!r} must end in .png or .jpg")
     tmp = _atomic_path(path)
-    if not cv2.imwrite(str(tmp), cv2.cvtColor(image, cv2.COLOR_RGB2BGR)):
-        raise MvbenchError(f"could not write {str(path)!r}")
+    try:
+        Image.fromarray(np.asarray(image, np.uint8)).save(tmp, format="PNG" if path.suffix.lower() == ".png" else "JPEG")
+    except OSError as e:
+        raise MvbenchError(f"could not write {str(path)!r}: {e}") from None
     os.replace(tmp, path)
 
 

@@ -35,7 +35,7 @@ import dataclasses
 import json
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +43,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from mvbench.cli_args import ENCODER_HELP, NAMES, option
 from mvbench.data import dataset as ds
 from mvbench.encoders.base import PRIVILEGED, FrozenEncoder, LatentActionEncoder
 from mvbench.errors import MvbenchError
@@ -73,24 +74,26 @@ BATCH = 64
 
 @dataclass
 class ProbeConfig:
-    """What ``mvbench probe`` measures."""
+    """What ``mvbench probe`` measures; each field is one of its options (:mod:`mvbench.cli_args`)."""
 
-    encoder: str
+    encoder: str = field(metadata=option(ENCODER_HELP))
     """Encoder id, ``module:Class`` or ``file.py:Class``."""
-    checkpoint: str | None = None
+    checkpoint: str | None = field(default=None, metadata=option("encoder checkpoint dir (default as for evaluate)"))
     """Checkpoint directory (for encoders that must be pretrained)."""
-    env: str = "MultiView-ButtonPress-v0"
-    views: list[str] | None = None
+    env: str = field(default="MultiView-ButtonPress-v0", metadata=option("env id (default %(default)s)"))
+    views: list[str] | None = field(default=None, metadata=option(
+        "comma-separated views (default: all of the env's)", parse=NAMES))  # fmt: skip
     """Views to compare (default: front, left, right, top, wrist); the encoder must encode each."""
-    episodes: int = 10
+    episodes: int = field(default=10, metadata=option("paired expert episodes (cached)"))
     """Paired expert episodes to record (at least 3: two train episodes to cross-validate, one held out)."""
     jitter: str = "none"
     seed: int = 0
     """Seeds the collection (episode i is reset with env seed ``PROBE_SEED + seed + i``), the frame
     subsample and the split."""
-    frames: int = 400
+    frames: int = field(default=400, metadata=option("frames subsampled for the metrics"))
     """Frames subsampled (seeded, without replacement) for the metrics."""
-    out: str | None = None
+    out: str | None = field(default=None, metadata=option(
+        "also write the results to this JSON file", flag="--json"))  # fmt: skip
     """Optional JSON file for the result (written atomically)."""
 
 

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import gymnasium as gym
 
+from mvbench.cli_args import EMPTY_IS_NONE, ENV_HELP, NAMES, QUALITY_HELP, VIEWS_HELP, option
 from mvbench.diagnostics.grid import labelled_grid, write_image, write_video
 from mvbench.envs.registry import DEFAULT_ENV, get_task
 from mvbench.envs.spec import expert_for
@@ -15,14 +16,17 @@ from mvbench.errors import MvbenchError
 
 @dataclass
 class RenderConfig:
-    env: str = DEFAULT_ENV
-    views: list[str] | None = None
-    jitter: str = "none"
+    """What ``mvbench render`` draws; each field is one of its options (:mod:`mvbench.cli_args`)."""
+
+    env: str = field(default=DEFAULT_ENV, metadata=option(ENV_HELP))
+    views: list[str] | None = field(default=None, metadata=option(VIEWS_HELP, parse=NAMES))
+    jitter: str = field(default="none", metadata=option("preset (`mvbench ls jitter`) or 'azimuth=-10:10,...'"))
     seed: int = 0
-    quality: str = "fast"
-    out: str = "runs/views.png"
-    video: str | None = "runs/rollout.mp4"
-    steps: int | None = None
+    quality: str = field(default="fast", metadata=option(QUALITY_HELP))
+    out: str = field(default="runs/views.png", metadata=option("PNG of the views after reset"))
+    video: str | None = field(default="runs/rollout.mp4", metadata=option(
+        "MP4 or GIF of an expert rollout ('' to skip)", parse=EMPTY_IS_NONE))  # fmt: skip
+    steps: int | None = field(default=None, metadata=option("rollout length cap (default: the env's horizon)"))
     width: int = 64
     height: int = 64
 

@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 # versions.HARNESS_VERSION is read when used (tests change it)
 from mvbench import checks, versions
+from mvbench.cli_args import ENCODER_HELP, INTS, not_an_option, option
 from mvbench.data import dataset as ds
 from mvbench.data.demo_sets import demo_set
 from mvbench.encoders.base import LatentActionEncoder
@@ -43,7 +44,7 @@ from mvbench.evaluation.closed_loop import (
 from mvbench.evaluation.env_threads import EnvThreads
 from mvbench.evaluation.features import episode_features, episode_latents, prompt_latents
 from mvbench.evaluation.frozen import check_input, load_frozen
-from mvbench.evaluation.policies import policy_class
+from mvbench.evaluation.policies import PROTOCOLS, policy_class
 from mvbench.evaluation.policies.base import EpisodeFeatures, Policy
 from mvbench.evaluation.results import cell_path, git_sha, provenance, read_row, wilson, write_row
 from mvbench.sim.cameras import MAX_IMAGE_SIZE
@@ -56,35 +57,43 @@ from mvbench.versions import code_version
 
 @dataclass
 class EvalConfig:
-    """Everything ``mvbench evaluate`` needs; the defaults are the quick preset's (docs/evaluation.md)."""
+    """Everything ``mvbench evaluate`` needs; the defaults are the quick preset's (docs/evaluation.md).
 
-    encoder: str
-    checkpoint: str | None = None
-    env: str = "MultiView-ButtonPress-v0"
-    train_views: str | None = None
+    Each field is an option of ``mvbench evaluate`` (:mod:`mvbench.cli_args`)."""
+
+    encoder: str = field(metadata=option(ENCODER_HELP))
+    checkpoint: str | None = field(default=None, metadata=not_an_option(
+        "--checkpoint takes several directories, each evaluated in turn: explicit in mvbench/cli.py"))  # fmt: skip
+    env: str = field(default="MultiView-ButtonPress-v0", metadata=option("env id (default %(default)s)"))
+    train_views: str | None = field(default=None, metadata=option(
+        "view sets to train on (default: the task's, e.g. front)"))  # fmt: skip
     """Comma-separated view sets the policy is trained on (pooled); ``a+b`` is a set seen at once. Default:
     the task's (:attr:`~mvbench.envs.spec.TaskSpec.train_views`: ``front``; navigation ``ego``)."""
-    eval_views: str | None = None
+    eval_views: str | None = field(default=None, metadata=option(
+        "view sets to evaluate on, one cell each; v@+30 turns view v by 30 deg (default: the task's, e.g. "
+        "front,front@+10,front@+20,front@+30,left; navigation ego,ego@+10,ego@+20,ego@+30)"))  # fmt: skip
     """Comma-separated view sets it is evaluated on, one cell each; ``v@+30`` turns view v by 30 deg. Default:
     the task's (``front,front@+10,front@+20,front@+30,left``; navigation ``ego,ego@+10,ego@+20,ego@+30``)."""
     train_jitter: str = "small"
     """Demos are rendered with this jitter (``small``: MV-MWM's training range, about +-5 deg)."""
     eval_jitter: str = "none"
-    protocol: str = "bc"
-    demos: int = 50
-    episodes: int = 20
-    seeds: list[int] = field(default_factory=lambda: [0])
-    budget: int | None = None
+    protocol: str = field(default="bc", metadata=option(f"one of {', '.join(PROTOCOLS)} (default %(default)s)"))
+    demos: int = field(default=50, metadata=option("expert demos to train on (default %(default)s)"))
+    episodes: int = field(default=20, metadata=option("evaluation episodes per cell (default %(default)s)"))
+    seeds: list[int] = field(default_factory=lambda: [0], metadata=option(
+        "comma-separated run seeds (default %(default)s)", parse=INTS))  # fmt: skip
+    budget: int | None = field(default=None, metadata=option("policy gradient steps (default: the protocol's)"))
     """Policy gradient steps (default: the protocol's); the headline is the policy at the end of it."""
-    curve: int = 0
+    curve: int = field(default=0, metadata=option("also evaluate N policy checkpoints (AUC, max, last-4)"))
     """Also evaluate this many evenly spaced policy checkpoints: Table-3 AUC, max and last-4 mean."""
-    prompt_views: str = "front,wrist"
+    prompt_views: str = field(default="front,wrist", metadata=option("latent-prompt: prompt views (first: training)"))
     """latent-prompt: views the evaluation prompts come from (training prompts: the first)."""
-    prompt_k: int = 8
-    width: int = 64
+    prompt_k: int = field(default=8, metadata=option(
+        "latent-prompt: frames between the two prompt frames of a latent action (default %(default)s)"))  # fmt: skip
+    width: int = field(default=64, metadata=option("square image size"))
     quality: str = "fast"
-    out: str = "runs/eval"
-    threads: int = 1
+    out: str = field(default="runs/eval", metadata=option("results directory (default %(default)s)"))
+    threads: int = field(default=1, metadata=option("torch threads (default %(default)s)"))
     """torch threads (1: on two cores it leaves the other to the renderer, and small nets run
     many times faster single-threaded on a busy machine)."""
 

@@ -23,6 +23,7 @@ from mvbench import versions  # versions.HARNESS_VERSION, read when used
 from mvbench.data import dataset as ds
 from mvbench.encoders.base import PRIVILEGED, FrozenEncoder, LatentActionEncoder
 from mvbench.errors import MvbenchError
+from mvbench.host import dispatch_key
 from mvbench.storage import cache_dir, file_lock, stable_hash, write_atomic
 from mvbench.versions import code_version
 
@@ -30,14 +31,15 @@ BATCH = 256
 
 
 def dataset_key(root: Path) -> str:
-    return stable_hash({"config": ds.load_config(root), "episodes": ds.finished_episodes(root)})
+    return ds.content_key(root)
 
 
 def _feature_path(encoder: FrozenEncoder, root: Path, what: str) -> Path:
     """Cache file of ``what`` (views, or a latent spec) that ``encoder`` computed from dataset ``root``:
     keyed by its weights, its code version and the harness version as well as the dataset, so features
     computed by older code (a fixed preprocessing, say) are recomputed rather than reused."""
-    code = stable_hash({"encoder_version": code_version(type(encoder)), "harness_version": versions.HARNESS_VERSION})
+    code = stable_hash({"encoder_version": code_version(type(encoder)), "harness_version": versions.HARNESS_VERSION,
+                        "dispatch": dispatch_key()})  # fmt: skip
     return cache_dir("features", encoder.weights_hash[:16]) / f"{dataset_key(root)}-{code[:10]}-{what}.npz"
 
 

@@ -24,9 +24,10 @@ from typing import Any
 
 from mvbench.storage import write_atomic
 
-SCHEMA = 4
+SCHEMA = 5
 """Version of the row format (2: ``width``, ``quality`` and the code versions became columns;
-3: ``pretrain_seed`` and ``in_distribution``; 4: ``pretrain_steps``)."""
+3: ``pretrain_seed`` and ``in_distribution``; 4: ``pretrain_steps``; 5: ``cpu_model`` and ``cpu_capability``,
+with the whole :func:`mvbench.host.host_info` under ``host``)."""
 CELLS = "cells"
 
 #: The columns of a result row, in leaderboard order.
@@ -35,12 +36,12 @@ ROW_FIELDS = (
     "train_views", "eval_view", "train_jitter", "eval_jitter", "width", "quality", "azimuth_offset", "shift_deg",
     "in_distribution", "pretrain_seed", "pretrain_steps", "seed", "demos", "budget", "n", "successes", "success",
     "ci_low", "ci_high", "auc", "max", "last4", "mean_length", "harness_version", "mvbench_version", "git_sha",
-    "config_hash", "cell_hash", "date", "wall_s", "schema",
+    "cpu_model", "cpu_capability", "config_hash", "cell_hash", "date", "wall_s", "schema",
 )  # fmt: skip
 
 #: Columns a row of an older schema may lack; read as None ("not recorded"), so that upgrading mvbench
 #: does not recompute finished cells (their hash, which covers what changes the number, is unchanged).
-LATER_FIELDS = {"in_distribution": 3, "pretrain_seed": 3, "pretrain_steps": 4}
+LATER_FIELDS = {"in_distribution": 3, "pretrain_seed": 3, "pretrain_steps": 4, "cpu_model": 5, "cpu_capability": 5}
 
 
 def wilson(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -70,9 +71,14 @@ def git_sha() -> str:
 
 
 def provenance() -> dict[str, Any]:
+    """Who computed a number, where and when: mvbench's version and commit, the host (numbers are bit-identical
+    on one host, not across hosts: :mod:`mvbench.host`), the row schema and the date."""
     import mvbench
+    from mvbench.host import host_info
 
-    return {"mvbench_version": mvbench.__version__, "git_sha": git_sha(), "schema": SCHEMA,
+    host = host_info()
+    return {"mvbench_version": mvbench.__version__, "git_sha": git_sha(), "cpu_model": host["cpu_model"],
+            "cpu_capability": host["cpu_capability"], "host": host, "schema": SCHEMA,
             "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}  # fmt: skip
 
 

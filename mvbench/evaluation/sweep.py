@@ -26,10 +26,11 @@ from collections import deque
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from mvbench import checks
+from mvbench.cli_args import option
 from mvbench.errors import MvbenchError
 from mvbench.evaluation.sweep_config import Sweep, Unit, load_sweep
 
@@ -304,20 +305,21 @@ def run_sweep(sweep: Sweep, backend: str = "local", workers: int | None = None, 
 
 
 # ------------------------------------------------------------------------------------ the command
-def add_parser(subparsers) -> None:
-    """Register ``mvbench sweep`` on the CLI's subparsers."""
-    sp = subparsers.add_parser("sweep", help="a config of encoders x envs x views x seeds, local or on Ray")
-    sp.add_argument("config", help="a sweep config (YAML; docs/sweeps.md), e.g. leaderboard/sweeps/smoke.yaml")
-    sp.add_argument("--backend", default="local", choices=BACKENDS,
-                    help="local: a process pool on this machine (default); ray: Ray tasks")  # fmt: skip
-    sp.add_argument("--address", default=None,
-                    help="with --backend ray: an existing cluster's address (default: start a local Ray)")  # fmt: skip
-    sp.add_argument("--workers", type=int, default=None,
-                    help="units run at once (default: local, one per core; ray, the cluster's CPUs)")  # fmt: skip
-    sp.add_argument("--dry-run", action="store_true", help="print the units and cells, run nothing")
-    sp.add_argument("--cost", action="store_true",
-                    help="print what every run logged in OUT/sweep-cost.jsonl cost, and their sum; run nothing")  # fmt: skip
-    sp.set_defaults(fn=cmd_sweep)
+@dataclass
+class SweepOptions:
+    """What ``mvbench sweep`` is given; each field is one of its options (:mod:`mvbench.cli_args`)."""
+
+    config: str = field(metadata=option(
+        "a sweep config (YAML; docs/sweeps.md), e.g. leaderboard/sweeps/smoke.yaml", positional=True))  # fmt: skip
+    backend: str = field(default="local", metadata=option(
+        "local: a process pool on this machine (default); ray: Ray tasks", choices=BACKENDS))  # fmt: skip
+    address: str | None = field(default=None, metadata=option(
+        "with --backend ray: an existing cluster's address (default: start a local Ray)"))  # fmt: skip
+    workers: int | None = field(default=None, metadata=option(
+        "units run at once (default: local, one per core; ray, the cluster's CPUs)"))  # fmt: skip
+    dry_run: bool = field(default=False, metadata=option("print the units and cells, run nothing"))
+    cost: bool = field(default=False, metadata=option(
+        "print what every run logged in OUT/sweep-cost.jsonl cost, and their sum; run nothing"))  # fmt: skip
 
 
 def format_plan(sweep: Sweep) -> str:
@@ -400,7 +402,7 @@ def _sigterm_interrupts():
         signal.signal(signal.SIGTERM, previous)
 
 
-def cmd_sweep(args) -> int:
+def cmd_sweep(args: SweepOptions) -> int:
     """``mvbench sweep``: 0 when every unit finished, 1 when one failed (bad input raises MvbenchError)."""
     from mvbench import timing
 

@@ -31,7 +31,7 @@ from mvbench.errors import MvbenchError
 
 #: The configuration a summary row pools seeds over: everything but the seed (and the episode count)
 from mvbench.evaluation.results import CELLS, ROW_FIELDS, read_rows, wilson
-from mvbench.reports import aggregate, task_metrics, verdicts
+from mvbench.reports import aggregate, archive, task_metrics, verdicts
 from mvbench.reports.aggregate import shared as _shared
 from mvbench.reports.leaderboard_plots import _heatmap, _interval_plot, _profile_plot, _shift_plot
 from mvbench.reports.leaderboard_rows import (
@@ -66,7 +66,7 @@ _INT_FIELDS = ("seed", "pretrain_seed", "pretrain_steps", "demos", "budget", "wi
 _BOOL_FIELDS = ("in_distribution",)
 _STR_FIELDS = ("env", "env_version", "encoder", "weights_hash", "encoder_version", "protocol", "policy_version",
                "train_views", "eval_view", "train_jitter", "eval_jitter", "quality", "mvbench_version", "git_sha",
-               "config_hash", "cell_hash", "date")  # fmt: skip
+               "cpu_model", "cpu_capability", "config_hash", "cell_hash", "date")  # fmt: skip
 _MISSING = "—"
 
 
@@ -93,6 +93,8 @@ def _check_cell_files(paths: Sequence[Path]) -> None:
     """Refuse a cell file that is not a JSON object. Cells are written atomically, so such a file was
     damaged or put there by hand; skipping it would silently drop a cell from the tables."""
     for root in paths:
+        if archive.is_archive(root):
+            continue  # archive.iter_cells refuses such a line itself
         for path in sorted((root / CELLS).glob("*.json")):
             try:
                 row = json.loads(path.read_text())
@@ -104,12 +106,23 @@ def _check_cell_files(paths: Sequence[Path]) -> None:
                                    "delete it and re-run mvbench evaluate")  # fmt: skip
 
 
+def _read(paths: Sequence[Path]) -> list[dict[str, Any]]:
+    """The finished cells of results directories and cells archives, each cell once (the first path wins)."""
+    rows: dict[str, dict[str, Any]] = {}
+    for path in paths:
+        for row in archive.finished_rows(path) if archive.is_archive(path) else read_rows([path]):
+            rows.setdefault(row["cell_hash"], row)
+    return list(rows.values())
+
+
 def load_rows(dirs: str | os.PathLike | Iterable[str | os.PathLike]) -> pd.DataFrame:
     """Every finished cell under the results directories, one row per cell (by hash), sorted.
 
-    The columns are :data:`~mvbench.evaluation.results.ROW_FIELDS` in order, then any extra keys the rows
-    carry (a nested ``config``, a ``curve``), sorted by name. A cell found in several directories
-    counts once (the first directory given wins).
+    Each of ``dirs`` is a results directory (``DIR/cells/*.json``) or a cells archive (``*.jsonl.gz``,
+    :mod:`mvbench.reports.archive`), which reads as the directory it was packed from. The columns are
+    :data:`~mvbench.evaluation.results.ROW_FIELDS` in order, then any extra keys the rows carry (a nested
+    ``config``, a ``curve``), sorted by name. A cell found in several directories counts once (the first
+    directory given wins).
 
     Raises:
         MvbenchError: a directory does not exist, or none holds a finished result cell.
@@ -117,14 +130,16 @@ def load_rows(dirs: str | os.PathLike | Iterable[str | os.PathLike]) -> pd.DataF
     paths = _as_dirs(dirs)
     if not paths:
         raise MvbenchError("no results directories given")
-    missing = [str(p) for p in paths if not p.is_dir()]
+    missing = [str(p) for p in paths if not p.is_dir() and not archive.is_archive(p)]
     if missing:
-        raise MvbenchError(f"results directory does not exist: {', '.join(missing)}")
+        raise MvbenchError(f"results directory (or cells archive, *{archive.SUFFIX}) does not exist: "
+                           f"{', '.join(missing)}")
     _check_cell_files(paths)
-    rows = [_clean(r) for r in read_rows(paths)]
+    rows = [_clean(r) for r in _read(paths)]
     if not rows:
         raise MvbenchError(
-            f"no finished result cells under {', '.join(str(p) for p in paths)} (looked for DIR/cells/*.json)"
+            f"no finished result cells under {', '.join(str(p) for p in paths)} (looked for DIR/cells/*.json "
+            f"and cells archives *{archive.SUFFIX})"
         )
     rows.sort(key=_row_key)
     extras = sorted({k for r in rows for k in r} - set(ROW_FIELDS))

@@ -37,12 +37,14 @@ import torch
 from tqdm import tqdm
 
 from mvbench import checks
+from mvbench.cli_args import INT_TUPLE, not_an_option, option
 from mvbench.data import dataset as ds
 from mvbench.data.demos import DemoData
 from mvbench.encoders.base import Pretrainable
 from mvbench.encoders.registry import encoder_class
 from mvbench.encoders.weights import CONFIG, save_encoder
 from mvbench.errors import MvbenchError, unknown
+from mvbench.host import host_info
 from mvbench.timing import timed
 
 STATE_DIR = "train_state"
@@ -50,22 +52,29 @@ STATE_DIR = "train_state"
 
 @dataclass
 class PretrainConfig:
-    encoder: str
-    dataset: str
-    out: str
-    steps: int | None = None
+    """What ``mvbench pretrain`` trains; each field is one of its options (:mod:`mvbench.cli_args`)."""
+
+    encoder: str = field(metadata=option("encoder id (`mvbench ls encoders`)"))
+    dataset: str = field(metadata=option("a directory written by mvbench collect"))
+    out: str = field(metadata=option("checkpoint directory"))
+    steps: int | None = field(default=None, metadata=option("default: the method's CPU default"))
     seed: int = 0
-    device: str = "auto"
+    device: str = field(default="auto", metadata=option("auto (a GPU when present), cpu or cuda"))
     batch_size: int | None = None
     lr: float | None = None
     checkpoint_every: int = 250
-    encoder_config: dict = field(default_factory=dict)
-    preset: str = "cpu"
-    threads: int | None = None
+    encoder_config: dict = field(default_factory=dict, metadata=not_an_option(
+        "--set KEY=VALUE (repeatable): explicit in mvbench/cli.py"))  # fmt: skip
+    preset: str = field(default="cpu", metadata=option(
+        "cpu (the defaults: minutes on 2 cores) or gpu (closer to the paper)"))  # fmt: skip
+    threads: int | None = field(default=None, metadata=option(
+        "torch threads (default: torch's, one per core); the weights depend on it"))  # fmt: skip
     """torch threads while training (None: torch's current setting, by default one per core). The
     weights depend on it: float sums split over another number of threads round differently (ViPILA
     after 4 steps: 1 and 2 threads give different weights, two runs with 2 threads identical ones)."""
-    snapshots: tuple[int, ...] = ()
+    snapshots: tuple[int, ...] = field(default=(), metadata=option(
+        "comma-separated steps at which OUT/step-N is also written: the checkpoint an N-step run ends with "
+        "(a pretraining-budget curve from one run)", parse=INT_TUPLE, metavar="STEPS"))  # fmt: skip
     """Steps (each < ``steps``) at which a complete checkpoint is also written to ``OUT/step-<N>``: the
     weights (EMA applied, ``finish_training`` run) an ``N``-step run would end with, bit for bit, for a
     pretraining-budget curve from one run. Taking them changes nothing in the run itself."""
@@ -77,8 +86,27 @@ class PretrainConfig:
         d.pop("snapshots")  # they do not change the run's weights (tests/test_pretrain.py)
         if d["threads"] is None:  # not pinned: a run may resume on a machine with other cores
             d.pop("threads")
-        d["dataset"] = str(Path(self.dataset).resolve())
+        d["dataset"] = dataset_key(self.dataset)
         return d
+
+
+def dataset_key(dataset: str) -> str:
+    """The training data's part of a run's identity: what the dataset holds, not where it lies (a moved cache
+    resumes its runs). A directory that is not a dataset yet keys by its path, so validation can name it."""
+    from mvbench.data.dataset import CONFIG as DATASET_CONFIG
+    from mvbench.data.dataset import content_key
+
+    path = Path(dataset)
+    return f"content:{content_key(path)}" if (path / DATASET_CONFIG).exists() else str(path.resolve())
+
+
+def _same_run(done: dict | None, identity: dict, dataset: str) -> bool:
+    """Whether a finished (or saved) run's identity is this one's; a run recorded before identities keyed the
+    data by content named it by its absolute path, which still counts as the same data."""
+    if done is None or done == identity:
+        return done is not None
+    legacy = {**identity, "dataset": str(Path(dataset).resolve())}
+    return done == legacy
 
 
 def resolve_device(device: str) -> torch.device:
@@ -315,7 +343,7 @@ def _finish(model, ema, demos: DemoData, rng: np.random.Generator, hp: dict, his
     finished = model.finish_training(demos, rng, hp["batch_size"])
     training = {"dataset": str(Path(cfg.dataset).resolve()), "views": demos.views, "episodes": len(demos.episodes),
                 "env": demos.config.get("env"), "seed": cfg.seed, **hp, "identity": identity,
-                "torch_threads": torch.get_num_threads(),
+                "torch_threads": torch.get_num_threads(), "host": host_info(),
                 "final_loss": history[-1]["loss"] if history else None, **finished}  # fmt: skip
     save_encoder(model, out, training=training)
     _write_curve(out, history)
@@ -354,7 +382,7 @@ def _pretrain(cfg: PretrainConfig, progress: bool) -> Path:
     final_cfg = out / CONFIG
     if final_cfg.exists():
         done = json.loads(final_cfg.read_text()).get("training", {}).get("identity")
-        if done == identity:
+        if _same_run(done, identity, cfg.dataset):
             return out
         raise MvbenchError(f"{str(out)!r} holds another finished training run; choose another --out")
 
@@ -373,7 +401,7 @@ def _pretrain(cfg: PretrainConfig, progress: bool) -> Path:
     saved = _read_state(state_dir)
     if saved is not None:
         meta, tensors = saved
-        if meta["identity"] != identity:
+        if not _same_run(meta["identity"], identity, cfg.dataset):
             raise MvbenchError(f"{str(out)!r} holds an interrupted run with other settings; choose another --out")
         step, history = _load_state(meta, tensors, model, opt, ema, rng)
     bar = tqdm(total=hp["steps"], initial=step, desc=f"pretrain {cfg.encoder}", unit="step", disable=not progress)

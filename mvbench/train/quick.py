@@ -33,6 +33,7 @@ from pathlib import Path
 from mvbench import checks, versions
 from mvbench.encoders.registry import encoder_class
 from mvbench.envs.registry import get_task
+from mvbench.host import dispatch_key
 from mvbench.storage import cache_dir, file_lock, stable_hash
 from mvbench.timing import timed
 from mvbench.versions import code_version
@@ -54,15 +55,17 @@ def checkpoint_path(encoder: str, env: str, width: int = 64, quality: str = "fas
     """Where :func:`default_checkpoint` caches this checkpoint (nothing is rendered or pretrained).
 
     Its name ends in a hash of everything that fixes the weights: the encoder's settings and code version, the
-    pretraining data, seed and threads, and the harness version. Seed 0 and the default budget keep the name
+    pretraining data (by its demo set's name, itself a hash of the set's config: never a path, so moving
+    ``$MVBENCH_CACHE`` keeps every key), seed and threads, and the harness version. Seed 0 and the default budget keep the name
     they had before seeds and budgets were a choice; another seed adds ``-s<seed>``, a budget ``-n<steps>``."""
     from mvbench.data.demo_sets import demo_set_paths
 
     cls = encoder_class(encoder)
     _, data = demo_set_paths(env, PRETRAIN_DEMOS, list(get_task(env).pretrain_views), PRETRAIN_JITTER, width, quality)
     init = {k: repr(v.default) for k, v in inspect.signature(cls.__init__).parameters.items() if k != "self"}
-    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": str(data), "seed": seed,
-           "threads": PRETRAIN_THREADS, "encoder_version": code_version(cls), "harness_version": versions.HARNESS_VERSION}  # fmt: skip
+    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": data.name, "seed": seed,
+           "threads": PRETRAIN_THREADS, "dispatch": dispatch_key(), "encoder_version": code_version(cls),
+           "harness_version": versions.HARNESS_VERSION}  # fmt: skip
     if steps is not None:
         key["steps"] = steps
     suffix = ("" if seed == 0 else f"-s{seed}") + ("" if steps is None else f"-n{steps}")
