@@ -96,11 +96,26 @@ def registered_instructions() -> list[str]:
     return list(dict.fromkeys(spec.instruction for spec in ours))
 
 
+SHIPPED_THREADS = 2
+"""Torch threads the shipped embeddings were computed with: the model's sums, split over another number of
+threads, round differently in the last bits (which is one reason to ship them)."""
+
+
+def compute_pinned(sentences: Sequence[str], threads: int = SHIPPED_THREADS) -> torch.Tensor:
+    """:func:`compute` on ``threads`` torch threads (the caller's setting is restored)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        return compute(sentences)
+    finally:
+        torch.set_num_threads(before)
+
+
 def write_shipped(path: Path = SHIPPED) -> Path:
     """Compute the registered instructions' embeddings with the model and write them to ``path``."""
     sentences = registered_instructions()
-    vectors = compute(sentences).numpy().astype("<f4")
-    data = {"model": MODEL, "dim": DIM, "dtype": "float32 little-endian, base64",
+    vectors = compute_pinned(sentences).numpy().astype("<f4")
+    data = {"model": MODEL, "dim": DIM, "dtype": "float32 little-endian, base64", "torch_threads": SHIPPED_THREADS,
             "embeddings": {s: base64.b64encode(v.tobytes()).decode() for s, v in zip(sentences, vectors)}}  # fmt: skip
     path.write_text(json.dumps(data, indent=1) + "\n")
     return path

@@ -66,16 +66,25 @@ def cpu_capability() -> str:
 
 @functools.lru_cache(maxsize=1)
 def _blas() -> dict[str, Any]:
-    """torch's BLAS (from its build settings) and numpy's, as threadpoolctl sees them."""
+    """torch's BLAS (from its build settings) and numpy's (from its build configuration)."""
     import torch
-    from threadpoolctl import threadpool_info
 
     config = torch.__config__.show()
     torch_blas = next((part.split("=", 1)[1] for part in config.replace(",", " ").split() if part.startswith("BLAS_INFO=")),
                       "unknown")  # fmt: skip
-    numpy_blas = [f"{i['internal_api']} {i.get('version') or ''} {i.get('architecture') or ''}".strip()
-                  for i in threadpool_info() if i.get("user_api") == "blas"]  # fmt: skip
-    return {"blas": torch_blas, "numpy_blas": "; ".join(numpy_blas) or "none"}
+    return {"blas": torch_blas, "numpy_blas": _numpy_blas()}
+
+
+def _numpy_blas() -> str:
+    """numpy's BLAS as its build recorded it (name and version): the same whatever else the process loaded,
+    unlike threadpoolctl's list of the BLAS libraries loaded so far."""
+    import numpy as np
+
+    try:
+        blas = np.__config__.CONFIG["Build Dependencies"]["blas"]
+        return f"{blas['name']} {blas.get('version', '')}".strip()
+    except (AttributeError, KeyError, TypeError):
+        return "unknown"
 
 
 def host_info() -> dict[str, Any]:

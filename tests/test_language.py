@@ -20,7 +20,7 @@ def test_shipped_embeddings_are_the_models_bit_for_bit():
     sentences = language.registered_instructions()
     shipped = torch.stack([language.shipped()[s] for s in sentences])
     assert shipped.shape == (len(sentences), language.DIM)
-    assert torch.equal(shipped, language.compute(sentences))
+    assert torch.equal(shipped, language.compute_pinned(sentences))  # the threads they were computed on
     assert torch.allclose(shipped.norm(dim=1), torch.ones(len(sentences)), atol=1e-5)
 
 
