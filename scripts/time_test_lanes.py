@@ -32,7 +32,7 @@ def run_lane(name: str) -> dict:
     wall = time.perf_counter() - t0
     lines = proc.stdout.splitlines()
     summary = next((ln.strip("= ") for ln in reversed(lines) if re.search(r"\d+ (passed|failed|error)", ln)), "")
-    timed = [ln.split() for ln in lines if re.match(r"^\d+\.\d+s (call|setup|teardown)", ln)]
+    timed = [ln.split(maxsplit=2) for ln in lines if re.match(r"^\d+\.\d+s (call|setup|teardown)", ln)]
     by_file: dict[str, float] = {}
     for secs, _, test in timed:
         by_file[test.split("::")[0]] = by_file.get(test.split("::")[0], 0.0) + float(secs[:-1])
