@@ -140,6 +140,9 @@ def quickstart(args) -> dict:
     stages = res.stdout.split("where the time went", 1)[-1].splitlines()[1:] if "where the time went" in res.stdout else []
     return {"what": "wall time of the README's main job from an empty $MVBENCH_CACHE", "command": " ".join(cmd[:4]),
             "wall_s": wall, "success": {r["eval_view"]: r["success"] for r in rows},
+            "weights_hash": sorted({r["weights_hash"] for r in rows}),
+            "cpu_capability": sorted({r["cpu_capability"] for r in rows}),  # the dispatch the job ran at
+            "dispatch_pins": sorted({str(r["host"]["dispatch_pins"]) for r in rows}),
             "stages": [ln for ln in stages if ln.strip() and not ln.startswith("wrote ")]}  # fmt: skip
 
 

@@ -41,3 +41,15 @@ def test_constraints_pin_what_pyproject_only_ranges():
     assert norm["torch"] == "2.13.0" and norm["robosuite"] == "1.5.2" and norm["robomimic"] == "0.3.0"
     names = {re.split(r"[\[<>=!~; ]", d, maxsplit=1)[0].lower().replace("_", "-") for d in deps}
     assert names - {"mvbench"} <= set(norm), sorted(names - {"mvbench"} - set(norm))
+
+
+def test_the_readme_states_the_measured_default_lane():
+    """The test count and time in the quick start are docs/evidence/test-lanes.json's (scripts/time_test_lanes.py)."""
+    import json
+    import re
+
+    lane = json.loads((ROOT / "docs" / "evidence" / "test-lanes.json").read_text())["lanes"]["default"]
+    said = re.search(r"the default lane: (\d+) tests, (\d+) s on this 2-core machine", (ROOT / "README.md").read_text())
+    assert said, "README's test command states the default lane's tests and time"
+    assert lane["returncode"] == 0 and f"{said.group(1)} passed" in lane["summary"]
+    assert abs(int(said.group(2)) - lane["wall_s"]) < 1 and lane["wall_s"] <= 300
