@@ -53,3 +53,20 @@ def test_the_readme_states_the_measured_default_lane():
     assert said, "README's test command states the default lane's tests and time"
     assert lane["returncode"] == 0 and f"{said.group(1)} passed" in lane["summary"]
     assert abs(int(said.group(2)) - lane["wall_s"]) < 1 and lane["wall_s"] <= 300
+
+
+def test_the_pinned_row_the_docs_quote_is_the_evidence_files():
+    """README and docs/evaluation.md: pinned, this host prints the row the 99f0785 machine printed; natively, another."""
+    import csv
+    import json
+
+    ev = ROOT / "docs" / "evidence"
+    order = ["front", "front@+10", "front@+20", "front@+30", "left"]
+    pinned = {r["eval_view"]: float(r["success"]) for r in csv.DictReader(open(ev / "quickstart-pinned-32280ae.csv"))}
+    other = json.loads((ev / "timing-quickstart-99f0785.json").read_text())["success"]
+    native = json.loads((ev / "quickstart-native-329b4fd.json").read_text())
+    assert pinned == other and native["success"] != pinned and native["cpu_capability"] == ["AVX512"]
+    assert {r["cpu_capability"] for r in csv.DictReader(open(ev / "quickstart-pinned-32280ae.csv"))} == {"AVX2"}
+    quoted = " / ".join(f"{pinned[v]:.2f}" for v in order)  # 0.70 / 0.40 / ...
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    assert quoted in readme and quoted in " ".join((ROOT / "docs" / "evaluation.md").read_text().split())
