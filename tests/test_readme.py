@@ -70,3 +70,19 @@ def test_the_pinned_row_the_docs_quote_is_the_evidence_files():
     quoted = " / ".join(f"{pinned[v]:.2f}" for v in order)  # 0.70 / 0.40 / ...
     readme = " ".join((ROOT / "README.md").read_text().split())
     assert quoted in readme and quoted in " ".join((ROOT / "docs" / "evaluation.md").read_text().split())
+
+
+def test_contributing_states_the_measured_lanes():
+    """CONTRIBUTING.md's lane table is docs/evidence/test-lanes.json's, every lane green and the default one <= 300 s."""
+    import json
+    import re
+
+    lanes = json.loads((ROOT / "docs" / "evidence" / "test-lanes.json").read_text())["lanes"]
+    text = (ROOT / "CONTRIBUTING.md").read_text()
+    for name in ("default", "integration", "slow"):
+        row = re.search(rf"^\| {name} \|.*\| (\d+) tests, (\d+) s \|$", text, re.M)
+        assert row, f"CONTRIBUTING.md has no measured row for the {name} lane"
+        lane = lanes[name]
+        assert lane["returncode"] == 0 and f"{row.group(1)} passed" in lane["summary"]
+        assert abs(int(row.group(2)) - lane["wall_s"]) < 1
+    assert lanes["default"]["wall_s"] <= 300
