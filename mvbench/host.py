@@ -28,10 +28,10 @@ NATIVE = "MVBENCH_NATIVE_DISPATCH"
 
 
 def pin_dispatch(environ=os.environ) -> dict[str, str]:
-    """Pin the kernel dispatch to :data:`PORTABLE_DISPATCH`, unless ``MVBENCH_NATIVE_DISPATCH=1``; a variable the
-    user set already is kept. Returns what is in force. The ``mvbench`` command calls it first thing, before
+    """Pin the kernel dispatch to :data:`PORTABLE_DISPATCH` on an x86-64 CPU, unless ``MVBENCH_NATIVE_DISPATCH=1``;
+    a variable the user set already is kept. Returns what is in force. The ``mvbench`` command calls it first thing, before
     torch runs a kernel (afterwards torch's choice is fixed for the process); a script calls it the same way."""
-    if environ.get(NATIVE) != "1":
+    if environ.get(NATIVE) != "1" and platform.machine().lower() in ("x86_64", "amd64"):  # x86 levels only
         for key, value in PORTABLE_DISPATCH.items():
             environ.setdefault(key, value)
     return {k: environ[k] for k in PORTABLE_DISPATCH if k in environ}
