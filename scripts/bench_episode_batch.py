@@ -34,6 +34,7 @@ from mvbench.evaluation.env_threads import EnvThreads
 from mvbench.evaluation.features import encode_frames
 from mvbench.evaluation.policies.bc import BCPolicy
 from mvbench.evaluation.results import git_sha
+from mvbench.host import host_info
 
 
 def run(env_id: str, encoder_id: str, view: str, episodes: int, batch: int, threads: int) -> dict:
@@ -101,7 +102,7 @@ def main() -> None:
             json.dump({"command": "python scripts/bench_episode_batch.py " + " ".join(
                 f"--{k} {v}" for k, v in vars(args).items() if k not in ("json", "one") and v is not None),
                 "git_sha": git_sha(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "cpus": os.cpu_count(),
-                "machine": platform.machine(), "loadavg": os.getloadavg(), "runs": runs,
+                "machine": platform.machine(), "host": host_info(), "loadavg": os.getloadavg(), "runs": runs,
                 "median_wall_s": median, "ratio_over_first": ratios}, f, indent=2)  # fmt: skip
 
 

@@ -21,6 +21,8 @@ from pathlib import Path
 import gymnasium as gym
 import torch
 
+from mvbench.host import host_info
+
 
 def _make(env_id: str, encoder_id: str):
     def make():
@@ -69,7 +71,7 @@ def main(argv=None) -> int:
         import os
 
         doc = {"env": args.env, "encoder": args.encoder, "views": "front", "resolution": "64x64",
-               "cpu_count": os.cpu_count(), "rows": rows}  # fmt: skip
+               "cpu_count": os.cpu_count(), "host": host_info(), "rows": rows}  # fmt: skip
         Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
     return 0
 

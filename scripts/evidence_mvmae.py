@@ -29,6 +29,7 @@ from mvbench.data.demos import DemoData
 from mvbench.diagnostics.grid import labelled_grid, write_image
 from mvbench.encoders.mvmae import MASKINGS, MVMAEEncoder, hidden_view_reconstructions, masked_view_errors, mean_image
 from mvbench.encoders.vit import unpatchify
+from mvbench.host import host_info
 from mvbench.train.pretrain import PretrainConfig, pretrain
 
 TARGET = "mvbench.encoders.mvmae:MVMAEEncoder"
@@ -118,7 +119,7 @@ def main() -> None:
         "beats_mean_image": {m: {v: e["model"] < e["mean"] for v, e in errs.items()} for m, errs in errors.items()},
         "beats_mean_image_ci95": {m: {v: e["diff_ci95"][1] < 0 for v, e in errs.items()} for m, errs in errors.items()},
     }  # fmt: skip
-    (out / "evidence.json").write_text(json.dumps(report, indent=2))
+    (out / "evidence.json").write_text(json.dumps({**report, "host": host_info()}, indent=2))
     print(json.dumps(report, indent=2))
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import torch
 
 from mvbench.encoders.vanp import VANPEncoder
+from mvbench.host import host_info
 from mvbench.train.pretrain import PretrainConfig, pretrain
 
 TARGET = "mvbench.encoders.vanp:VANPEncoder"
@@ -63,7 +64,7 @@ def main(argv: list[str] | None = None) -> dict:
         "checkpoint": str(ckpt),
     }
     out.mkdir(parents=True, exist_ok=True)
-    (out / "evidence.json").write_text(json.dumps(report, indent=2) + "\n")
+    (out / "evidence.json").write_text(json.dumps({**report, "host": host_info()}, indent=2) + "\n")
     print(json.dumps(report, indent=2))
     return report
 

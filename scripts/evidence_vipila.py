@@ -26,6 +26,7 @@ from mvbench.cli import parse_settings
 from mvbench.data import dataset as ds
 from mvbench.data.demos import DemoData, require_disjoint
 from mvbench.encoders.vipila_eval import TABLE2, cross_view_cosine, heldout_transitions, next_frame_table, z_gain
+from mvbench.host import host_info
 from mvbench.train.pretrain import PretrainConfig, pretrain
 
 TARGETS = {"vipila": "mvbench.encoders.vipila:ViPILAEncoder",
@@ -115,7 +116,7 @@ def main(argv=None) -> dict:
             res["table2"] = next_frame_table(model, trans, args.ddim_steps, args.eval_seed)
         res["eval_s"] = time.time() - t1
         results["encoders"][name] = res
-        (out / "evidence.json").write_text(json.dumps(results, indent=2))
+        (out / "evidence.json").write_text(json.dumps({**results, "host": host_info()}, indent=2))
     print_table(results)
     return results
 

@@ -22,6 +22,7 @@ import numpy as np
 import mvbench  # noqa: F401 - registers the envs
 from mvbench.envs.spec import expert_for
 from mvbench.evaluation.results import git_sha
+from mvbench.host import host_info
 
 ENV = "MultiView-SocialNav-v0"
 SETTINGS = [("open", 6), ("open", 3), ("open", 10), ("corridor", 6), ("rooms", 6)]
@@ -71,7 +72,7 @@ def main(argv=None) -> int:
             w.writeheader()
             w.writerows(rows)
         with open(f"{args.out}.json", "w") as f:
-            json.dump({"env": ENV, "git_sha": git_sha(), "settings": rows, "episodes": episodes}, f, indent=1)
+            json.dump({"env": ENV, "git_sha": git_sha(), "host": host_info(), "settings": rows, "episodes": episodes}, f, indent=1)
     default = next((r for r in rows if (r["layout"], r["people"]) == ("open", 6)), None)
     return 0 if default is None or default["success"] >= 0.9 else 1
 

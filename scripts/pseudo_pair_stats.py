@@ -23,6 +23,7 @@ from mvbench.data.demos import DemoData
 from mvbench.encoders.language import embed
 from mvbench.encoders.pseudo_pairs import motion_profile, pseudo_pair, split_episodes
 from mvbench.evaluation.results import git_sha
+from mvbench.host import host_info
 
 
 def main() -> None:
@@ -51,7 +52,7 @@ def main() -> None:
         by_key[name] = int(sum(bool(same[a, int(j)]) for a, j in enumerate(best)))
     out = {"command": "python scripts/pseudo_pair_stats.py " + " ".join(f"--{k} {w}" for k, w in vars(args).items()
                                                                        if k != "json"),  # fmt: skip
-           "git_sha": git_sha(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "ego": args.ego, "exo": args.exo,
+           "git_sha": git_sha(), "host": host_info(), "date": time.strftime("%Y-%m-%d %H:%M:%S"), "ego": args.ego, "exo": args.exo,
            "exo_only_episodes": len(exo_only), "ego_only_episodes": len(ego_only),
            "pseudo_pairs": len(pairs), "same_task_matches": by_key,
            "cross_task_pairs": [{"exo": task[p.exo], "ego": task[p.ego], "weight": round(p.weight, 3)}

@@ -22,7 +22,7 @@ from mvbench.evaluation.evaluate import EvalConfig, evaluate
 from mvbench.train.quick import default_checkpoint, needs_checkpoint
 
 KEEP = ("encoder", "env", "protocol", "train_views", "eval_view", "shift_deg", "n", "successes", "success", "ci_low",
-        "ci_high", "budget", "env_steps", "pretrain_seed", "git_sha", "wall_s")  # fmt: skip
+        "ci_high", "budget", "env_steps", "pretrain_seed", "git_sha", "cpu_model", "cpu_capability", "wall_s")  # fmt: skip
 
 
 def random_success(env_id: str, episodes: int, seed: int = 0) -> float:

@@ -16,7 +16,7 @@ from pathlib import Path
 from mvbench.diagnostics.ladder import run_ladder
 
 KEEP = ("encoder", "env", "train_views", "eval_view", "shift_deg", "n", "successes", "success", "ci_low", "ci_high",
-        "git_sha", "wall_s")  # fmt: skip
+        "git_sha", "cpu_model", "cpu_capability", "wall_s")  # fmt: skip
 
 
 def main(argv=None) -> int:

@@ -23,6 +23,7 @@ from pathlib import Path
 import yaml
 
 from mvbench.evaluation.results import read_rows
+from mvbench.host import host_info
 
 
 def run(config: Path, workers: int, root: Path) -> tuple[float, list[dict]]:
@@ -51,7 +52,7 @@ def main(argv=None) -> int:
             print(f"--workers {workers}: {walls[workers]:.1f} s, {len(rows)} cells", flush=True)
     git = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
     out = {
-        "config": str(args.config), "git_sha": git, "cpu_count": os.cpu_count(), "machine": platform.machine(),
+        "config": str(args.config), "git_sha": git, "host": host_info(), "cpu_count": os.cpu_count(), "machine": platform.machine(),
         "wall_s_1_worker": walls[1], "wall_s_2_workers": walls[2], "speedup": walls[1] / walls[2],
         "same_cells_and_successes": cells[1] == cells[2], "cells": len(cells[1]),
         "loadavg_before": load_before, "loadavg_after": os.getloadavg(),

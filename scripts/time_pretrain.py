@@ -20,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 
+from mvbench.host import host_info
+
 METHODS = ("mae", "tcn", "vanp", "mv-mae", "vipila", "vipila-self-view", "vipila-pair-only")
 
 
@@ -38,7 +40,7 @@ def main(argv: list[str] | None = None) -> dict:
             raise SystemExit(f"error: {out / enc} exists; time into a fresh --out")
     out.mkdir(parents=True, exist_ok=True)
     report = {"dataset": str(Path(args.dataset).resolve()), "machine": platform.processor() or platform.machine(),
-              "cpus": os.cpu_count(), "python": sys.version.split()[0], "runs": {}}  # fmt: skip
+              "cpus": os.cpu_count(), "python": sys.version.split()[0], "host": host_info(), "runs": {}}  # fmt: skip
     for enc in ids:
         cmd = ["mvbench", "pretrain", "--encoder", enc, "--dataset", args.dataset, "--out", str(out / enc),
                "--seed", str(args.seed)]  # fmt: skip
