@@ -30,17 +30,13 @@ from mvbench.versions import code_version
 BATCH = 256
 
 
-def dataset_key(root: Path) -> str:
-    return ds.content_key(root)
-
-
 def _feature_path(encoder: FrozenEncoder, root: Path, what: str) -> Path:
     """Cache file of ``what`` (views, or a latent spec) that ``encoder`` computed from dataset ``root``:
     keyed by its weights, its code version and the harness version as well as the dataset, so features
     computed by older code (a fixed preprocessing, say) are recomputed rather than reused."""
     code = stable_hash({"encoder_version": code_version(type(encoder)), "harness_version": versions.HARNESS_VERSION,
                         "dispatch": dispatch_key()})  # fmt: skip
-    return cache_dir("features", encoder.weights_hash[:16]) / f"{dataset_key(root)}-{code[:10]}-{what}.npz"
+    return cache_dir("features", encoder.weights_hash[:16]) / f"{ds.content_key(root)}-{code[:10]}-{what}.npz"
 
 
 def check_finite(x: torch.Tensor | np.ndarray, encoder: FrozenEncoder, what: str) -> np.ndarray:
