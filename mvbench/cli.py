@@ -108,6 +108,7 @@ def cmd_render(args) -> int:
 
 
 def cmd_bench(args) -> int:
+    from mvbench.diagnostics.admission import TasksOptions
     from mvbench.diagnostics.bench import BenchConfig, run_bench
 
     cfg = to_config(BenchConfig, args)
@@ -286,10 +287,17 @@ def cmd_sweep(args) -> int:
     return sweep.cmd_sweep(to_config(sweep.SweepOptions, args))
 
 
+def cmd_tasks(args) -> int:
+    from mvbench.diagnostics import admission
+
+    return admission.cmd_tasks(to_config(admission.TasksOptions, args))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The parser: a command's options are its config's fields (:func:`mvbench.cli_args.add_options`), and the
     options that are not config fields (each marked "explicit") are added here by hand."""
     from mvbench.data.collect import CollectConfig
+    from mvbench.diagnostics.admission import TasksOptions
     from mvbench.diagnostics.bench import BenchConfig
     from mvbench.diagnostics.probe import ProbeConfig
     from mvbench.diagnostics.rollout import RenderConfig
@@ -362,10 +370,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--name", default="results", help="file name stem (default results)")
 
     command("sweep", "a config of encoders x envs x views x seeds, local or on Ray", cmd_sweep, SweepOptions)
+    command("tasks", "which tasks need the image and can be solved from it: the admission table", cmd_tasks,
+            TasksOptions)  # fmt: skip
     return p
 
 
-INLINE_RASTER_COMMANDS = ("collect", "rerender", "pretrain", "evaluate", "probe", "sweep")
+INLINE_RASTER_COMMANDS = ("collect", "rerender", "pretrain", "evaluate", "probe", "sweep", "tasks")
 """Commands that render many small frames, where llvmpipe draws faster on the rendering thread
 (:func:`mvbench.sim.gl.rasterize_inline`)."""
 

@@ -81,6 +81,26 @@ def test_seeds_are_separate_cells_with_separate_policies(tmp_path):
     assert rows[0]["outcomes"][0]["seed"] != rows[1]["outcomes"][0]["seed"]  # different eval episodes
 
 
+def test_the_validation_split_is_other_episodes_and_another_cell(tmp_path):
+    """A validation cell runs on episodes no test cell has and has a hash of its own; the test split's hash is
+    what it was before splits existed (the identity has no ``split`` key)."""
+    test = evaluate(tiny(tmp_path, eval_views="front"), progress=False)[0]
+    val = evaluate(tiny(tmp_path, eval_views="front", split="validation"), progress=False)[0]
+    assert (test["split"], val["split"]) == ("test", "validation")
+    assert "split" not in test["config"] and val["config"]["split"] == "validation"
+    assert test["cell_hash"] != val["cell_hash"]
+    assert not {o["seed"] for o in test["outcomes"]} & {o["seed"] for o in val["outcomes"]}
+    assert len(list((tmp_path / "policies").glob("*.safetensors"))) == 1  # one policy, evaluated twice
+
+
+def test_init_seed_seeds_random_cnn_and_is_its_pretraining_seed(tmp_path):
+    rows = {s: evaluate(tiny(tmp_path, encoder="random-cnn", eval_views="front", init_seed=s), progress=False)[0]
+            for s in (None, 0, 3)}  # fmt: skip
+    assert rows[None]["cell_hash"] == rows[0]["cell_hash"]  # 0 is the class's default: the same weights
+    assert rows[3]["weights_hash"] != rows[0]["weights_hash"] and rows[3]["pretrain_seed"] == 3
+    assert rows[None]["pretrain_seed"] is None
+
+
 def test_curve_reports_auc_max_last4(tmp_path):
     (row,) = evaluate(tiny(tmp_path, eval_views="front", curve=4, episodes=1), progress=False)
     assert [c["step"] for c in row["curve"]] == [50, 100, 150, 200]
@@ -149,6 +169,10 @@ def test_two_processes_share_one_results_dir(tmp_path, cache):
         ({"train_jitter": "huge"}, "unknown jitter preset"),
         ({"demos": 0}, "--demos must be positive"),
         ({"curve": 500}, "--curve"),
+        ({"split": "val"}, "unknown --split 'val'"),
+        ({"init_seed": 1}, "encoder 'state' takes no seed"),
+        ({"encoder": "tcn", "init_seed": 1}, "vary its pretraining seed instead"),
+        ({"encoder": "random-cnn", "init_seed": -1}, "--init-seed must be"),
     ],
 )
 def test_bad_config_is_one_clear_error_before_any_work(tmp_path, change, message):

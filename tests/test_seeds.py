@@ -3,7 +3,10 @@ them), evaluation episodes and probe episodes draw from disjoint seed ranges."""
 
 from mvbench.data.demo_sets import DEMO_SEED
 from mvbench.diagnostics.probe import PROBE_SEED, ProbeConfig
-from mvbench.evaluation.closed_loop import EVAL_SEED, eval_seeds
+import pytest
+
+from mvbench.errors import MvbenchError
+from mvbench.evaluation.closed_loop import EVAL_SEED, SPLITS, eval_seeds
 from mvbench.evaluation.evaluate import EvalConfig
 from mvbench.train.quick import PRETRAIN_DEMOS
 
@@ -38,3 +41,17 @@ def test_probe_episodes_are_neither_demos_nor_evaluation_episodes(monkeypatch, t
     assert seen["seed"] == PROBE_SEED + cfg.seed
     assert probe_seeds.isdisjoint(range(DEMO_SEED, DEMO_SEED + 1000))
     assert min(probe_seeds) > max(eval_seeds(9_899, 1000))  # any run seed below 9,900, any episode count
+
+
+def test_validation_episodes_share_no_seed_with_test_episodes_demos_or_probes():
+    from mvbench.diagnostics.probe import PROBE_SEED
+
+    test = {s for r in range(100) for s in eval_seeds(r, 1000, "test")}
+    validation = {s for r in range(100) for s in eval_seeds(r, 1000, "validation")}
+    assert eval_seeds(3, 5) == eval_seeds(3, 5, "test")  # the default: every cell recorded before splits
+    assert test.isdisjoint(validation)
+    assert min(validation) > max(test) and min(validation) > PROBE_SEED + 1_000_000
+    assert set(range(DEMO_SEED, DEMO_SEED + 10_000)).isdisjoint(validation)
+    with pytest.raises(MvbenchError, match="unknown split 'val'.*valid choices: test, validation"):
+        eval_seeds(0, 1, "val")
+    assert set(SPLITS) == {"test", "validation"}

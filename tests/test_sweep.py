@@ -95,6 +95,10 @@ BAD = {  # name: (config text or changes to TINY, what the one line must name)
                                        "evaluations[0].encoders must be a non-empty list, e.g. [state]; got 'state'"),
     "encoder in no evaluation": ({"evaluations": [{"encoders": ["state"]}]},
                                  "encoder 'random-cnn' is in no entry of evaluations"),
+    "pair_seeds not a bool": ({"pair_seeds": "yes"}, "pair_seeds must be true or false; got 'yes'"),
+    "pair_seeds of unequal lists": ({"pair_seeds": True, "pretrain_seeds": [0, 1], "seeds": [0]},
+                                    "give as many of each; got 2 pretrain_seeds and 1 seeds"),
+    "unknown split": ({"split": "val"}, "unknown split 'val'; valid choices: test, validation"),
 }  # fmt: skip
 
 
@@ -146,6 +150,26 @@ def test_units_are_encoder_pretrain_seed_env_and_the_dry_run_writes_nothing(tmp_
     printed = capsys.readouterr().out
     assert "6 units, 72 cells" in printed and f"tcn (pretrain seed 2) on {ENV}: 12 cells" in printed
     assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
+
+
+def test_paired_seeds_give_run_i_pretraining_seed_i_and_policy_seed_i(tmp_path, monkeypatch):
+    """pair_seeds: run i varies the pretraining seed and the policy seed together; random-cnn's initialisation
+    is its pretraining seed, state (nothing random in it) varies the policy seed alone."""
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    config = write_config(tmp_path / "sweep.yaml", encoders=["state", "random-cnn", "tcn"], pretrain_seeds=[0, 1, 2],
+                          seeds=[10, 11, 12], pair_seeds=True, split="validation")  # fmt: skip
+    sweep = load_sweep(config)
+    got = [(u.encoder, u.pretrain_seed, u.init_seed, [c.seeds for c in u.configs]) for u in sweep.units]
+    assert got == [("state", None, None, [[10, 11, 12]]),
+                   ("random-cnn", None, 0, [[10]]), ("random-cnn", None, 1, [[11]]), ("random-cnn", None, 2, [[12]]),
+                   ("tcn", 0, None, [[10]]), ("tcn", 1, None, [[11]]), ("tcn", 2, None, [[12]])]  # fmt: skip
+    assert {c.split for u in sweep.units for c in u.configs} == {"validation"}
+    assert [c.init_seed for u in sweep.units for c in u.configs if u.encoder == "random-cnn"] == [0, 1, 2]
+    assert sweep.units[1].name == f"random-cnn (init seed 0) on {ENV}, policy seed 10"
+    assert sweep.cells == 3 + 3 + 3
+    crossed = load_sweep(write_config(tmp_path / "crossed.yaml", encoders=["state", "random-cnn", "tcn"],
+                                      pretrain_seeds=[0, 1, 2], seeds=[10, 11, 12]))  # fmt: skip
+    assert crossed.cells == 3 + 3 + 9  # the default crosses them; random-cnn keeps its default init
 
 
 def test_each_pretraining_budget_is_a_unit(tmp_path, monkeypatch):

@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from mvbench.encoders.base import FrozenEncoder
-from mvbench.errors import MvbenchError
+from mvbench.errors import MvbenchError, unknown
 from mvbench.evaluation.env_threads import EnvGroup
 from mvbench.evaluation.features import encode_frames
 from mvbench.evaluation.policies.base import Policy
@@ -30,7 +30,12 @@ from mvbench.sim.jitter import parse_jitter
 from mvbench.timing import timed
 
 EVAL_SEED = 100_000
-"""Evaluation episodes of run seed s use env seeds ``EVAL_SEED + 1000 s + i``: never a demo's seed."""
+"""Test episodes of run seed s use env seeds ``EVAL_SEED + 1000 s + i``: never a demo's seed."""
+VALIDATION_SEED = 20_000_000
+"""Validation episodes of run seed s use env seeds ``VALIDATION_SEED + 1000 s + i``: disjoint from the test
+episodes (which end below 10,000,000 for any run seed below 9,900), the demos and the probes."""
+#: Episode seed ranges by split: budgets and other choices are made on ``validation``, tables report ``test``.
+SPLITS = {"test": EVAL_SEED, "validation": VALIDATION_SEED}
 
 _VIEW_SET = re.compile(r"^(?P<views>[A-Za-z0-9_\-+]+?)(@(?P<az>[+-]?\d+(\.\d+)?))?$")
 
@@ -73,8 +78,11 @@ def parse_view_sets(text: str | Sequence[str]) -> list[ViewSet]:
     return [parse_view_set(t) for t in items]
 
 
-def eval_seeds(run_seed: int, episodes: int) -> list[int]:
-    return [EVAL_SEED + 1000 * run_seed + i for i in range(episodes)]
+def eval_seeds(run_seed: int, episodes: int, split: str = "test") -> list[int]:
+    """The env seeds of run ``run_seed``'s ``episodes`` evaluation episodes on ``split`` (:data:`SPLITS`)."""
+    if split not in SPLITS:
+        raise unknown("split", split, SPLITS)
+    return [SPLITS[split] + 1000 * run_seed + i for i in range(episodes)]
 
 
 def make_eval_env(env_id: str, vs: ViewSet, jitter: str, width: int = 64, quality: str = "fast") -> gym.Env:

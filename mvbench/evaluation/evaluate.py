@@ -31,9 +31,10 @@ from mvbench.data.demo_sets import demo_set
 from mvbench.encoders.base import LatentActionEncoder
 from mvbench.envs.registry import check_views, get_task
 from mvbench.envs.spec import expert_for
-from mvbench.errors import MvbenchError
+from mvbench.errors import MvbenchError, unknown
 from mvbench.evaluation.closed_loop import (
     EPISODE_BATCH,
+    SPLITS,
     ViewSet,
     eval_seeds,
     make_eval_env,
@@ -43,7 +44,7 @@ from mvbench.evaluation.closed_loop import (
 )
 from mvbench.evaluation.env_threads import EnvThreads
 from mvbench.evaluation.features import episode_features, episode_latents, prompt_latents
-from mvbench.evaluation.frozen import check_input, load_frozen
+from mvbench.evaluation.frozen import check_init_seed, check_input, load_frozen
 from mvbench.evaluation.policies import PROTOCOLS, policy_class
 from mvbench.evaluation.policies.base import EpisodeFeatures, Policy
 from mvbench.evaluation.results import cell_path, git_sha, provenance, read_row, wilson, write_row
@@ -82,6 +83,15 @@ class EvalConfig:
     episodes: int = field(default=20, metadata=option("evaluation episodes per cell (default %(default)s)"))
     seeds: list[int] = field(default_factory=lambda: [0], metadata=option(
         "comma-separated run seeds (default %(default)s)", parse=INTS))  # fmt: skip
+    split: str = field(default="test", metadata=option(
+        "episode seeds to evaluate on: test (the tables) or validation (choosing budgets and settings; "
+        "disjoint seeds) (default %(default)s)"))  # fmt: skip
+    """Which episode seeds the cells evaluate on (:data:`~mvbench.evaluation.closed_loop.SPLITS`): ``test`` for the
+    tables, ``validation`` for every choice made before them (budgets, demo counts), never the test episodes."""
+    init_seed: int | None = field(default=None, metadata=option(
+        "seed of an encoder built without a checkpoint, e.g. random-cnn's initialisation (default: its own)"))  # fmt: skip
+    """The ``seed`` of an encoder built without a checkpoint (random-cnn's initialisation, its "pretraining seed"
+    in a table's runs); None: the class's default. Only for classes whose constructor takes ``seed``."""
     budget: int | None = field(default=None, metadata=option("policy gradient steps (default: the protocol's)"))
     """Policy gradient steps (default: the protocol's); the headline is the policy at the end of it."""
     curve: int = field(default=0, metadata=option("also evaluate N policy checkpoints (AUC, max, last-4)"))
@@ -164,6 +174,8 @@ def plan(cfg: EvalConfig) -> Plan:
     checks.positive_int("--width", cfg.width, MAX_IMAGE_SIZE)
     get_quality(cfg.quality)
     checks.seed_list("--seeds", cfg.seeds)
+    if cfg.split not in SPLITS:
+        raise unknown("--split", cfg.split, SPLITS)
     budget = cls.default_steps if cfg.budget is None else cfg.budget
     if not checks.is_int(budget) or not checks.is_int(cfg.curve) or budget <= 0 or not 0 <= cfg.curve <= budget:
         raise MvbenchError(f"--budget must be positive and --curve in [0, budget]; got {budget} and {cfg.curve}")
@@ -171,6 +183,8 @@ def plan(cfg: EvalConfig) -> Plan:
     # the encoder last: its checks read a checkpoint's config.json, and must see every view it will encode
     views = list(dict.fromkeys([v for vs in train + evals for v in vs.views] + prompts))
     enc_cls = check_input(cfg.encoder, cfg.checkpoint, views, cfg.width)
+    if cfg.init_seed is not None:
+        check_init_seed(cfg.encoder, enc_cls, cfg.checkpoint, cfg.init_seed)
     if prompts and not issubclass(enc_cls, LatentActionEncoder):
         raise MvbenchError(f"protocol {cfg.protocol!r} needs a latent-action encoder; {cfg.encoder!r} is not one")
     return Plan(cfg, train, evals, prompts, cls, budget)
@@ -216,7 +230,10 @@ def cells(p: Plan, encoder_cls: type, weights_hash: str) -> list[Cell]:
         for vs in p.eval_sets:
             for pv in p.prompt_views or [None]:
                 ident = {**train, "eval_view": vs.label, "eval_jitter": p.cfg.eval_jitter, "episodes": p.cfg.episodes,
-                         "prompt_view": pv, "env_max_steps": get_task(p.cfg.env).max_episode_steps}  # fmt: skip
+                         "prompt_view": pv, "env_max_steps": get_task(p.cfg.env).max_episode_steps,
+                         # the test split is what every cell recorded before splits existed: left out, so
+                         # that those cells keep their hashes
+                         **({"split": p.cfg.split} if p.cfg.split != "test" else {})}  # fmt: skip
                 out.append(Cell(vs, seed, pv, ident, stable_hash(ident, 20)))
     return out
 
@@ -353,8 +370,9 @@ def _row(p: Plan, cell: Cell, encoder, outcomes_by_step: dict[int, list[dict]], 
         "policy_version": ident["policy_version"], "train_views": ",".join(vs.label for vs in p.train_sets),
         "eval_view": cell.label, "train_jitter": c.train_jitter, "eval_jitter": c.eval_jitter, "width": c.width,
         "quality": c.quality, "azimuth_offset": cell.vs.azimuth, "shift_deg": shift,
-        "in_distribution": in_distribution(p, cell.vs), "pretrain_seed": pretrain_seed(c.checkpoint),
-        "pretrain_steps": pretrain_steps(c.checkpoint), "seed": cell.seed,
+        "in_distribution": in_distribution(p, cell.vs),
+        "pretrain_seed": c.init_seed if c.init_seed is not None else pretrain_seed(c.checkpoint),
+        "pretrain_steps": pretrain_steps(c.checkpoint), "seed": cell.seed, "split": c.split,
         "demos": c.demos, "budget": p.budget, "n": len(final), "successes": succ, "success": succ / len(final),
         "ci_low": lo, "ci_high": hi, "auc": auc, "max": mx, "last4": last4,
         "mean_length": float(np.mean([o["length"] for o in final])), "harness_version": ident["harness_version"],
@@ -432,7 +450,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
     torch.set_num_threads(cfg.threads)
     all_views = [v for vs in p.train_sets + p.eval_sets for v in vs.views]
     encoder = load_frozen(cfg.encoder, cfg.checkpoint, views=list(dict.fromkeys(all_views)), image_size=cfg.width,
-                          task=get_task(cfg.env))  # fmt: skip
+                          task=get_task(cfg.env), init_seed=cfg.init_seed)  # fmt: skip
     if p.prompt_views and not isinstance(encoder, LatentActionEncoder):
         raise MvbenchError(f"protocol 'latent-prompt' needs a latent-action encoder; {cfg.encoder!r} is not one")
     out = Path(cfg.out)
@@ -487,7 +505,7 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
 
                 with timed("episodes"):
                     results[step] = run_episodes(envs, cell.vs, encoder, policies[step],
-                                                 eval_seeds(cell.seed, cfg.episodes), prompts, on_episode=tick)  # fmt: skip
+                                                 eval_seeds(cell.seed, cfg.episodes, cfg.split), prompts, on_episode=tick)  # fmt: skip
         finally:
             envs.close()
             if prompt_env is not None:

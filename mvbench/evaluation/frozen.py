@@ -94,6 +94,19 @@ def check_input(encoder: str, checkpoint: str | None, views: Sequence[str], imag
     return cls
 
 
+def check_init_seed(encoder: str, cls: type[FrozenEncoder], checkpoint: str | None, seed: int) -> None:
+    """Refuse an ``init_seed`` that would not be used: with a checkpoint (its weights are fixed), or for a class
+    whose constructor takes no ``seed``."""
+    from mvbench import checks
+
+    checks.seed("--init-seed", seed)
+    if checkpoint or _pretrainable(cls):
+        raise MvbenchError(f"--init-seed {seed} seeds an encoder built without a checkpoint; {encoder!r} is "
+                           "loaded from one: vary its pretraining seed instead")  # fmt: skip
+    if "seed" not in inspect.signature(cls.__init__).parameters:
+        raise MvbenchError(f"encoder {encoder!r} takes no seed (nothing in it is random): drop --init-seed {seed}")
+
+
 def _pretrainable(cls: type) -> bool:
     from mvbench.encoders.base import Pretrainable
 
@@ -101,9 +114,10 @@ def _pretrainable(cls: type) -> bool:
 
 
 def load_frozen(encoder: str, checkpoint: str | None = None, views: Sequence[str] | None = None,
-                image_size: int | None = None, task=None) -> FrozenEncoder:  # fmt: skip
+                image_size: int | None = None, task=None, init_seed: int | None = None) -> FrozenEncoder:  # fmt: skip
     """The frozen encoder ``encoder`` (an id, ``module:Class`` or ``file.py:Class``), ready for ``encode``;
-    one without weights is built for ``task`` (a TaskSpec; :meth:`FrozenEncoder.task_config`) when given."""
+    one without weights is built for ``task`` (a TaskSpec; :meth:`FrozenEncoder.task_config`) when given, with
+    ``seed=init_seed`` when that is given (:func:`check_init_seed`)."""
     from mvbench.encoders.base import Pretrainable
     from mvbench.encoders.weights import load_encoder
 
@@ -116,7 +130,10 @@ def load_frozen(encoder: str, checkpoint: str | None = None, views: Sequence[str
             f"{encoder} --dataset DATA --out DIR`)"
         )
     else:
-        enc = build_encoder(encoder, **(cls.task_config(task) if task is not None else {}))
+        if init_seed is not None:
+            check_init_seed(encoder, cls, checkpoint, init_seed)
+        kwargs = {**(cls.task_config(task) if task is not None else {}), **({} if init_seed is None else {"seed": init_seed})}
+        enc = build_encoder(encoder, **kwargs)
         enc.weights_hash = state_hash(enc)
     if views is not None:
         enc.check_views(list(views))

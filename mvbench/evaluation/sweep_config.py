@@ -19,14 +19,15 @@ import yaml
 
 from mvbench import checks
 from mvbench.errors import MvbenchError, unknown
+from mvbench.evaluation.closed_loop import SPLITS
 from mvbench.evaluation.evaluate import EvalConfig, plan
 from mvbench.sim.cameras import MAX_IMAGE_SIZE
 from mvbench.sim.render import get_quality
 
 #: Top-level keys: the lists the sweep crosses, where the results go, and settings shared by every cell.
 LIST_KEYS = ("encoders", "envs", "pretrain_seeds", "seeds", "protocols", "evaluations")
-SETTING_KEYS = ("demos", "episodes", "budget", "curve", "width", "quality", "prompt_views", "prompt_k")
-TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", *SETTING_KEYS)
+SETTING_KEYS = ("demos", "episodes", "budget", "curve", "width", "quality", "prompt_views", "prompt_k", "split")
+TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", "pair_seeds", *SETTING_KEYS)
 REQUIRED_KEYS = ("out", "encoders", "envs")
 #: Keys of one entry of ``evaluations``: what the policy is trained on and what it is evaluated on, and for
 #: which of the sweep's encoders (``encoders``, default all: an encoder that cannot encode a view, like
@@ -48,12 +49,17 @@ class Unit:
     cells: int
     pretrain_steps: int | None = None
     """The pretraining budget of the checkpoint (None: the encoder's CPU default, or nothing to pretrain)."""
+    init_seed: int | None = None
+    """The seed of an encoder built without a checkpoint (random-cnn's initialisation; None: its default)."""
 
     @property
     def name(self) -> str:
         steps = "" if self.pretrain_steps is None else f", {self.pretrain_steps} steps"
         seed = "" if self.pretrain_seed is None else f" (pretrain seed {self.pretrain_seed}{steps})"
-        return f"{self.encoder}{seed} on {self.env}"
+        init = "" if self.init_seed is None else f" (init seed {self.init_seed})"
+        seeds = self.configs[0].seeds if self.configs else [0]
+        policy = f", policy seed {seeds[0]}" if len(seeds) == 1 and seeds != [0] else ""  # a paired run's
+        return f"{self.encoder}{seed}{init} on {self.env}{policy}"
 
 
 @dataclass
@@ -180,6 +186,8 @@ def _settings(data: dict) -> dict:
         checks.positive_int("budget", s["budget"])
     checks.non_negative_int("curve", s["curve"])
     get_quality(_string("quality", s["quality"]))
+    if _string("split", s["split"]) not in SPLITS:
+        raise unknown("split", s["split"], SPLITS)
     s["prompt_views"] = _views("prompt_views", s["prompt_views"])
     return s
 
@@ -217,16 +225,17 @@ def _evaluations(value, encoders: list[str]) -> list[dict]:
 
 
 def _unit(encoder: str, pretrain_seed: int | None, pretrain_steps: int | None, env: str, data: dict,
-          evaluations: list[dict], settings: dict) -> Unit:  # fmt: skip
-    """The unit's EvalConfigs, each validated by plan(); two evaluations may not share a cell."""
+          evaluations: list[dict], settings: dict, seeds: list[int], init_seed: int | None = None) -> Unit:  # fmt: skip
+    """The unit's EvalConfigs (policy seeds ``seeds``), each validated by plan(); two evaluations may not share
+    a cell."""
     configs, cells, seen = [], 0, {}
     for i, entry in enumerate(evaluations):
         if encoder not in entry["encoders"]:
             continue
         ev = {k: v for k, v in entry.items() if k != "encoders"}
         for protocol in data["protocols"]:
-            cfg = EvalConfig(encoder=encoder, checkpoint=None, env=env, protocol=protocol, seeds=list(data["seeds"]),
-                             out=data["out"], threads=1, **ev, **settings)  # fmt: skip
+            cfg = EvalConfig(encoder=encoder, checkpoint=None, env=env, protocol=protocol, seeds=list(seeds),
+                             out=data["out"], threads=1, init_seed=init_seed, **ev, **settings)  # fmt: skip
             try:
                 p = plan(cfg)
             except MvbenchError as exc:
@@ -240,7 +249,32 @@ def _unit(encoder: str, pretrain_seed: int | None, pretrain_steps: int | None, e
                 seen[key] = i
             configs.append(cfg)
             cells += len(p.eval_sets) * len(cfg.seeds) * max(1, len(p.prompt_views))
-    return Unit(encoder, pretrain_seed, env, configs, cells, pretrain_steps)
+    return Unit(encoder, pretrain_seed, env, configs, cells, pretrain_steps, init_seed)
+
+
+def _runs(encoder: str, data: dict, pretrained: list[str]) -> list[tuple[int | None, int | None, list[int]]]:
+    """(pretraining seed, init seed, policy seeds) of each of ``encoder``'s units.
+
+    Crossed (the default): every pretraining seed with every policy seed; an encoder with nothing to pretrain
+    has one unit with every policy seed. Paired (``pair_seeds: true``): run i is (``pretrain_seeds[i]``,
+    ``seeds[i]``), so that each run varies both; an encoder with nothing to pretrain whose constructor takes a
+    ``seed`` (random-cnn) has its initialisation seeded by ``pretrain_seeds[i]`` in run i, others one unit with
+    every policy seed."""
+    if encoder in pretrained:
+        if data["pair_seeds"]:
+            return [(ps, None, [s]) for ps, s in zip(data["pretrain_seeds"], data["seeds"], strict=True)]
+        return [(ps, None, list(data["seeds"])) for ps in data["pretrain_seeds"]]
+    if data["pair_seeds"] and _takes_seed(encoder):
+        return [(None, ps, [s]) for ps, s in zip(data["pretrain_seeds"], data["seeds"], strict=True)]
+    return [(None, None, list(data["seeds"]))]
+
+
+def _takes_seed(encoder: str) -> bool:
+    import inspect
+
+    from mvbench.encoders.registry import encoder_class
+
+    return "seed" in inspect.signature(encoder_class(encoder).__init__).parameters
 
 
 def _parse(path: str, data: dict) -> Sweep:
@@ -271,17 +305,25 @@ def _parse(path: str, data: dict) -> Sweep:
             raise MvbenchError(f"protocols: {exc}") from None
     _seeds("pretrain_seeds", data["pretrain_seeds"])
     _seeds("seeds", data["seeds"])
+    data.setdefault("pair_seeds", False)
+    if not isinstance(data["pair_seeds"], bool):
+        raise MvbenchError(f"pair_seeds must be true or false; got {data['pair_seeds']!r}")
+    if data["pair_seeds"] and len(data["pretrain_seeds"]) != len(data["seeds"]):
+        raise MvbenchError(f"pair_seeds pairs pretrain_seeds[i] with seeds[i]: give as many of each; got "
+                           f"{len(data['pretrain_seeds'])} pretrain_seeds and {len(data['seeds'])} seeds")  # fmt: skip
     pretrained = [e for e in data["encoders"] if needs_checkpoint(e)]
     budgets = _pretrain_steps(data["pretrain_steps"], data["encoders"], pretrained) if "pretrain_steps" in data else {}
     evaluations, settings = _evaluations(data["evaluations"], data["encoders"]), _settings(data)
     # Seed-major order: the encoders with nothing to pretrain first, then every pretrained encoder's units of
     # the first pretraining seed, then of the next, so that a sweep stopped part-way (it runs over days) has
     # every encoder at the same number of pretraining seeds, and its table is a fair, smaller one.
+    runs = {e: _runs(e, data, pretrained) for e in data["encoders"]}
     units = [
-        _unit(encoder, ps, steps, env, data, evaluations, settings)
-        for ps in [None, *data["pretrain_seeds"]]
+        _unit(encoder, ps, steps, env, data, evaluations, settings, seeds, init)
+        for phase in [None, *range(len(data["pretrain_seeds"]))]
         for encoder in data["encoders"]
-        if (ps is None) != (encoder in pretrained)  # nothing to pretrain: one unit, with no seed
+        for i, (ps, init, seeds) in enumerate(runs[encoder])
+        if (phase is None) == (encoder not in pretrained) and (phase is None or i == phase)
         for steps in budgets.get(encoder, [None])  # None: the encoder's CPU default
         for env in data["envs"]
     ]

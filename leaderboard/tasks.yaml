@@ -1,0 +1,41 @@
+# Task admission (issue "Leaderboard v2"): which tasks need the image and can be solved from it.
+# Every candidate is an env, its train views and its demo count; `mvbench tasks` measures state, pixels and
+# blind BC in view over 3 policy seeds on the VALIDATION episodes (never the test episodes a table reports)
+# and whether the train camera sees the task's key points, then writes leaderboard/tasks.csv and tasks.md.
+# Resumable (the cells are ordinary `mvbench evaluate` cells under `out`):
+#
+#   mvbench tasks leaderboard/tasks.yaml --dry-run
+#   mvbench tasks leaderboard/tasks.yaml --workers 2
+#
+# The demo counts start from what the published ladders needed (docs/evaluation.md: robosuite 300, Fetch 500,
+# Meta-World 50); a candidate refused for too few demos gets a second entry with more, chosen here, on
+# validation episodes.
+out: runs/tasks
+split: validation
+seeds: [0, 1, 2]
+episodes: 20
+visibility_episodes: 50
+tasks:
+  - {env: MultiView-PickPlace-v0, demos: 50}
+  - {env: MultiView-Reach-v0, demos: 50}
+  - {env: MultiView-Push-v0, demos: 50}
+  - {env: MultiView-DrawerOpen-v0, demos: 50}
+  - {env: MultiView-ButtonPress-v0, demos: 50}
+  - {env: MultiView-DoorOpen-v0, demos: 50}
+  - env: MultiView-ButtonPress-v0
+    demos: 50
+    train_views: right
+    note: "the button faces the robot: from front it is behind its box in every episode; right sees it"
+  - env: MultiView-DrawerOpen-v0
+    demos: 50
+    train_views: right
+    note: "the handle faces the robot: from front the drawer hides it in most episodes; right sees it"
+  - env: MultiView-DoorOpen-v0
+    demos: 50
+    train_views: right
+    note: "the handle faces the robot: from front the door hides it; right sees it"
+  - {env: MultiView-Lift-v0, demos: 300}
+  - {env: MultiView-Stack-v0, demos: 300}
+  - {env: MultiView-FetchReach-v0, demos: 500}
+  - {env: MultiView-FetchPush-v0, demos: 500}
+  - {env: MultiView-FetchPickAndPlace-v0, demos: 500}
