@@ -20,6 +20,9 @@ evaluate, probe, bench, check_encoder) reads everything it needs from them:
   ``_privileged()``         object and goal positions etc.: ``info["privileged_state"]`` (experts, oracle)
   ``_backend_state()``      the Python-side state a pickle must carry (``_restore_backend_state``)
   ``_failed()``             optional: whether this step ended the episode in failure (a collision)
+  ``_scene_parts()``        optional: which geoms are the table, floor and walls, which lights to vary and
+                            where distractors may stand (a :class:`~mvbench.sim.scenes.SceneParts`);
+                            without it the env has only the ``fixed`` scene
   ========================  ===================================================================
 
   plus ``self.action_space`` (a ``Box``, set in ``_make_sim``), ``STATE_DIM`` (the length of ``obs["state"]``) and
@@ -33,12 +36,14 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import seeding
 
 from mvbench.envs.spec import TaskSpec
 from mvbench.errors import MvbenchError, unknown
@@ -56,9 +61,12 @@ from mvbench.sim.cameras import (
 )
 from mvbench.sim.jitter import Jitter, Shake, for_view_kind, parse_jitter
 from mvbench.sim.render import MultiViewRenderer, RenderQuality, get_quality
+from mvbench.sim.scenes import FIXED, SCENES, Scene, SceneParts, Scenery, primitives
 from mvbench.timing import timed
 
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+_SCENE_STREAM = 0x5CE4E
+"""Mixed with an episode's task and camera seeds to seed its scene: a third stream, drawn from neither."""
 
 
 class MultiViewEnv(gym.Env):
@@ -68,7 +76,8 @@ class MultiViewEnv(gym.Env):
     **Info** ``success`` (bool), ``privileged_state``, ``cameras[view]`` (``intrinsics`` 3x3,
     ``extrinsics`` 4x4 world-to-camera in the OpenCV convention, ``params`` the parameters used,
     ``offset`` the sampled offset, ``angular_distance`` degrees from the nominal pose), ``sim_state``
-    (see :meth:`get_sim_state`) and the backend's own terms under ``info[backend]``.
+    (see :meth:`get_sim_state`), ``scene`` (the episode's scene: ``name``, ``id``, ``params``; see
+    :mod:`mvbench.sim.scenes`) and the backend's own terms under ``info[backend]``.
 
     **Arguments** common to every backend (plain JSON values, so a config file can hold them)
         views: names from the task's view table and/or view dicts (see :func:`mvbench.sim.cameras.view_from_dict`).
@@ -83,6 +92,10 @@ class MultiViewEnv(gym.Env):
         render_threads: threads that render the views in parallel, each with its own GL context
             (default: one per view, at most one per CPU core and at most 4; use 1 when many envs
             already share the cores, e.g. in an async vector env). Images do not depend on it.
+        scene: ``"fixed"`` (default: the backend's own scene), ``"randomised"`` (table, floor and wall
+            colours, lights and distractors drawn per episode from the episode's seed) or
+            ``"randomised-heldout"`` (drawn from disjoint ranges); see :mod:`mvbench.sim.scenes`. The
+            simulation, the privileged state and the expert do not depend on it, only the pixels.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
@@ -123,6 +136,11 @@ class MultiViewEnv(gym.Env):
     def _restore_backend_state(self, state: dict[str, Any]) -> None:
         pass
 
+    def _scene_parts(self) -> SceneParts | None:
+        """The table, floor and wall geoms, the lights and the distractors' free areas of this env's model
+        (called once, after ``_make_sim``); None: the env has only the ``fixed`` scene."""
+        return None
+
     # ------------------------------------------------------------------ construction
     def __init__(
         self,
@@ -137,7 +155,10 @@ class MultiViewEnv(gym.Env):
         terminate_on_success: bool = True,
         render_mode: str | None = None,
         render_threads: int | None = None,
+        scene: str = "fixed",
     ) -> None:
+        if not isinstance(scene, str) or scene not in SCENES:
+            raise unknown("scene", scene, SCENES)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise unknown("render_mode", render_mode, self.metadata["render_modes"])
         self.task_spec = spec
@@ -145,6 +166,7 @@ class MultiViewEnv(gym.Env):
             views=list(views) if views is not None else None, width=width, height=height,
             jitter=jitter, shake=shake, quality=quality, max_episode_steps=max_episode_steps,
             terminate_on_success=terminate_on_success, render_mode=render_mode, render_threads=render_threads,
+            scene=scene,
         )  # fmt: skip
         self.views: list[View] = _resolve_views(spec.views, views, width, height)
         self.jitters: dict[str, Jitter] = _resolve_jitter(jitter, spec.views, self.views)
@@ -166,6 +188,13 @@ class MultiViewEnv(gym.Env):
                          "env_id": spec.env_id, "backend": spec.backend}  # fmt: skip
 
         self.model, self.data = self._make_sim()
+        self.scene = scene
+        self._scenery: Scenery | None = None
+        self._scene: Scene = FIXED
+        self._scene_record = json.dumps(FIXED.to_dict())
+        self._scene_extras: tuple = ()
+        if scene != "fixed":
+            self._scenery_for(spec.env_id)  # no hook: refused now, not at the first reset
         self.observation_space = spaces.Dict(
             {
                 "pixels": spaces.Dict(
@@ -187,10 +216,10 @@ class MultiViewEnv(gym.Env):
         """Reset; ``options={"offsets": {view: {"azimuth": 30, ...}}}`` fixes views' offsets this episode."""
         fixed = self._fixed_offsets(options)  # checked before the episode changes anything
         super().reset(seed=seed)
-        # two independent streams from the master RNG: the task layout does not depend on the cameras
-        task_seed, cam_seed = (int(x) for x in self.np_random.integers(0, 2**63 - 1, size=2))
+        task_seed, cam_seed = _episode_seeds(self.np_random)
         self._cam_rng = np.random.default_rng(cam_seed)
         self._reset_sim(task_seed)
+        self.set_scene(self._draw_scene(task_seed, cam_seed))
         self._started = True
         self._offsets = {v.name: self.jitters[v.name].sample(self._cam_rng) for v in self.views}
         self._offsets.update(fixed)
@@ -262,6 +291,40 @@ class MultiViewEnv(gym.Env):
             out[name] = off
         return out
 
+    # ------------------------------------------------------------------ scenes
+    def current_scene(self) -> Scene:
+        """The scene this episode is drawn in (``info["scene"]`` is its :meth:`~mvbench.sim.scenes.Scene.to_dict`)."""
+        return self._scene
+
+    def scene_for_seed(self, seed: int) -> Scene:
+        """The scene ``reset(seed=seed)`` draws under this env's ``scene`` argument (nothing changes)."""
+        return self._draw_scene(*_episode_seeds(seeding.np_random(seed)[0]))
+
+    def set_scene(self, scene: Scene | Mapping[str, Any] | None) -> None:
+        """Show ``scene`` (a :class:`~mvbench.sim.scenes.Scene`, a stored ``info["scene"]`` record, or None for
+        ``fixed``) from now on, e.g. to re-render a stored episode; the simulator state is not touched."""
+        scene = scene if isinstance(scene, Scene) else Scene.from_dict(scene)
+        if scene.name == "fixed" and self._scene.name == "fixed":
+            return  # the backend's own scene: no model array is ever written
+        self._scenery_for(self.task_spec.env_id).apply(self.model, scene)
+        mujoco.mj_camlight(self.model, self.data)  # the lights' world directions, for this frame's render
+        self._scene, self._scene_record, self._scene_extras = scene, json.dumps(scene.to_dict()), primitives(scene)
+
+    def _draw_scene(self, task_seed: int, cam_seed: int) -> Scene:
+        if self.scene == "fixed":
+            return FIXED
+        rng = np.random.default_rng([task_seed, cam_seed, _SCENE_STREAM])
+        return self._scenery_for(self.task_spec.env_id).sample(self.scene, rng)
+
+    def _scenery_for(self, env_id: str) -> Scenery:
+        if self._scenery is None:
+            parts = self._scene_parts()
+            if parts is None:
+                raise MvbenchError(f"{env_id} has only the fixed scene (its backend names no scene parts); "
+                                   f"valid choices: fixed")  # fmt: skip
+            self._scenery = Scenery(self.model, parts)
+        return self._scenery
+
     # ------------------------------------------------------------------ cameras and rendering
     def camera_poses(self, offsets: Mapping[str, ViewOffset] | None = None) -> dict:
         """World poses of every view for the current simulator state (offsets default to this episode's)."""
@@ -296,7 +359,9 @@ class MultiViewEnv(gym.Env):
                 self.model, [(v.width, v.height) for v in self.views], self.render_quality(), self.render_threads
             )
         with timed("render"):
-            images = self._renderer.render(self.model, self.data, [poses[v.name] for v in self.views])
+            images = self._renderer.render(
+                self.model, self.data, [poses[v.name] for v in self.views], self._scene_extras
+            )
         return {v.name: img for v, img in zip(self.views, images, strict=False)}
 
     def camera_info(self, poses: Mapping, offsets: Mapping[str, ViewOffset]) -> dict[str, dict]:
@@ -331,6 +396,7 @@ class MultiViewEnv(gym.Env):
             "privileged_state": np.asarray(self._privileged(), dtype=np.float64).copy(),
             "cameras": self.camera_info(poses, offsets),
             "sim_state": self.get_sim_state(),
+            "scene": json.loads(self._scene_record),  # fresh objects every step (a buffer may keep them)
             self.task_spec.backend: dict(extra),
         }
         return {"pixels": pixels, "state": np.asarray(self._proprio(), dtype=np.float32)}, info
@@ -360,6 +426,7 @@ class MultiViewEnv(gym.Env):
             "t": self._t,
             "started": self._started,
             "backend": self._backend_state(),
+            "scene": self._scene.to_dict(),
             "sim_state": self.get_sim_state(),
         }
 
@@ -369,7 +436,15 @@ class MultiViewEnv(gym.Env):
         self._cam_rng, self._offsets, self._shakes = state["cam_rng"], state["offsets"], state["shakes"]
         self._t, self._started = state["t"], state["started"]
         self._restore_backend_state(state["backend"])
+        self.set_scene(state.get("scene"))
         self.set_sim_state(state["sim_state"])
+
+
+def _episode_seeds(rng: np.random.Generator) -> tuple[int, int]:
+    """An episode's task and camera seeds, two independent streams from the master RNG (so the task layout
+    does not depend on the cameras); its scene's seed mixes both (:meth:`MultiViewEnv._draw_scene`)."""
+    task_seed, cam_seed = (int(x) for x in rng.integers(0, 2**63 - 1, size=2))
+    return task_seed, cam_seed
 
 
 @functools.lru_cache(maxsize=4096)

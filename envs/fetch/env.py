@@ -14,6 +14,7 @@ from mvbench.envs.contract import MultiViewEnv
 from mvbench.envs.fetch.tasks import BY_TASK
 from mvbench.errors import MvbenchError, unknown
 from mvbench.sim._mujoco import mujoco
+from mvbench.sim.scenes import SceneParts, geoms_of
 
 #: gymnasium-robotics' class for each task (module, class name)
 FETCH_CLASSES = {
@@ -139,6 +140,14 @@ class MultiViewFetchEnv(MultiViewEnv):
         achieved = self.data.site(self._achieved).xpos.copy()
         self._forward()
         return float(fetch.compute_reward(achieved, fetch.goal, {})), bool(fetch._is_success(achieved, fetch.goal)), {}
+
+    def _scene_parts(self) -> SceneParts:
+        """The table, the floor and the model's light; distractors stand on the table's two side strips, outside
+        the block's and the goal's ranges (15 cm around the gripper's start; table top at z = 0.4)."""
+        return SceneParts(
+            table=geoms_of(self.model, bodies=["table0"]), floor=geoms_of(self.model, names=["floor0"]),
+            free_areas=((1.1, 1.5, 0.42, 0.52, 0.4), (1.1, 1.5, 0.98, 1.08, 0.4)),
+        )  # fmt: skip
 
     def _proprio(self) -> np.ndarray:
         grip = self.data.site("robot0:grip").xpos

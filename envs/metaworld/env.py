@@ -13,6 +13,7 @@ from mvbench.envs.contract import MultiViewEnv, get_sim_state, set_sim_state
 from mvbench.envs.metaworld.tasks import BY_METAWORLD_NAME
 from mvbench.errors import unknown
 from mvbench.sim._mujoco import mujoco
+from mvbench.sim.scenes import SceneParts, geoms_of
 
 # Meta-World mutates these model arrays at every reset to place objects and goals; a stored
 # simulator state must carry them to be restored (and re-rendered) exactly.
@@ -97,6 +98,16 @@ class MultiViewMetaWorldEnv(MultiViewEnv):
 
     def _privileged(self) -> np.ndarray:
         return np.asarray(self._mw_obs, dtype=np.float64)
+
+    def _scene_parts(self) -> SceneParts:
+        """The wooden table (its top and frame), the floor, the table's metal retaining walls and Meta-World's three
+        lights; distractors stand on the table's right-hand strip and the far left corner, where none of the six
+        tasks puts an object, a goal or the door's sweep (table top at z = 0)."""
+        return SceneParts(
+            table=geoms_of(self.model, bodies=["tablelink"]), floor=geoms_of(self.model, names=["floor"]),
+            walls=geoms_of(self.model, bodies=["RetainingWall"]),
+            free_areas=((0.38, 0.6, 0.5, 0.9, 0.0), (-0.6, -0.38, 0.7, 0.9, 0.0)),
+        )  # fmt: skip
 
     def _sync_target_sites(self) -> None:
         """Meta-World writes goal markers straight into ``data.site_xpos``; put world-attached ones

@@ -15,6 +15,7 @@ from mvbench.envs.contract import MultiViewEnv
 from mvbench.envs.robosuite.tasks import BY_TASK
 from mvbench.errors import MvbenchError, unknown
 from mvbench.sim._mujoco import mujoco
+from mvbench.sim.scenes import SceneParts, geoms_of
 
 #: robosuite's observation keys that make up ``obs["state"]`` (proprioception) and ``info["privileged_state"]``
 PROPRIO_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
@@ -130,6 +131,17 @@ class MultiViewRobosuiteEnv(MultiViewEnv):
 
     def _proprio(self) -> np.ndarray:
         return np.concatenate([self._obs[k] for k in PROPRIO_KEYS]).astype(np.float32)
+
+    def _scene_parts(self) -> SceneParts:
+        """The table (top and legs), the floor, the room's six walls and robosuite's light; distractors stand in
+        the two table corners on the camera's side, outside every task's placement range (Lift: 3 cm, Stack:
+        8 cm around the centre; table top at z = 0.8)."""
+        m = self.model
+        walls = [m.geom(g).name for g in range(m.ngeom) if m.geom(g).name.startswith("wall_")]
+        return SceneParts(
+            table=geoms_of(m, bodies=["table"]), floor=geoms_of(m, names=["floor"]), walls=geoms_of(m, names=walls),
+            free_areas=((0.18, 0.34, 0.18, 0.34, 0.8), (0.18, 0.34, -0.34, -0.18, 0.8)),
+        )  # fmt: skip
 
     def _privileged(self) -> np.ndarray:
         return np.concatenate([self._obs[k] for k in PROPRIO_KEYS] + [self._obs["object-state"]]).astype(np.float64)

@@ -23,7 +23,8 @@ Inside each demo group (robomimic's names where robomimic has them)::
     cameras/<view>/intrinsics (N, 3, 3), extrinsics (N, 4, 4) (world-to-camera, OpenCV),
                   offset (N, 6) (azimuth, elevation, distance, roll, fovy, height; 5 in datasets from before height), angular_distance (N,)
     attrs: num_samples, seed, views (JSON list), view_specs (JSON: each view's nominal parameters),
-           instruction
+           instruction; scene, scene_id, scene_params (JSON) where the episode's scene is not ``fixed``
+           (:mod:`mvbench.sim.scenes`; no scene attrs: the backend's own scene, as in datasets from before)
 
 ``/data`` attrs: ``total`` (samples), ``env_args`` (JSON: env_name, env_kwargs, instruction), as
 robomimic expects. Why robomimic's layout rather than Minari: it stores simulator states for
@@ -75,6 +76,8 @@ class Episode:
     """The env's privileged state before each action (for the state oracle and probes)."""
     view_specs: dict[str, dict] | None = None
     """Each view's nominal parameters (``View.to_dict()``), so absolute poses can be recovered."""
+    scene: dict[str, Any] | None = None
+    """The episode's scene, ``info["scene"]`` (``name``, ``id``, ``params``); None: ``fixed``, the backend's own."""
 
     @property
     def views(self) -> list[str]:
@@ -90,8 +93,11 @@ class EpisodeRecorder:
     def __init__(self, views: list[str], seed: int, instruction: str, view_specs: dict[str, dict] | None = None):
         self.views, self.seed, self.instruction, self.view_specs = views, seed, instruction, view_specs
         self._steps: list[dict[str, Any]] = []
+        self.scene: dict[str, Any] | None = None
 
     def add(self, obs: dict, info: dict, action: np.ndarray, reward: float, done: bool, success: bool) -> None:
+        if not self._steps:  # one scene per episode, drawn at reset
+            self.scene = _stored_scene(info.get("scene"))
         self._steps.append(
             {
                 "action": np.asarray(action, dtype=np.float32),
@@ -132,7 +138,14 @@ class EpisodeRecorder:
             seed=self.seed,
             instruction=self.instruction,
             view_specs=self.view_specs,
+            scene=self.scene,
         )
+
+
+def _stored_scene(scene: dict[str, Any] | None) -> dict[str, Any] | None:
+    """What an episode keeps of ``info["scene"]``: nothing for ``fixed`` (a fixed-scene file is what it was
+    before scenes existed)."""
+    return None if scene is None or scene["name"] == "fixed" else dict(scene)
 
 
 # ---------------------------------------------------------------------------- temp files
@@ -199,6 +212,9 @@ def write_episode(path: Path, index: int, ep: Episode) -> None:
         g = f.create_group(f"data/demo_{index}")
         g.attrs.update(num_samples=len(ep), seed=ep.seed, views=json.dumps(ep.views), instruction=ep.instruction,
                        view_specs=json.dumps(ep.view_specs or {}))  # fmt: skip
+        scene = _stored_scene(ep.scene)
+        if scene is not None:
+            g.attrs.update(scene=scene["name"], scene_id=scene["id"], scene_params=json.dumps(scene["params"]))
         g.create_dataset("actions", data=ep.actions)
         g.create_dataset("rewards", data=ep.rewards)
         g.create_dataset("dones", data=ep.dones)
@@ -252,7 +268,14 @@ def read_episode(path: Path) -> Episode:
             seed=int(g.attrs["seed"]),
             instruction=str(g.attrs["instruction"]),
             view_specs=json.loads(g.attrs.get("view_specs", "{}")) or None,
+            scene=_read_scene(g.attrs),
         )
+
+
+def _read_scene(attrs) -> dict[str, Any] | None:
+    if "scene" not in attrs:
+        return None
+    return {"name": str(attrs["scene"]), "id": str(attrs["scene_id"]), "params": json.loads(attrs["scene_params"])}
 
 
 def finished_episodes(root: Path) -> list[int]:

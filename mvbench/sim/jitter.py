@@ -80,13 +80,8 @@ class Jitter:
         values = {}
         for param in PARAMS:
             intervals = self.ranges.get(param, ())
-            if not intervals:
-                continue
-            lengths = np.array([hi - lo for lo, hi in intervals], dtype=float)
-            probs = lengths / lengths.sum() if lengths.sum() > 0 else np.full(len(intervals), 1 / len(intervals))
-            k = int(rng.choice(len(intervals), p=probs))
-            lo, hi = intervals[k]
-            values[param] = float(rng.uniform(lo, hi))
+            if intervals:
+                values[param] = draw_interval(rng, intervals)
         return ViewOffset(**values)
 
     def contains(self, offset: ViewOffset) -> bool:
@@ -121,6 +116,16 @@ class Jitter:
         ranges = dict(self.ranges)
         ranges["azimuth"] = tuple((lo + azimuth, hi + azimuth) for lo, hi in ranges.get("azimuth", ((0.0, 0.0),)))
         return Jitter(ranges, f"{self.name}@{azimuth:+g}")
+
+
+def draw_interval(rng: np.random.Generator, intervals: Sequence[Interval]) -> float:
+    """One number from a union of intervals: an interval picked with probability proportional to its length
+    (all equally likely when every one is a point), then uniform inside it (two draws from ``rng``)."""
+    lengths = np.array([hi - lo for lo, hi in intervals], dtype=float)
+    probs = lengths / lengths.sum() if lengths.sum() > 0 else np.full(len(intervals), 1 / len(intervals))
+    k = int(rng.choice(len(intervals), p=probs))
+    lo, hi = intervals[k]
+    return float(rng.uniform(lo, hi))
 
 
 def _sym(a: float) -> tuple[Interval, ...]:

@@ -55,6 +55,23 @@ class RenderQuality:
     skybox: bool = True
 
 
+@dataclass(frozen=True)
+class Primitive:
+    """A geom drawn into every view that is not in the simulation (a scene's distractor, :mod:`mvbench.sim.scenes`):
+    no contacts, no state, added to the scene after MuJoCo's own geoms."""
+
+    type: int
+    """``mujoco.mjtGeom`` (box, sphere, cylinder, capsule, ...)."""
+    size: np.ndarray
+    """MuJoCo's geom size (3,) (half-sizes; radius and half-length)."""
+    pos: np.ndarray
+    """World position (3,)."""
+    mat: np.ndarray
+    """World orientation, a row-major 3x3 rotation (9,)."""
+    rgba: np.ndarray
+    """Colour (4,), float32."""
+
+
 QUALITIES: dict[str, RenderQuality] = {
     "fast": RenderQuality("fast", shadows=False, multisamples=0, mesh_fraction=0.25),
     "full": RenderQuality("full", shadows=True, multisamples=None, mesh_fraction=None),
@@ -111,9 +128,16 @@ class _ViewGroup:
         self._far = model.vis.map.zfar * model.stat.extent
         self._headlight = bool(model.vis.headlight.active)
 
-    def render(self, model: mujoco.MjModel, data: mujoco.MjData, poses: Sequence[CameraPose]) -> list[np.ndarray]:
+    def render(self, model: mujoco.MjModel, data: mujoco.MjData, poses: Sequence[CameraPose],
+               extras: Sequence[Primitive] = ()) -> list[np.ndarray]:  # fmt: skip
         self._gl.make_current()
         mujoco.mjv_updateScene(model, data, self._opt, None, self._cam, mujoco.mjtCatBit.mjCAT_ALL, self._scn)
+        free = self._scn.maxgeom - self._scn.ngeom
+        if len(extras) > free:
+            raise MvbenchError(f"{len(extras)} extra geoms do not fit the scene's {free} free slots")
+        for p in extras:
+            mujoco.mjv_initGeom(self._scn.geoms[self._scn.ngeom], p.type, p.size, p.pos, p.mat, p.rgba)
+            self._scn.ngeom += 1
         x = 0
         for (w, h), pose in zip(self.sizes, poses):
             self._set_camera(pose)
@@ -185,8 +209,8 @@ class _Worker(threading.Thread):
             except BaseException as exc:  # noqa: BLE001 - handed to the caller of result()
                 self._results.put((job_id, False, exc))
 
-    def submit(self, job_id: int, model, data, poses) -> None:
-        self._requests.put((job_id, (model, data, poses)))
+    def submit(self, job_id: int, model, data, poses, *extras) -> None:
+        self._requests.put((job_id, (model, data, poses, *extras)))
 
     def result(self, job_id: int) -> list[np.ndarray]:
         """The images of job ``job_id``; results of earlier jobs still queued (a call interrupted
@@ -256,20 +280,22 @@ class MultiViewRenderer:
     def threads(self) -> int:
         return len(self._groups)
 
-    def render(self, model: mujoco.MjModel, data: mujoco.MjData, poses: Sequence[CameraPose]) -> list[np.ndarray]:
-        """Upright ``uint8`` HxWx3 images, one per pose (fresh arrays, safe to keep)."""
+    def render(self, model: mujoco.MjModel, data: mujoco.MjData, poses: Sequence[CameraPose],
+               extras: Sequence[Primitive] = ()) -> list[np.ndarray]:  # fmt: skip
+        """Upright ``uint8`` HxWx3 images, one per pose (fresh arrays, safe to keep); ``extras`` are drawn too."""
         if len(poses) != len(self.sizes):
             raise ValueError(f"expected {len(self.sizes)} poses, got {len(poses)}")
         self._ensure_open()
         poses = list(poses)
+        tail = (tuple(extras),) if len(extras) else ()  # none: the groups are called as they always were
         self._job += 1
         for worker, s in zip(self._workers, self._slices[1:]):
-            worker.submit(self._job, model, data, poses[s])
+            worker.submit(self._job, model, data, poses[s], *tail)
         # every group's result is collected even after one has failed, so none is left queued to be
         # returned by the next call as that frame's images
         error: BaseException | None = None
         try:
-            images = self._local.render(model, data, poses[self._slices[0]])
+            images = self._local.render(model, data, poses[self._slices[0]], *tail)
         except BaseException as exc:  # noqa: BLE001 - re-raised below
             error, images = exc, []
         for worker in self._workers:

@@ -16,6 +16,7 @@ from mvbench.envs.registry import register_task
 from mvbench.envs.spec import TaskSpec
 from mvbench.sim._mujoco import mujoco
 from mvbench.sim.cameras import OrbitView
+from mvbench.sim.scenes import SceneParts, geoms_of
 
 XML = """
 <mujoco model="toy-reach">
@@ -70,9 +71,18 @@ class ToyReachEnv(MultiViewEnv):
     def _step_sim(self, action: np.ndarray):
         self.data.ctrl[:] = np.clip(action, -1.0, 1.0)
         mujoco.mj_step(self.model, self.data, nstep=5)
+        # mj_step leaves positions one substep behind the state it ends in: bring them up to it (no dynamics),
+        # so that what is rendered is the stored simulator state, which a dataset re-renders exactly
+        mujoco.mj_kinematics(self.model, self.data)
         s = self._privileged()
         dist = float(np.linalg.norm(s[:2] - s[2:]))
         return -dist, dist < 0.04, {"distance": dist}
+
+    def _scene_parts(self) -> SceneParts:
+        """What ``scene="randomised"`` varies: the table's colour and the one light (there is no floor or wall);
+        distractors stand in the table's four corners, beyond where the finger starts and the goal lies (0.36 m)."""
+        corners = tuple((x, x + 0.1, y, y + 0.1, 0.0) for x in (-0.46, 0.36) for y in (-0.46, 0.36))
+        return SceneParts(table=geoms_of(self.model, names=["table"]), free_areas=corners)
 
     def _proprio(self) -> np.ndarray:
         return self.data.qpos[:2].astype(np.float32)
