@@ -108,7 +108,6 @@ def cmd_render(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from mvbench.diagnostics.admission import TasksOptions
     from mvbench.diagnostics.bench import BenchConfig, run_bench
 
     cfg = to_config(BenchConfig, args)

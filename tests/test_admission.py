@@ -70,7 +70,7 @@ def test_the_shipped_config_is_valid_and_plans_validation_cells():
     assert cfg.split == "validation" and len(cfg.seeds) >= 3
     from mvbench.envs.registry import TASKS
 
-    manipulation = {e for e, s in TASKS.items() if s.backend != "navigation"}
+    manipulation = {e for e, s in TASKS.items() if s.backend in ("metaworld", "robosuite", "fetch")}
     assert {c.env for c in cfg.tasks} == manipulation  # every manipulation env is a candidate
 
 

@@ -101,6 +101,26 @@ def test_init_seed_seeds_random_cnn_and_is_its_pretraining_seed(tmp_path):
     assert rows[None]["pretrain_seed"] is None
 
 
+@pytest.mark.parametrize("train_jitter, eval_view, eval_jitter, expected", [
+    ("small", "front", "none", "in view"),
+    ("small", "front@+10", "none", "extrapolation"),
+    ("small", "front", "small-heldout", "extrapolation"),
+    ("large", "front@+30", "none", "interpolation"),
+    ("large", "front", "small-heldout", "interpolation"),
+    ("large", "left", "none", "extrapolation"),   # 60 degrees away; large covers +-45
+    ("medium", "front@+10", "none", "interpolation"),
+    ("medium", "front@+30", "none", "extrapolation"),
+])  # fmt: skip
+def test_shift_range_says_interpolation_inside_the_training_range(tmp_path, train_jitter, eval_view, eval_jitter,
+                                                                   expected):  # fmt: skip
+    from mvbench.evaluation.closed_loop import parse_view_set, view_shift
+    from mvbench.evaluation.evaluate import shift_range
+
+    p = plan(tiny(tmp_path, train_jitter=train_jitter, eval_views=eval_view, eval_jitter=eval_jitter))
+    vs = parse_view_set(eval_view)
+    assert shift_range(p, vs, view_shift(ENV, p.train_sets, vs)) == expected
+
+
 def test_curve_reports_auc_max_last4(tmp_path):
     (row,) = evaluate(tiny(tmp_path, eval_views="front", curve=4, episodes=1), progress=False)
     assert [c["step"] for c in row["curve"]] == [50, 100, 150, 200]

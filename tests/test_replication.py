@@ -107,7 +107,17 @@ def test_older_rows_are_read_with_the_new_columns_unrecorded(tmp_path):
     assert main(["evaluate", "--encoder", "state", *TINY, "--eval-views", "front", "--out", str(tmp_path)]) == 0
     (path,) = (tmp_path / CELLS).glob("*.json")
     row = json.loads(path.read_text())
-    assert row["schema"] == 5 and row["cpu_model"] and row["cpu_capability"] and row["host"]["cpu_model"]
+    assert row["schema"] == 6 and row["cpu_model"] and row["cpu_capability"] and row["host"]["cpu_model"]
+    assert (row["split"], row["conditioning"], row["train_scene"], row["eval_scene"], row["shift_range"]) == (
+        "test", "none", "fixed", "fixed", "in view")  # fmt: skip
+    six = ("split", "conditioning", "train_scene", "eval_scene", "shift_range")
+    for k in six:
+        del row[k]
+    path.write_text(json.dumps({**row, "schema": 5}))  # as the cells written before splits, conditions, scenes
+    old = read_row(path)
+    assert old is not None and all(old[k] is None for k in six)
+    path.write_text(json.dumps({**row, "schema": 6}))  # a current row without them is incomplete
+    assert read_row(path) is None
     for k in ("cpu_model", "cpu_capability"):
         del row[k]
     path.write_text(json.dumps({**row, "schema": 4}))  # as the cells written before the host was recorded

@@ -99,6 +99,12 @@ BAD = {  # name: (config text or changes to TINY, what the one line must name)
     "pair_seeds of unequal lists": ({"pair_seeds": True, "pretrain_seeds": [0, 1], "seeds": [0]},
                                     "give as many of each; got 2 pretrain_seeds and 1 seeds"),
     "unknown split": ({"split": "val"}, "unknown split 'val'; valid choices: test, validation"),
+    "evaluation of an env not swept": ({"evaluations": [{"envs": ["MultiView-Push-v0"]}]},
+                                       "evaluations[0].envs: unknown env id 'MultiView-Push-v0'"),
+    "env in no evaluation": ({"envs": [ENV, "MultiView-Push-v0"], "evaluations": [{"envs": [ENV]}]},
+                             "env 'MultiView-Push-v0' is in no entry of evaluations"),
+    "unknown condition": ({"evaluations": [{"condition": "rays"}]}, "unknown --condition 'rays'"),
+    "unknown scene": ({"evaluations": [{"eval_scene": "random"}]}, "unknown --eval-scene 'random'"),
 }  # fmt: skip
 
 
@@ -172,6 +178,22 @@ def test_paired_seeds_give_run_i_pretraining_seed_i_and_policy_seed_i(tmp_path, 
     assert crossed.cells == 3 + 3 + 9  # the default crosses them; random-cnn keeps its default init
 
 
+def test_an_entry_limited_to_some_envs_and_conditions_and_scenes_are_cells_of_their_own(tmp_path, monkeypatch):
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    other = "MultiView-ButtonPress-v0"
+    config = write_config(tmp_path / "sweep.yaml", encoders=["state"], envs=[ENV, other], evaluations=[
+        {"envs": [ENV], "eval_views": "front"},
+        {"envs": [ENV], "eval_views": "front", "condition": "extrinsics"},
+        {"envs": [ENV], "eval_views": "front", "train_scene": "randomised", "eval_scene": "randomised-heldout"},
+        {"envs": [other], "train_views": "right", "eval_views": "right,right@+30"}])  # fmt: skip
+    sweep = load_sweep(config)
+    by_env = {u.env: [(c.train_views, c.condition, c.train_scene, c.eval_scene) for c in u.configs] for u in sweep.units}
+    assert by_env == {ENV: [(None, "none", "fixed", "fixed"), (None, "extrinsics", "fixed", "fixed"),
+                            (None, "none", "randomised", "randomised-heldout")],  # None: the task's own
+                      other: [("right", "none", "fixed", "fixed")]}  # fmt: skip
+    assert sweep.cells == 3 + 2
+
+
 def test_each_pretraining_budget_is_a_unit(tmp_path, monkeypatch):
     monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
     config = write_config(tmp_path / "sweep.yaml", encoders=["state", "tcn", "mae"], pretrain_seeds=[0, 1],
@@ -206,7 +228,7 @@ def test_the_documented_example_and_the_smoke_config_are_valid(tmp_path, monkeyp
     config = tmp_path / "example.yaml"
     config.write_text(example.replace("out: runs/my-sweep", f"out: {tmp_path / 'out'}"))
     sweep = load_sweep(config)
-    assert (len(sweep.units), sweep.cells) == (14, 136)  # what docs/sweeps.md says it is
+    assert (len(sweep.units), sweep.cells) == (14, 124)  # what docs/sweeps.md says it is
     assert {u.pretrain_steps for u in sweep.units if u.encoder == "vipila"} == {300, 600}
     smoke = load_sweep(root / "leaderboard" / "sweeps" / "smoke.yaml")
     assert [u.name for u in smoke.units] == [f"state on {ENV}", f"random-cnn on {ENV}"] and smoke.cells == 8

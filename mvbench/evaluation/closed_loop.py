@@ -22,6 +22,7 @@ import numpy as np
 
 from mvbench.encoders.base import FrozenEncoder
 from mvbench.errors import MvbenchError, unknown
+from mvbench.evaluation.conditioning import camera_input
 from mvbench.evaluation.env_threads import EnvGroup
 from mvbench.evaluation.features import encode_frames
 from mvbench.evaluation.policies.base import Policy
@@ -85,10 +86,11 @@ def eval_seeds(run_seed: int, episodes: int, split: str = "test") -> list[int]:
     return [SPLITS[split] + 1000 * run_seed + i for i in range(episodes)]
 
 
-def make_eval_env(env_id: str, vs: ViewSet, jitter: str, width: int = 64, quality: str = "fast") -> gym.Env:
+def make_eval_env(env_id: str, vs: ViewSet, jitter: str, width: int = 64, quality: str = "fast",
+                  scene: str = "fixed") -> gym.Env:  # fmt: skip
     j = parse_jitter(jitter).shifted(vs.azimuth)
     return gym.make(env_id, views=list(vs.views), jitter={v: j for v in vs.views}, width=width, height=width,
-                    quality=quality, render_threads=1)  # fmt: skip
+                    quality=quality, render_threads=1, scene=scene)  # fmt: skip
 
 
 def view_shift(env_id: str, train: Sequence[ViewSet], evaluated: ViewSet, width: int = 64) -> float:
@@ -114,18 +116,19 @@ batch can move a number (float sums in a batched forward), so changing it needs 
 
 def run_episodes(envs: gym.Env | Sequence[gym.Env] | EnvGroup, vs: ViewSet, encoder: FrozenEncoder, policy: Policy,
                  seeds: Sequence[int], prompts: Callable[[int, gym.Env], np.ndarray] | None = None,
-                 on_episode: Callable[[dict], None] | None = None) -> list[dict]:  # fmt: skip
+                 on_episode: Callable[[dict], None] | None = None, condition: str = "none") -> list[dict]:  # fmt: skip
     """Run one episode per seed, ``len(envs)`` at a time in lockstep (a wave: the next starts when all of
     them have ended). ``envs`` stepped on the calling thread, or an :class:`EnvThreads` group stepped on
     its threads (the same episodes). ``prompts(seed, env)`` gives ``(T, Z)`` latent prompts (step t uses row
     ``min(t, T-1)``) for the latent-prompt protocol. Returns ``[{"seed", "success", "length"}, ...]`` in
     the order of ``seeds``, plus the task's ``episode_metrics`` at the episode's last step (navigation:
-    collision, spl, ...); ``on_episode`` is called as each episode ends."""
+    collision, spl, ...); ``on_episode`` is called as each episode ends. ``condition`` appends the camera
+    condition's numbers to the features (:mod:`mvbench.evaluation.conditioning`)."""
     group = envs if isinstance(envs, EnvGroup) else EnvGroup([envs] if isinstance(envs, gym.Env) else envs)
     out = []
     for start in range(0, len(seeds), len(group)):
         wave = [int(s) for s in seeds[start : start + len(group)]]
-        out += _run_wave(group, vs, encoder, policy, wave, prompts, on_episode)
+        out += _run_wave(group, vs, encoder, policy, wave, prompts, on_episode, condition)
     return out
 
 
@@ -138,7 +141,7 @@ def _step(env: gym.Env, action: np.ndarray):
 
 
 def _run_wave(group: EnvGroup, vs: ViewSet, encoder: FrozenEncoder, policy: Policy, seeds: list[int],
-              prompts, on_episode) -> list[dict]:  # fmt: skip
+              prompts, on_episode, condition: str = "none") -> list[dict]:  # fmt: skip
     """One wave of :func:`run_episodes`: episode i in ``group.envs[i]`` from ``seeds[i]``. The policy acts for
     every env on every call (a diffusion policy's action plan is shared); an ended episode's row keeps its
     last features and observation, and its actions are dropped."""
@@ -155,6 +158,10 @@ def _run_wave(group: EnvGroup, vs: ViewSet, encoder: FrozenEncoder, policy: Poli
         with timed("encode"):
             fresh = encode_frames(encoder, {v: np.stack([obs[i]["pixels"][v] for i in live]) for v in vs.views},
                                   np.stack([info[i]["privileged_state"] for i in live]))  # fmt: skip
+        if condition != "none":
+            width = obs[live[0]]["pixels"][vs.views[0]].shape[1]
+            cams = np.stack([camera_input(condition, info[i]["cameras"], vs.views, width) for i in live])
+            fresh = np.concatenate([fresh, cams.astype(fresh.dtype)], axis=1)
         if feats is None:
             feats = np.zeros((n, fresh.shape[1]), dtype=fresh.dtype)
         feats[live] = fresh

@@ -42,15 +42,17 @@ from mvbench.evaluation.closed_loop import (
     run_episodes,
     view_shift,
 )
+from mvbench.evaluation.conditioning import CONDITIONS, camera_dim, episode_camera_input
 from mvbench.evaluation.env_threads import EnvThreads
 from mvbench.evaluation.features import episode_features, episode_latents, prompt_latents
-from mvbench.evaluation.frozen import check_init_seed, check_input, load_frozen
+from mvbench.evaluation.frozen import check_init_seed, check_input, identity_id, load_frozen
 from mvbench.evaluation.policies import PROTOCOLS, policy_class
 from mvbench.evaluation.policies.base import EpisodeFeatures, Policy
 from mvbench.evaluation.results import cell_path, git_sha, provenance, read_row, wilson, write_row
 from mvbench.sim.cameras import MAX_IMAGE_SIZE
 from mvbench.sim.jitter import parse_jitter
 from mvbench.sim.render import get_quality
+from mvbench.sim.scenes import SCENES
 from mvbench.storage import file_lock, stable_hash, write_atomic
 from mvbench.timing import timed
 from mvbench.versions import code_version
@@ -78,6 +80,13 @@ class EvalConfig:
     train_jitter: str = "small"
     """Demos are rendered with this jitter (``small``: MV-MWM's training range, about +-5 deg)."""
     eval_jitter: str = "none"
+    train_scene: str = field(default="fixed", metadata=option(
+        "the demos' scene: fixed, randomised (seeded colours, lights, distractors per episode) or randomised-heldout "
+        "(default %(default)s)", choices=SCENES))  # fmt: skip
+    """The scene the demos are rendered in (:mod:`mvbench.sim.scenes`; the simulated states are the same in all)."""
+    eval_scene: str = field(default="fixed", metadata=option(
+        "the evaluation episodes' scene (default %(default)s); randomised-heldout draws from ranges no training "
+        "scene has", choices=SCENES))  # fmt: skip
     protocol: str = field(default="bc", metadata=option(f"one of {', '.join(PROTOCOLS)} (default %(default)s)"))
     demos: int = field(default=50, metadata=option("expert demos to train on (default %(default)s)"))
     episodes: int = field(default=20, metadata=option("evaluation episodes per cell (default %(default)s)"))
@@ -88,6 +97,12 @@ class EvalConfig:
         "disjoint seeds) (default %(default)s)"))  # fmt: skip
     """Which episode seeds the cells evaluate on (:data:`~mvbench.evaluation.closed_loop.SPLITS`): ``test`` for the
     tables, ``validation`` for every choice made before them (budgets, demo counts), never the test episodes."""
+    condition: str = field(default="none", metadata=option(
+        "what the policy is told about the camera: none, extrinsics (the 4x4 world-to-camera matrix) or plucker "
+        "(a Plücker ray map, encoded by a conv net trained with the policy) (default %(default)s)",
+        choices=CONDITIONS))  # fmt: skip
+    """Camera conditioning (:mod:`mvbench.evaluation.conditioning`), computed from ``info["cameras"]`` and appended
+    to the frozen features of every step, for any encoder and protocol."""
     init_seed: int | None = field(default=None, metadata=option(
         "seed of an encoder built without a checkpoint, e.g. random-cnn's initialisation (default: its own)"))  # fmt: skip
     """The ``seed`` of an encoder built without a checkpoint (random-cnn's initialisation, its "pretraining seed"
@@ -176,6 +191,14 @@ def plan(cfg: EvalConfig) -> Plan:
     checks.seed_list("--seeds", cfg.seeds)
     if cfg.split not in SPLITS:
         raise unknown("--split", cfg.split, SPLITS)
+    for name, scene in (("--train-scene", cfg.train_scene), ("--eval-scene", cfg.eval_scene)):
+        if scene not in SCENES:
+            raise unknown(name, scene, SCENES)
+    if cfg.condition not in CONDITIONS:
+        raise unknown("--condition", cfg.condition, CONDITIONS)
+    if cls.online and cfg.condition == "plucker":
+        raise MvbenchError(f"protocol {cfg.protocol!r} trains Stable-Baselines3's MLP, which cannot encode a Plücker "
+                           "map yet; use --condition extrinsics, or an offline protocol (bc, diffusion)")  # fmt: skip
     budget = cls.default_steps if cfg.budget is None else cfg.budget
     if not checks.is_int(budget) or not checks.is_int(cfg.curve) or budget <= 0 or not 0 <= cfg.curve <= budget:
         raise MvbenchError(f"--budget must be positive and --curve in [0, budget]; got {budget} and {cfg.curve}")
@@ -196,13 +219,17 @@ def _train_identity(p: Plan, encoder_cls: type, weights_hash: str, seed: int) ->
     policy's class, settings and code, and the harness version (so a code change that bumps a version
     trains and evaluates afresh instead of reusing a stale policy or cell)."""
     c = p.cfg
-    return {"env": c.env, "encoder": c.encoder, "weights_hash": weights_hash,
+    return {"env": c.env, "encoder": identity_id(c.encoder), "weights_hash": weights_hash,
             "encoder_version": code_version(encoder_cls), "protocol": c.protocol, "policy": p.policy_cls.__name__,
             "policy_config": p.policy_cls.default_config(), "policy_version": code_version(p.policy_cls),
             "harness_version": versions.HARNESS_VERSION, "train_views": [vs.label for vs in p.train_sets],
             "train_jitter": c.train_jitter, "demos": c.demos, "budget": p.budget, "curve": c.curve, "seed": seed,
             "width": c.width, "quality": c.quality,
             "prompt": [p.prompt_views[0], c.prompt_k] if p.prompt_views else None,
+            # no conditioning is what every cell recorded before conditioning existed: left out, so that
+            # those cells keep their hashes
+            **({"conditioning": c.condition} if c.condition != "none" else {}),
+            **({"train_scene": c.train_scene} if c.train_scene != "fixed" else {}),
             # the policy's weights depend on the torch thread count; the default (1) is left out of
             # the identity so that cells recorded before it was added keep their hashes
             **({"threads": c.threads} if c.threads != 1 else {})}  # fmt: skip
@@ -233,7 +260,8 @@ def cells(p: Plan, encoder_cls: type, weights_hash: str) -> list[Cell]:
                          "prompt_view": pv, "env_max_steps": get_task(p.cfg.env).max_episode_steps,
                          # the test split is what every cell recorded before splits existed: left out, so
                          # that those cells keep their hashes
-                         **({"split": p.cfg.split} if p.cfg.split != "test" else {})}  # fmt: skip
+                         **({"split": p.cfg.split} if p.cfg.split != "test" else {}),
+                         **({"eval_scene": p.cfg.eval_scene} if p.cfg.eval_scene != "fixed" else {})}  # fmt: skip
                 out.append(Cell(vs, seed, pv, ident, stable_hash(ident, 20)))
     return out
 
@@ -243,14 +271,15 @@ def _demo_episodes(p: Plan, encoder, progress: bool) -> tuple[list[EpisodeFeatur
     c = p.cfg
     views = list(dict.fromkeys(v for vs in p.train_sets for v in vs.views))
     with timed("demos"):
-        root = demo_set(c.env, c.demos, views, c.train_jitter, c.width, c.quality, progress)
+        root = demo_set(c.env, c.demos, views, c.train_jitter, c.width, c.quality, progress, scene=c.train_scene)
     eps = [ep for _, ep in ds.iter_episodes(root)]
     if not eps:
         raise MvbenchError(f"demo dataset {str(root)!r} is empty")
     prompts = None
     if p.prompt_views:
         with timed("demos"):
-            proot = demo_set(c.env, c.demos, [p.prompt_views[0]], c.train_jitter, c.width, c.quality, progress)
+            proot = demo_set(c.env, c.demos, [p.prompt_views[0]], c.train_jitter, c.width, c.quality, progress,
+                             scene=c.train_scene)  # fmt: skip
         with timed("encoding"):
             prompts = episode_latents(encoder, proot, p.prompt_views[0], c.prompt_k, progress)
     out = []
@@ -258,6 +287,8 @@ def _demo_episodes(p: Plan, encoder, progress: bool) -> tuple[list[EpisodeFeatur
         with timed("encoding"):
             feats = episode_features(encoder, root, vs.views, progress)
         for i, (f, ep) in enumerate(zip(feats, eps, strict=True)):
+            if c.condition != "none":  # the camera each demo step was rendered from, as info["cameras"] gives it
+                f = np.concatenate([f, episode_camera_input(c.condition, ep.cameras, vs.views, c.width)], axis=1)
             out.append(EpisodeFeatures(f, ep.proprio, ep.actions, None if prompts is None else prompts[i]))
     info = {"dataset": str(root), "demo_success": float(np.mean([ep.success[-1] for ep in eps])),
             "demo_steps": int(sum(len(ep) for ep in eps))}  # fmt: skip
@@ -294,7 +325,7 @@ def trained_policy(p: Plan, encoder, seed: int, demos_fn, progress: bool) -> dic
             save_file({k: v.contiguous() for k, v in state.items()}, str(weights) + ".tmp")
             Path(str(weights) + ".tmp").replace(weights)
             dims = {"obs_dim": pol.obs_dim, "proprio_dim": pol.proprio_dim, "action_dim": pol.action_dim,
-                    "prompt_dim": pol.prompt_dim}  # fmt: skip
+                    "prompt_dim": pol.prompt_dim, **({"plucker": pol.plucker} if pol.plucker else {})}  # fmt: skip
             write_atomic(meta, json.dumps({"identity": ident, "dims": dims, "config": pol.config(), "history": history,
                                            "checkpoints": steps, "fit_s": time.perf_counter() - t0, **info}, indent=2))  # fmt: skip
     m = json.loads(meta.read_text())
@@ -317,8 +348,8 @@ def _train_env_fn(p: Plan, encoder):
 
     def make() -> gym.Env:
         env = gym.make(c.env, views=list(vs.views), jitter=c.train_jitter, width=c.width, height=c.width,
-                       quality=c.quality, render_threads=1)  # fmt: skip
-        return FrozenFeatures(env, encoder, views=vs.views)
+                       quality=c.quality, render_threads=1, scene=c.train_scene)  # fmt: skip
+        return FrozenFeatures(env, encoder, views=vs.views, condition=c.condition)
 
     return make
 
@@ -326,8 +357,12 @@ def _train_env_fn(p: Plan, encoder):
 def _new_policy(p: Plan, episodes: list[EpisodeFeatures], config: dict) -> Policy:
     """A fresh policy sized for the demos, built with exactly the settings its identity records."""
     e = episodes[0]
+    # a Plücker map is the features' last columns (camera_input appends it): the policy encodes it apart
+    views = len(p.train_sets[0].views)
+    plucker = [e.features.shape[1] - camera_dim("plucker", views), views] if p.cfg.condition == "plucker" else None
     return p.policy_cls(obs_dim=e.features.shape[1], proprio_dim=e.proprio.shape[1], action_dim=e.actions.shape[1],
-                        prompt_dim=0 if e.prompts is None else e.prompts.shape[1], **config)  # fmt: skip
+                        prompt_dim=0 if e.prompts is None else e.prompts.shape[1],
+                        **({"plucker": plucker} if plucker else {}), **config)  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------ prompts
@@ -335,7 +370,7 @@ def _prompt_fn(p: Plan, encoder, view: str):
     """Latent prompts of an expert demonstration of the eval episode's own task instance, from ``view``."""
     c = p.cfg
     env = gym.make(c.env, views=[view], jitter=c.eval_jitter, width=c.width, height=c.width, quality=c.quality,
-                   render_threads=1)  # fmt: skip
+                   render_threads=1, scene=c.eval_scene)  # fmt: skip
 
     def prompts(seed: int, _eval_env) -> np.ndarray:
         obs, info = env.reset(seed=seed)
@@ -370,9 +405,10 @@ def _row(p: Plan, cell: Cell, encoder, outcomes_by_step: dict[int, list[dict]], 
         "policy_version": ident["policy_version"], "train_views": ",".join(vs.label for vs in p.train_sets),
         "eval_view": cell.label, "train_jitter": c.train_jitter, "eval_jitter": c.eval_jitter, "width": c.width,
         "quality": c.quality, "azimuth_offset": cell.vs.azimuth, "shift_deg": shift,
-        "in_distribution": in_distribution(p, cell.vs),
+        "in_distribution": in_distribution(p, cell.vs), "shift_range": shift_range(p, cell.vs, shift),
         "pretrain_seed": c.init_seed if c.init_seed is not None else pretrain_seed(c.checkpoint),
         "pretrain_steps": pretrain_steps(c.checkpoint), "seed": cell.seed, "split": c.split,
+        "conditioning": c.condition, "train_scene": c.train_scene, "eval_scene": c.eval_scene,
         "demos": c.demos, "budget": p.budget, "n": len(final), "successes": succ, "success": succ / len(final),
         "ci_low": lo, "ci_high": hi, "auc": auc, "max": mx, "last4": last4,
         "mean_length": float(np.mean([o["length"] for o in final])), "harness_version": ident["harness_version"],
@@ -408,6 +444,20 @@ def in_distribution(p: Plan, vs: ViewSet) -> bool:
     if not any(sorted(vs.views) == sorted(t.views) for t in p.train_sets):
         return False
     return parse_jitter(p.cfg.eval_jitter).shifted(vs.azimuth).overlaps(parse_jitter(p.cfg.train_jitter))
+
+
+def shift_range(p: Plan, vs: ViewSet, shift: float) -> str:
+    """Where the cell lies against the viewpoints the policy was trained on: ``in view`` (a train view set at its
+    nominal pose, as trained), ``interpolation`` (a viewpoint inside the training range that no demo had
+    exactly: a turned view within the train jitter's azimuth range, or a held-out jitter that overlaps it) or
+    ``extrapolation`` (outside it). View-diverse training (``--train-jitter medium`` or ``large``) moves cells
+    from the third to the second; docs/evaluation.md reports the two apart."""
+    if in_distribution(p, vs):
+        nominal = shift < 0.5 and p.cfg.eval_jitter in ("none", p.cfg.train_jitter)
+        return "in view" if nominal else "interpolation"
+    half = max((max(abs(lo), abs(hi)) for lo, hi in parse_jitter(p.cfg.train_jitter).ranges.get("azimuth", ())),
+               default=0.0)  # fmt: skip
+    return "interpolation" if 0.5 <= shift <= half + 1e-6 else "extrapolation"
 
 
 def _training_int(checkpoint: str | None, key: str) -> int | None:
@@ -487,7 +537,7 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
             bar.update(cfg.episodes * len(steps))
             return
         t0 = time.perf_counter()
-        envs = EnvThreads(lambda: make_eval_env(cfg.env, cell.vs, cfg.eval_jitter, cfg.width, cfg.quality),
+        envs = EnvThreads(lambda: make_eval_env(cfg.env, cell.vs, cfg.eval_jitter, cfg.width, cfg.quality, cfg.eval_scene),
                           min(EPISODE_BATCH, cfg.episodes))  # fmt: skip
         prompt_env = None
         prompts = None
@@ -505,7 +555,8 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
 
                 with timed("episodes"):
                     results[step] = run_episodes(envs, cell.vs, encoder, policies[step],
-                                                 eval_seeds(cell.seed, cfg.episodes, cfg.split), prompts, on_episode=tick)  # fmt: skip
+                                                 eval_seeds(cell.seed, cfg.episodes, cfg.split), prompts, on_episode=tick,
+                                                 condition=cfg.condition)  # fmt: skip
         finally:
             envs.close()
             if prompt_env is not None:

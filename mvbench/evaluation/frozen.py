@@ -94,6 +94,15 @@ def check_input(encoder: str, checkpoint: str | None, views: Sequence[str], imag
     return cls
 
 
+def identity_id(encoder: str) -> str:
+    """The encoder as a cell's identity names it: an adapter id's weights path (``torchvision:resnet18@PATH``) is
+    left out, since the weights hash beside it names the file's content (a key never holds a path)."""
+    prefix, sep, rest = encoder.partition(":")
+    if sep and prefix in ("torchvision", "timm") and "@" in rest:
+        return f"{prefix}:{rest.split('@', 1)[0]}"
+    return encoder
+
+
 def check_init_seed(encoder: str, cls: type[FrozenEncoder], checkpoint: str | None, seed: int) -> None:
     """Refuse an ``init_seed`` that would not be used: with a checkpoint (its weights are fixed), or for a class
     whose constructor takes no ``seed``."""
@@ -134,7 +143,9 @@ def load_frozen(encoder: str, checkpoint: str | None = None, views: Sequence[str
             check_init_seed(encoder, cls, checkpoint, init_seed)
         kwargs = {**(cls.task_config(task) if task is not None else {}), **({} if init_seed is None else {"seed": init_seed})}
         enc = build_encoder(encoder, **kwargs)
-        enc.weights_hash = state_hash(enc)
+        # an encoder loaded from a weights file of its own (imagenet-effnet-lite0, torchvision:/timm: adapters)
+        # names that file's sha256; any other is hashed from its state
+        enc.weights_hash = getattr(enc, "weights_hash", None) or state_hash(enc)
     if views is not None:
         enc.check_views(list(views))
     if image_size is not None and enc.image_size != image_size:

@@ -29,10 +29,12 @@ LIST_KEYS = ("encoders", "envs", "pretrain_seeds", "seeds", "protocols", "evalua
 SETTING_KEYS = ("demos", "episodes", "budget", "curve", "width", "quality", "prompt_views", "prompt_k", "split")
 TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", "pair_seeds", *SETTING_KEYS)
 REQUIRED_KEYS = ("out", "encoders", "envs")
-#: Keys of one entry of ``evaluations``: what the policy is trained on and what it is evaluated on, and for
-#: which of the sweep's encoders (``encoders``, default all: an encoder that cannot encode a view, like
-#: mv-mae a view it was not pretrained on, gets an entry of its own without it).
-EVALUATION_KEYS = ("train_views", "eval_views", "train_jitter", "eval_jitter", "encoders")
+#: Keys of one entry of ``evaluations``: what the policy is trained on and what it is evaluated on (views,
+#: jitters, camera conditioning, scenes), and for which of the sweep's encoders (``encoders``, default all: an
+#: encoder that cannot encode a view, like mv-mae a view it was not pretrained on, gets an entry of its own
+#: without it) and envs (``envs``, default all: a task whose train camera is another view gets its own entry).
+EVALUATION_KEYS = ("train_views", "eval_views", "train_jitter", "eval_jitter", "condition", "train_scene", "eval_scene",
+                   "encoders", "envs")  # fmt: skip
 
 
 @dataclass
@@ -192,7 +194,7 @@ def _settings(data: dict) -> dict:
     return s
 
 
-def _evaluations(value, encoders: list[str]) -> list[dict]:
+def _evaluations(value, encoders: list[str], envs: list[str]) -> list[dict]:
     """Each entry with the EvalConfig defaults filled in for the keys it leaves out (views left out: each
     env's own, ``TaskSpec.train_views`` / ``eval_views``; ``encoders`` left out: all of the sweep's)."""
 
@@ -207,20 +209,27 @@ def _evaluations(value, encoders: list[str]) -> list[dict]:
             _keys(entry, EVALUATION_KEYS)
         except MvbenchError as exc:
             raise MvbenchError(f"{where}: {exc}") from None
-        ev = {k: entry.get(k, getattr(d, k)) for k in EVALUATION_KEYS if k != "encoders"}
+        ev = {k: entry.get(k, getattr(d, k)) for k in EVALUATION_KEYS if k not in ("encoders", "envs")}
         ev["encoders"] = entry.get("encoders", encoders)
         for e in _names(f"{where}.encoders", ev["encoders"], f"[{encoders[0]}]"):
             if e not in encoders:
                 raise MvbenchError(f"{where}.encoders: {unknown('encoder', e, encoders)} (the sweep's encoders)")
+        ev["envs"] = entry.get("envs", envs)
+        for e in _names(f"{where}.envs", ev["envs"], f"[{envs[0]}]"):
+            if e not in envs:
+                raise MvbenchError(f"{where}.envs: {unknown('env id', e, envs)} (the sweep's envs)")
         for k in ("train_views", "eval_views"):  # left out: the task's own (plan() resolves it per env)
             if k in entry:
                 ev[k] = _views(f"{where}.{k}", ev[k])
-        for k in ("train_jitter", "eval_jitter"):
+        for k in ("train_jitter", "eval_jitter", "condition", "train_scene", "eval_scene"):
             _string(f"{where}.{k}", ev[k])
         out.append(ev)
     for e in encoders:
         if not any(e in ev["encoders"] for ev in out):
             raise MvbenchError(f"encoder {e!r} is in no entry of evaluations; add it to one entry's encoders")
+    for e in envs:
+        if not any(e in ev["envs"] for ev in out):
+            raise MvbenchError(f"env {e!r} is in no entry of evaluations; add it to one entry's envs")
     return out
 
 
@@ -230,9 +239,9 @@ def _unit(encoder: str, pretrain_seed: int | None, pretrain_steps: int | None, e
     a cell."""
     configs, cells, seen = [], 0, {}
     for i, entry in enumerate(evaluations):
-        if encoder not in entry["encoders"]:
+        if encoder not in entry["encoders"] or env not in entry["envs"]:
             continue
-        ev = {k: v for k, v in entry.items() if k != "encoders"}
+        ev = {k: v for k, v in entry.items() if k not in ("encoders", "envs")}
         for protocol in data["protocols"]:
             cfg = EvalConfig(encoder=encoder, checkpoint=None, env=env, protocol=protocol, seeds=list(seeds),
                              out=data["out"], threads=1, init_seed=init_seed, **ev, **settings)  # fmt: skip
@@ -242,7 +251,8 @@ def _unit(encoder: str, pretrain_seed: int | None, pretrain_steps: int | None, e
                 raise MvbenchError(f"evaluations[{i}] with encoder {encoder!r}, env {env!r}, protocol {protocol!r}: "
                                    f"{exc}") from None  # fmt: skip
             for vs in p.eval_sets:  # the same cell twice would be counted twice and computed by two units
-                key = (protocol, tuple(p.train_sets), cfg.train_jitter, cfg.eval_jitter, vs)
+                key = (protocol, tuple(p.train_sets), cfg.train_jitter, cfg.eval_jitter, cfg.condition, cfg.train_scene,
+                       cfg.eval_scene, vs)  # fmt: skip
                 if key in seen:
                     raise MvbenchError(f"evaluations[{seen[key]}] and evaluations[{i}] both evaluate view set "
                                        f"{vs.label!r} (same train views and jitters); give each cell once")  # fmt: skip
@@ -313,7 +323,7 @@ def _parse(path: str, data: dict) -> Sweep:
                            f"{len(data['pretrain_seeds'])} pretrain_seeds and {len(data['seeds'])} seeds")  # fmt: skip
     pretrained = [e for e in data["encoders"] if needs_checkpoint(e)]
     budgets = _pretrain_steps(data["pretrain_steps"], data["encoders"], pretrained) if "pretrain_steps" in data else {}
-    evaluations, settings = _evaluations(data["evaluations"], data["encoders"]), _settings(data)
+    evaluations, settings = _evaluations(data["evaluations"], data["encoders"], data["envs"]), _settings(data)
     # Seed-major order: the encoders with nothing to pretrain first, then every pretrained encoder's units of
     # the first pretraining seed, then of the next, so that a sweep stopped part-way (it runs over days) has
     # every encoder at the same number of pretraining seeds, and its table is a fair, smaller one.
@@ -327,6 +337,7 @@ def _parse(path: str, data: dict) -> Sweep:
         for steps in budgets.get(encoder, [None])  # None: the encoder's CPU default
         for env in data["envs"]
     ]
+    units = [u for u in units if u.configs]  # an (encoder, env) that no evaluation entry covers has no unit
     return Sweep(path, data["out"], units)
 
 

@@ -30,6 +30,7 @@ from gymnasium.vector import VectorEnv, VectorWrapper
 
 from mvbench.encoders.base import FrozenEncoder
 from mvbench.errors import MvbenchError
+from mvbench.evaluation.conditioning import camera_dim, camera_input
 from mvbench.evaluation.features import encode_frames
 
 STATE = "state"
@@ -66,7 +67,7 @@ class FlattenViews(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
 
 
 def _setup(encoder: FrozenEncoder, views: Sequence[str] | None, space: spaces.Dict,
-           state: bool) -> tuple[list[str], spaces.Box]:  # fmt: skip
+           state: bool, condition: str = "none") -> tuple[list[str], spaces.Box]:  # fmt: skip
     """The views to encode (checked against the env's and the encoder's) and the feature Box; freezes the encoder."""
     available = _views_of(space)
     views = list(views) if views is not None else available
@@ -75,14 +76,17 @@ def _setup(encoder: FrozenEncoder, views: Sequence[str] | None, space: spaces.Di
         raise MvbenchError(f"view {missing[0]!r} is not rendered by the env; it renders: {', '.join(available)}")
     encoder.check_views(views)
     encoder.freeze()
-    dim = encoder.fused_dim(views) + (space[STATE].shape[0] if state else 0)
+    dim = encoder.fused_dim(views) + camera_dim(condition, len(views)) + (space[STATE].shape[0] if state else 0)
     return views, spaces.Box(-np.inf, np.inf, (dim,), dtype=np.float32)
 
 
-def _batch_features(w, obs: Mapping[str, Any], privileged: np.ndarray | None) -> np.ndarray:
-    """``(N, F [+ S])`` float32: the harness's fused features of a batch of observations, then their state."""
+def _batch_features(w, obs: Mapping[str, Any], privileged: np.ndarray | None,
+                    camera: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    """``(N, F [+ C] [+ S])`` float32: the harness's fused features of a batch of observations, then the camera
+    condition's numbers (when given), then their state."""
     f = encode_frames(w.encoder, {v: np.asarray(obs["pixels"][v]) for v in w.views}, privileged)
-    return (np.concatenate([f, obs[STATE]], axis=1) if w.state else f).astype(np.float32)
+    parts = [f] + ([camera] if camera is not None else []) + ([obs[STATE]] if w.state else [])
+    return np.concatenate(parts, axis=1).astype(np.float32)
 
 
 class _Encodes:
@@ -99,23 +103,29 @@ class _Encodes:
 
 class FrozenFeatures(_Encodes, gym.Wrapper, gym.utils.RecordConstructorArgs):
     """The frozen ``encoder``'s fused features of ``views`` (default: every rendered view), concatenated
-    with ``obs["state"]`` (unless ``state=False``): a float32 Box observation.
+    with the camera ``condition``'s numbers (:mod:`mvbench.evaluation.conditioning`; ``none``, the default,
+    adds nothing) and ``obs["state"]`` (unless ``state=False``): a float32 Box observation.
 
     The features are the ones the harness computes (:func:`mvbench.evaluation.features.encode_frames`,
     with ``info["privileged_state"]`` for the ``state`` oracle), in eval mode with no gradients.
     ``info`` is passed through unchanged.
     """
 
-    def __init__(self, env: gym.Env, encoder: FrozenEncoder, views: Sequence[str] | None = None, state: bool = True):
-        gym.utils.RecordConstructorArgs.__init__(self, encoder=encoder, views=views, state=state)
+    def __init__(self, env: gym.Env, encoder: FrozenEncoder, views: Sequence[str] | None = None, state: bool = True,
+                 condition: str = "none"):  # fmt: skip
+        gym.utils.RecordConstructorArgs.__init__(self, encoder=encoder, views=views, state=state, condition=condition)
         gym.Wrapper.__init__(self, env)
-        self.encoder, self.state = encoder, bool(state)
-        self.views, self.observation_space = _setup(encoder, views, env.observation_space, self.state)
+        self.encoder, self.state, self.condition = encoder, bool(state), condition
+        self.views, self.observation_space = _setup(encoder, views, env.observation_space, self.state, condition)
 
     def _features(self, obs: Mapping[str, Any], info: Mapping[str, Any]) -> np.ndarray:
         priv = info.get("privileged_state")
         batch = {"pixels": {v: obs["pixels"][v][None] for v in self.views}, STATE: obs[STATE][None]}
-        return _batch_features(self, batch, None if priv is None else np.asarray(priv)[None])[0]
+        camera = None
+        if self.condition != "none":
+            width = obs["pixels"][self.views[0]].shape[1]
+            camera = camera_input(self.condition, info["cameras"], self.views, width)[None]
+        return _batch_features(self, batch, None if priv is None else np.asarray(priv)[None], camera)[0]
 
 
 class FrozenFeaturesVector(_Encodes, VectorWrapper):

@@ -56,6 +56,13 @@ class Normalizer(nn.Module):
         self.mean.copy_(x.mean(0))
         self.std.copy_(x.std(0).clamp(min=1e-6) if len(x) > 1 else torch.ones_like(self.std))
 
+    trainable = False
+    """Whether the block has weights the policy trains (:class:`~mvbench.evaluation.conditioning.PluckerInput`)."""
+
+    @property
+    def out_dim(self) -> int:
+        return self.mean.numel()
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return (x - self.mean) / self.std
 
@@ -80,9 +87,13 @@ class Policy(nn.Module):
     the train jitter, :class:`mvbench.wrappers.FrozenFeatures`) and ``workdir`` (where it may save a run
     to resume), and the budget counts env steps; ``fit``'s return is then the learning curve."""
 
-    def __init__(self, obs_dim: int, proprio_dim: int, action_dim: int, prompt_dim: int = 0, **config: Any):
+    def __init__(self, obs_dim: int, proprio_dim: int, action_dim: int, prompt_dim: int = 0,
+                 plucker: Sequence[int] | None = None, **config: Any):  # fmt: skip
         super().__init__()
         self.obs_dim, self.proprio_dim, self.action_dim, self.prompt_dim = obs_dim, proprio_dim, action_dim, prompt_dim
+        self.plucker = None if plucker is None else [int(x) for x in plucker]
+        """``(start, n_views)``: the features' columns from ``start`` on hold a Plücker map of ``n_views`` views
+        (``--condition plucker``, :mod:`mvbench.evaluation.conditioning`); None: no map."""
 
     def config(self) -> dict[str, Any]:
         """Hyperparameters (beyond the dimensions) that rebuild this policy."""
@@ -95,7 +106,7 @@ class Policy(nn.Module):
         Read from the constructor's signature (building one would draw from torch's global RNG), with
         tuples as lists, the way :meth:`config` reports them; a test checks that the two agree.
         """
-        dims = {"self", "obs_dim", "proprio_dim", "action_dim", "prompt_dim"}
+        dims = {"self", "obs_dim", "proprio_dim", "action_dim", "prompt_dim", "plucker"}
         params = inspect.signature(cls.__init__).parameters.values()
         defaults = {p.name: p.default for p in params if p.name not in dims and p.default is not p.empty}
         return json.loads(json.dumps(defaults))

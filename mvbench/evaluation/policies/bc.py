@@ -16,7 +16,8 @@ import torch
 from torch import nn
 from tqdm import tqdm
 
-from mvbench.evaluation.policies.base import EpisodeFeatures, Normalizer, Policy, stack_episodes
+from mvbench.evaluation.conditioning import policy_input
+from mvbench.evaluation.policies.base import EpisodeFeatures, Policy, stack_episodes
 
 
 def mlp(d_in: int, hidden: Sequence[int], d_out: int) -> nn.Sequential:
@@ -34,12 +35,11 @@ class BCPolicy(Policy):
 
     def __init__(self, obs_dim: int, proprio_dim: int, action_dim: int, prompt_dim: int = 0,
                  hidden: Sequence[int] = (256, 256), lr: float = 1e-3, weight_decay: float = 1e-4,
-                 batch_size: int = 256):  # fmt: skip
-        super().__init__(obs_dim, proprio_dim, action_dim, prompt_dim)
+                 batch_size: int = 256, plucker: Sequence[int] | None = None):  # fmt: skip
+        super().__init__(obs_dim, proprio_dim, action_dim, prompt_dim, plucker)
         self.hidden, self.lr, self.weight_decay, self.batch_size = tuple(hidden), lr, weight_decay, batch_size
-        d_in = obs_dim + proprio_dim + prompt_dim
-        self.norm = Normalizer(d_in)
-        self.net = mlp(d_in, self.hidden, action_dim)
+        self.norm = policy_input(obs_dim + proprio_dim + prompt_dim, self.plucker)
+        self.net = mlp(self.norm.out_dim, self.hidden, action_dim)
 
     def config(self) -> dict[str, Any]:
         return {"hidden": list(self.hidden), "lr": self.lr, "weight_decay": self.weight_decay,
@@ -61,11 +61,13 @@ class BCPolicy(Policy):
         self.norm.fit(x_np)
         gen = torch.Generator().manual_seed(seed)
         torch.manual_seed(seed)
-        for m in self.net:
-            if isinstance(m, nn.Linear):
+        for m in self.modules():
+            if isinstance(m, (nn.Linear, nn.Conv2d)):
                 m.reset_parameters()
         x, y = torch.as_tensor(x_np), torch.as_tensor(y_np)
-        opt = torch.optim.AdamW(self.net.parameters(), lr=self.lr, weight_decay=self.weight_decay)
+        # the net, and the input block's Plücker encoder where it has one (the same parameters as before otherwise)
+        params = [*self.net.parameters(), *(self.norm.parameters() if self.norm.trainable else [])]
+        opt = torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay)
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(steps, 1))
         at, history = set(checkpoint_at), []
         self.train()

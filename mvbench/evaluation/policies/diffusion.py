@@ -62,7 +62,8 @@ from diffusers.training_utils import EMAModel
 from torch import nn
 from tqdm import tqdm
 
-from mvbench.evaluation.policies.base import EpisodeFeatures, Normalizer, Policy
+from mvbench.evaluation.conditioning import policy_input
+from mvbench.evaluation.policies.base import EpisodeFeatures, Policy
 
 
 class Conv1dBlock(nn.Sequential):
@@ -154,8 +155,9 @@ class DiffusionPolicy(Policy):
                  obs_horizon: int = 2, pred_horizon: int = 16, action_horizon: int = 8,
                  down_dims: Sequence[int] = (64, 128), step_embed_dim: int = 64, kernel_size: int = 5,
                  n_groups: int = 8, num_train_timesteps: int = 100, num_inference_steps: int = 10,
-                 lr: float = 1e-3, weight_decay: float = 1e-6, batch_size: int = 128, ema_decay: float = 0.999):  # fmt: skip
-        super().__init__(obs_dim, proprio_dim, action_dim, prompt_dim)
+                 lr: float = 1e-3, weight_decay: float = 1e-6, batch_size: int = 128, ema_decay: float = 0.999,
+                 plucker: Sequence[int] | None = None):  # fmt: skip
+        super().__init__(obs_dim, proprio_dim, action_dim, prompt_dim, plucker)
         if not 1 <= action_horizon <= pred_horizon:
             raise ValueError(f"action_horizon must be in [1, pred_horizon={pred_horizon}], got {action_horizon}")
         if pred_horizon % 2 ** (len(down_dims) - 1):
@@ -166,8 +168,8 @@ class DiffusionPolicy(Policy):
         self.kernel_size, self.n_groups = kernel_size, n_groups
         self.num_train_timesteps, self.num_inference_steps = num_train_timesteps, num_inference_steps
         self.lr, self.weight_decay, self.batch_size, self.ema_decay = lr, weight_decay, batch_size, ema_decay
-        d_obs = obs_dim + proprio_dim + prompt_dim
-        self.norm = Normalizer(d_obs)
+        self.norm = policy_input(obs_dim + proprio_dim + prompt_dim, self.plucker)
+        d_obs = self.norm.out_dim
         self.register_buffer("action_min", -torch.ones(action_dim))
         self.register_buffer("action_max", torch.ones(action_dim))
         self.register_buffer("sample_seed", torch.zeros((), dtype=torch.int64))
@@ -239,13 +241,18 @@ class DiffusionPolicy(Policy):
             for m in self.net.modules():
                 if m is not self.net and hasattr(m, "reset_parameters"):
                     m.reset_parameters()
+            if self.norm.trainable:  # the Plücker encoder, after the net (whose draws stay as they were)
+                for m in self.norm.modules():
+                    if isinstance(m, nn.Conv2d):
+                        m.reset_parameters()
         dev = self.action_min.device
         gen = torch.Generator().manual_seed(seed)
         with torch.no_grad():
-            obs = self.norm(torch.as_tensor(obs_np, device=dev))
+            # a trainable input block (a Plücker encoder) runs on every batch; a normaliser once, here
+            obs = torch.as_tensor(obs_np, device=dev) if self.norm.trainable else self.norm(torch.as_tensor(obs_np, device=dev))
             actions = self.normalize_actions(torch.as_tensor(act_np, device=dev))
         obs_idx, act_idx = torch.as_tensor(obs_idx, device=dev), torch.as_tensor(act_idx, device=dev)
-        params = list(self.net.parameters())
+        params = list(self.net.parameters()) + (list(self.norm.parameters()) if self.norm.trainable else [])
         opt = torch.optim.AdamW(params, lr=self.lr, weight_decay=self.weight_decay, foreach=True)
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(steps, 1))
         ema = EMAModel(params, decay=self.ema_decay, use_ema_warmup=True, power=0.75, foreach=True)
@@ -254,7 +261,10 @@ class DiffusionPolicy(Policy):
         self.train()
         for step in tqdm(range(1, steps + 1), desc="diffusion", unit="step", disable=not progress, leave=False):
             idx = torch.randint(0, n, (b,), generator=gen).to(dev)
-            cond = obs[obs_idx[idx]].flatten(1)
+            window = obs[obs_idx[idx]]  # (b, obs_horizon, D)
+            if self.norm.trainable:
+                window = self.norm(window.flatten(0, 1)).reshape(b, self.obs_horizon, -1)
+            cond = window.flatten(1)
             x0 = actions[act_idx[idx]]
             noise = torch.randn(x0.shape, generator=gen).to(dev)
             t = torch.randint(0, self.num_train_timesteps, (b,), generator=gen).to(dev)
