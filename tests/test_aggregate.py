@@ -247,6 +247,20 @@ def test_unbalanced_runs_keep_the_common_runs_and_say_so(tmp_path):
     assert "| enc-c | 0 × 2 | skipped |" in md and "enc-c, `front / none`, success: skipped" in md
 
 
+def test_the_iqm_table_shows_means_where_the_matrices_differ_in_shape(tmp_path):
+    """An IQM trims a quarter of each end of its matrix's scores: a 3 × 2 matrix's and a 1 × 2 matrix's do not
+    compare, so such a table shows the mean and says why; matrices of one shape keep the IQM."""
+    rows = [row("enc-a", env, "front", 10 + p + i, pretrain_seed=p) for p in (0, 1, 2) for i, env in enumerate((A, B))]
+    rows += [row("enc-b", env, "front", 12) for env in (A, B)]
+    table = agg.aggregate(matrices_of(tmp_path / "mixed", rows))
+    md = agg.to_markdown(table)
+    assert "Success, mean (not IQM: the matrices differ in shape, 3 × 2 and 1 × 2 runs × tasks," in md
+    mean = pick(table, label="enc-a")
+    assert f"| enc-a | 3 × 2 | {mean['mean']:.2f} [{mean.mean_low:.2f}, {mean.mean_high:.2f}] |" in md
+    same = agg.to_markdown(agg.aggregate(matrices_of(tmp_path / "same", rows[:6])))
+    assert "Success, IQM [95% interval]:" in same and "not IQM" not in same
+
+
 def test_conditions_follow_shift_with_left_and_heldout_jitter(tmp_path):
     rows = [row("enc-a", A, v, 10, eval_jitter=j) for v, j in
             (("left", "none"), ("front@+10", "none"), ("front", "small-heldout"), ("front", "none"))]  # fmt: skip
@@ -282,6 +296,7 @@ def test_leaderboard_writes_aggregates_and_labels_pretrain_seeds(tmp_path):
     assert "| enc-b | 0.60 [0.39, 0.78] † |" in md and "† in distribution" in md
     assert "## Aggregates over runs" in md
     assert "**one draw: intervals over one run are not a verdict** (one run: enc-b)." in md
+    assert "Success, mean (not IQM: the matrices differ in shape, 2 × 1 and 1 × 1 runs × tasks" in md
     aggs = list(csv.DictReader(io.StringIO(paths[4].read_text())))
     a_front = next(r for r in aggs if r["label"] == "enc-a" and r["condition"] == "front / none")
     assert (a_front["n_runs"], a_front["runs"], a_front["in_distribution"]) == ("2", "p0/s0;p1/s0", "True")

@@ -32,7 +32,8 @@ def make_row(encoder, seed, eval_view, successes, n=N, train_views="front", **ov
               "quality": "fast", "harness_version": 1, "encoder_version": f"{encoder}=1",
               "policy_version": "BCPolicy=1,Policy=1"} | over  # fmt: skip
     lo, hi = wilson(successes, n)
-    return {"in_distribution": None, "pretrain_seed": None, "pretrain_steps": None} | config | {
+    # every column a later schema adds, as not recorded (this row is schema 1)
+    return dict.fromkeys(ROW_FIELDS) | config | {
         "env_version": "v0", "shift_deg": shift, "successes": successes, "success": successes / n, "ci_low": lo,
         "ci_high": hi, "auc": None, "max": None, "last4": None, "mean_length": 42.0, "mvbench_version": "0.1.0",
         "git_sha": "abc", "cpu_model": "a test CPU", "cpu_capability": "AVX2", "config_hash": stable_hash(config),
@@ -51,6 +52,11 @@ def results(tmp_path):
     for row in all_rows():
         write_row(root, row)
     return root
+
+
+def per_checkpoint(md):
+    """The per-cell tables of ``{name}.md``: after the verdicts' summary and compact table, before the aggregates."""
+    return md.split("\n## Success per checkpoint\n")[1].split("\n## Aggregates over runs")[0]
 
 
 def _summary_row(summary, encoder, eval_view):
@@ -111,11 +117,11 @@ def test_outputs_deterministic_and_complete(tmp_path, results):
     assert [r["eval_view"] for r in rows[:8:2]] == ["front", "left", "front@+30", "front@+60"]
     summary_rows = list(csv.DictReader(io.StringIO(a[1].read_text())))
     assert list(summary_rows[0]) == list(SUMMARY_FIELDS) and len(summary_rows) == 8
-    md = a[2].read_text()
+    md = per_checkpoint(a[2].read_text())
     header = next(line for line in md.splitlines() if line.startswith("| encoder"))
     assert header == "| encoder | front (0°) | front@+30 (30°) | front@+60 (60°) | left (90°) |"  # by shift
     assert "| enc-a | 0.80 [0.49, 0.94] | 0.70 [0.40, 0.89] | 0.30 [0.11, 0.60] | 0.10 [0.02, 0.40] |" in md
-    assert f"## {ENV} · bc · train `front`" in md
+    assert f"\n### {ENV} · bc · train `front`" in md
 
 
 def test_same_output_whatever_the_order_rows_were_written(tmp_path):
@@ -168,8 +174,8 @@ def test_several_train_views_and_extras_get_their_own_rows(tmp_path):
     write_row(root, make_row("enc-a", 0, "left", 1, eval_jitter="small-heldout"))
     text = format_table(load_rows(root))
     assert "enc-a [bc, front,left]" in text and "eval_jitter=small-heldout" in text
-    md = write_leaderboard(root, tmp_path / "o")[2].read_text().split("\n## Aggregates over runs")[0]
-    assert md.count("\n## ") == 3  # (front, none), (front, small-heldout), (front,left, none)
+    md = per_checkpoint(write_leaderboard(root, tmp_path / "o")[2].read_text())
+    assert md.count("\n### ") == 3  # (front, none), (front, small-heldout), (front,left, none)
 
 
 def test_cells_differing_only_in_quality_or_code_version_are_not_pooled(tmp_path):
@@ -187,8 +193,8 @@ def test_cells_differing_only_in_quality_or_code_version_are_not_pooled(tmp_path
     assert "quality=full" in text and "harness_version=2" in text and "encoder_version=enc-a=2" in text
     out = write_leaderboard(root, tmp_path / "o")
     assert "quality" in out[0].read_text().splitlines()[0].split(",")
-    md = out[2].read_text().split("\n## Aggregates over runs")[0]  # the per-cell tables
-    assert md.count("\n## ") == 3  # fast, full, harness 2; the encoder's two code versions are two rows
+    md = per_checkpoint(out[2].read_text())
+    assert md.count("\n### ") == 3  # fast, full, harness 2; the encoder's two code versions are two rows
     assert "`full` quality" in md and "0.20 [" in md and "0.60 [" in md and "0.80 [" in md and "0.40 [" in md
 
 
@@ -238,3 +244,19 @@ def test_the_kept_cells_regenerate_the_published_tables_byte_for_byte(tmp_path, 
     assert len(tables) == 9
     differ = [p.name for p in tables if p.read_bytes() != (repo / "leaderboard" / p.name).read_bytes()]
     assert not differ, f"regenerate them: mvbench leaderboard docs/evidence/{name}-sweep/cells.jsonl.gz --out leaderboard --name {name}"
+
+
+def test_the_readme_quotes_the_generated_summary_of_the_published_table():
+    """README's summary of leaderboard/published.md is the paragraph `mvbench leaderboard` wrote, word for word."""
+    import re
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    quoted = re.search(r"<!-- summary:published -->\n(.*?)<!-- /summary:published -->", (repo / "README.md").read_text(),
+                       re.S)  # fmt: skip
+    assert quoted, "README.md lost its <!-- summary:published --> block"
+    quote = [line[2:] for line in quoted.group(1).strip().splitlines()]
+    page = (repo / "leaderboard" / "published.md").read_text()
+    summary = page.split("## Summary", 1)[1].split("\n## ", 1)[0]
+    generated = [p for p in summary.strip().split("\n\n") if p.startswith("**Success.**")]
+    assert quote == generated, "copy the **Success.** paragraph of leaderboard/published.md's Summary into README.md"

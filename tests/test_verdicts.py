@@ -1,10 +1,16 @@
-"""Which differences are significant: the verdict rule on small fixtures, and the files the leaderboard writes."""
+"""Which differences hold: the permutation test, Holm's correction, one-run rows, per-task verdicts, the words
+and the files the leaderboard writes."""
 
+import itertools
+
+import numpy as np
 import pandas as pd
+import pytest
 
-from mvbench.reports import aggregate as agg
-from mvbench.reports import verdicts
+from mvbench.reports import verdicts, verdicts_text
 from mvbench.reports.leaderboard import write_leaderboard
+from mvbench.reports.permutation import permutation_p, smallest_p
+from mvbench.reports.verdicts import BETTER, NOT_SIGNIFICANT, ONE_RUN, POOLED
 from tests.test_aggregate import A, B, C, matrices_of, row, write
 
 TASKS = (A, B, C)
@@ -25,71 +31,206 @@ def fixture():
     return rows
 
 
-def judged(tmp_path):
-    m = matrices_of(tmp_path, fixture())
-    return verdicts.verdicts(agg.improvement(m), agg.aggregate(m))
+def judged(tmp_path, rows=None):
+    return verdicts.verdicts(matrices_of(tmp_path, fixture() if rows is None else rows))
 
 
-def get(table, a, b):
-    sel = table[((table.x == a) & (table.y == b)) | ((table.x == b) & (table.y == a))]
-    assert len(sel) == 1, (a, b)
+def get(table, a, b, task=POOLED, condition="front / none"):
+    sel = table[(((table.x == a) & (table.y == b)) | ((table.x == b) & (table.y == a))) & (table.task == task)
+                & (table.condition == condition)]  # fmt: skip
+    assert len(sel) == 1, (a, b, task)
     return sel.iloc[0]
 
 
-def test_every_unordered_pair_once_oriented_to_the_winner(tmp_path):
+# ------------------------------------------------------------------------------------ the permutation test
+
+
+def brute_force(x, y):
+    """The two-sided p over every relabelling of each task's runs, enumerated."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    z, nx = np.vstack([x, y]), len(x)
+    per_task = []
+    for t in range(z.shape[1]):
+        ds = []
+        for chosen in itertools.combinations(range(len(z)), nx):
+            mask = np.zeros(len(z), bool)
+            mask[list(chosen)] = True
+            ds.append(z[mask, t].mean() - z[~mask, t].mean())
+        per_task.append(np.array(ds))
+    total = np.zeros(1)
+    for ds in per_task:
+        total = (total[:, None] + ds[None, :]).ravel()
+    observed = (x.mean(axis=0) - y.mean(axis=0)).sum()
+    return float(np.mean(np.abs(total) >= abs(observed) - 1e-12))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_the_p_value_counts_every_relabelling_within_tasks(seed):
+    rng = np.random.default_rng(seed)
+    nx, ny, tasks = rng.integers(2, 5), rng.integers(2, 5), rng.integers(1, 4)
+    x = rng.binomial(50, rng.uniform(0.2, 0.8), (nx, tasks)) / 50  # success rates: on the grid 1/50, exact
+    y = rng.binomial(50, rng.uniform(0.2, 0.8), (ny, tasks)) / 50
+    assert permutation_p(x, y) == pytest.approx(brute_force(x, y), abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_scores_off_any_grid_give_an_upper_bound(seed):
+    rng = np.random.default_rng(100 + seed)
+    x, y = rng.uniform(0, 1.4, (4, 2)), rng.uniform(0, 1.4, (3, 2))  # relative scores: no common grid
+    exact = brute_force(x, y)
+    assert exact <= permutation_p(x, y) <= exact + 0.01
+
+
+def test_the_smallest_p_is_the_two_extreme_relabellings():
+    assert permutation_p(np.ones((5, 1)), np.zeros((5, 1))) == pytest.approx(smallest_p(5, 5)) == pytest.approx(2 / 252)
+    assert permutation_p(np.ones((5, 3)), np.zeros((5, 3))) == pytest.approx(smallest_p(5, 5, 3))
+    assert permutation_p(np.ones((5, 1)), np.zeros((4, 1))) == pytest.approx(smallest_p(5, 4)) == pytest.approx(1 / 126)
+    assert permutation_p(np.full((3, 2), 0.4), np.full((4, 2), 0.4)) == 1.0
+
+
+def test_holm_is_statsmodels_holm():
+    from statsmodels.stats.multitest import multipletests
+
+    p = np.random.default_rng(3).uniform(0, 0.02, 40)
+    p[[4, 9]] = p[2]  # ties
+    np.testing.assert_allclose(verdicts.holm(p), multipletests(p, method="holm")[1], rtol=0, atol=1e-15)
+
+
+# ------------------------------------------------------------------------------------------- the table
+
+
+def test_every_pair_once_per_condition_and_task_oriented_to_the_higher_mean(tmp_path):
     t = judged(tmp_path)
-    assert len(t) == 10  # 5 encoders, one condition, one score (the in-view reference has no relative score)
-    assert (t.p >= 0.5).all()
+    assert list(t.columns) == list(verdicts.VERDICT_FIELDS)
+    assert len(t) == 10 * 4  # 5 encoders; pooled and in each of 3 tasks; the in-view reference has no relative score
+    assert list(dict.fromkeys(t.task)) == [POOLED, *TASKS] and (t.difference >= 0).all()
     r = get(t, "strong", "weak")
-    assert (r.x, r.y) == ("strong", "weak")
-    assert r.p == 1.0 and r.p_low == 1.0  # every strong run beats every weak run in every task
-    assert r.verdict == verdicts.BETTER and r.iqm_disjoint and not r.one_draw
+    assert (r.x, r.y, r.n_tasks) == ("strong", "weak", 3) and r.difference == pytest.approx(r.mean_x - r.mean_y)
+    assert r.p == pytest.approx(smallest_p(5, 5, 3)) and r.verdict == BETTER
+    assert r.p_improvement == 1.0  # every strong run beats every weak run in every task
 
 
-def test_equal_distributions_are_not_significant(tmp_path):
-    r = get(judged(tmp_path), "weak", "twin")  # the same scores, other seeds: P(X > Y) = 0.5 exactly
-    assert r.p == 0.5 and r.p_low < 0.5 < r.p_high
-    assert r.verdict == verdicts.NOT_SIGNIFICANT and not r.iqm_disjoint
-
-
-def test_one_draw_sides_are_flagged_and_two_single_draws_get_no_verdict(tmp_path):
+def test_holm_corrects_every_pair_of_the_family_together(tmp_path):
     t = judged(tmp_path)
-    r = get(t, "strong", "one-a")  # 5 runs against one: a verdict, flagged
-    assert r.one_draw and r.verdict == verdicts.BETTER
-    r = get(t, "one-a", "one-b")  # a zero-width interval from two single runs
-    assert r.one_draw and (r.p_low, r.p_high) == (1.0, 1.0) and r.verdict == verdicts.NO_VERDICT
+    tested = t[t.p.notna()]
+    assert len(tested) == 12 and (t.family_size == 12).all()  # 3 pairs of 5-run encoders × (pooled + 3 tasks)
+    np.testing.assert_allclose(tested.p_adjusted, verdicts.holm(tested.p.to_numpy()))
+    assert ((tested.p_adjusted < verdicts.ALPHA) == (tested.verdict == BETTER)).all()
+    r = get(t, "strong", "weak", task=A)  # 5 runs against 5 in one task: p 2/252, too big for Holm over 12
+    assert r.p == pytest.approx(2 / 252) and r.p_adjusted > verdicts.ALPHA and r.verdict == NOT_SIGNIFICANT
 
 
-def test_iqm_columns_are_the_aggregates(tmp_path):
+def test_identical_distributions_are_not_significant(tmp_path):
+    r = get(judged(tmp_path), "weak", "twin")  # the same scores, other seeds
+    assert r.difference == 0 and r.p == 1.0 and r.verdict == NOT_SIGNIFICANT
+
+
+def test_a_one_run_side_gets_no_p_and_no_verdict(tmp_path):
+    t = judged(tmp_path)
+    for a, b in (("strong", "one-a"), ("one-a", "one-b")):
+        r = get(t, a, b)
+        assert r.verdict == ONE_RUN and pd.isna(r.p) and pd.isna(r.p_adjusted) and not pd.isna(r.p_improvement)
+    assert (t[t.verdict == ONE_RUN][["n_runs_x", "n_runs_y"]].min(axis=1) == 1).all()
+
+
+def test_an_encoder_missing_a_condition_is_left_out_of_its_comparisons(tmp_path):
+    rows = fixture() + [row(e, env, "front@+10", 9, pretrain_seed=s) for e in ("strong", "weak") for env in TASKS
+                        for s in range(5)]  # fmt: skip
+    t = judged(tmp_path, rows)
+    for score in ("success", "relative"):
+        shifted = t[(t.condition == "front@+10 / none") & (t.score == score)]
+        assert {frozenset(p) for p in zip(shifted.x, shifted.y)} == {frozenset(("strong", "weak"))}
+        assert list(shifted.task) == [POOLED, *TASKS]
+
+
+def opposite_effects():
+    """a far ahead of b on A, far behind on B: pooled they are even, per task each wins one."""
+    rows = []
+    for s in range(5):
+        for env, ka, kb in ((A, 17 + s % 3, 3 + s % 2), (B, 2 + s % 2, 16 + s % 3)):
+            rows += [row("a", env, "front", ka, pretrain_seed=s), row("b", env, "front", kb, pretrain_seed=s)]
+    return rows
+
+
+def test_opposite_effects_in_two_tasks_are_two_per_task_verdicts_not_one_pooled(tmp_path):
+    t = judged(tmp_path, opposite_effects())
+    assert len(t) == 3 and (t.family_size == 3).all()
+    pooled = get(t, "a", "b")
+    assert pooled.difference == pytest.approx(0) and pooled.verdict == NOT_SIGNIFICANT
+    on_a, on_b = get(t, "a", "b", task=A), get(t, "a", "b", task=B)
+    assert (on_a.x, on_a.verdict, on_b.x, on_b.verdict) == ("a", BETTER, "b", BETTER)
+    assert on_a.p_adjusted == pytest.approx(3 * 2 / 252)  # Holm: the smallest of 3 p-values times 3
+    text = verdicts_text.summary(t)
+    assert f"On {A} at `front` (0°), a beats b (difference 0.72, p_adj = 0.024)." in text
+    assert f"On {B} at `front` (0°), b beats a (difference 0.72, p_adj = 0.024)." in text
+    assert "Nothing else differs after Holm correction across 3 pairs." in text
+
+
+def test_a_pooled_verdict_names_the_tasks_where_the_other_encoder_is_ahead(tmp_path):
+    rows = []
+    for s in range(5):
+        for env, ka, kb in ((A, 17 + s % 3, 3 + s % 2), (B, 9 + s % 2, 9 + 2 * s % 3), (C, 18 - s % 2, 4 + s % 3)):
+            rows += [row("a", env, "front", ka, pretrain_seed=s), row("b", env, "front", kb, pretrain_seed=s)]
+    t = judged(tmp_path, rows)
+    assert get(t, "a", "b").verdict == BETTER and get(t, "a", "b", task=B).x == "b"
+    assert get(t, "a", "b", task=B).verdict == NOT_SIGNIFICANT
+    text = verdicts_text.summary(t)
+    assert f"a beats b (difference 0.44, p_adj = 0.00012; b is ahead on {B} by 0.03, not significantly)." in text
+
+
+def test_one_task_has_its_rows_under_its_name(tmp_path):
+    t = judged(
+        tmp_path, [row(e, A, "front", k + s, pretrain_seed=s) for e, k in (("a", 14), ("b", 2)) for s in range(5)]
+    )
+    assert list(t.task) == [A] and t.iloc[0].verdict == BETTER  # family of 1: p 2/252 holds
+
+
+# ------------------------------------------------------------------------------------------- the words
+
+
+def test_the_summary_names_only_the_verdicts_that_hold(tmp_path):
+    text = verdicts_text.summary(judged(tmp_path))
+    assert text.startswith("## Summary\n")
+    assert ("Pooled over the 3 tasks at `front` (0°), strong beats twin (difference 0.70, p_adj = 1.5e-06) and strong "
+            "beats weak (difference 0.70, p_adj = 1.5e-06).") in text  # fmt: skip
+    assert "Nothing else differs after Holm correction across 12 pairs." in text
+    assert "No verdict involves one-a or one-b: they have one run each." in text
+    assert "a task's permutation test cannot give p below 0.0079, and Holm's first threshold is 0.05/12" in text
+    assert "weak beats" not in text and "twin beats" not in text
+
+
+def test_the_compact_table_marks_the_verdicts_and_one_run_rows(tmp_path):
+    from mvbench.reports import aggregate as agg
+
     m = matrices_of(tmp_path, fixture())
-    aggs = agg.aggregate(m)
-    r = get(verdicts.verdicts(agg.improvement(m), aggs), "strong", "weak")
-    strong = aggs[(aggs.label == "strong") & (aggs.score == "success")].iloc[0]
-    assert (r.iqm_x, r.iqm_x_low, r.iqm_x_high) == (strong.iqm, strong.iqm_low, strong.iqm_high)
+    pooled, per_task = agg.aggregate(m), agg.aggregate(verdicts.task_matrices(m))
+    table = verdicts_text.compact_table(pooled, per_task, verdicts.verdicts(m, pd.concat([pooled, per_task])), "t")
+    lines = table.splitlines()
+    assert "| task | encoder | runs | front / none † (0°) |" in lines
+    strong = next(x for x in lines if x.startswith("| all (3 tasks) |"))  # the first encoder of the pooled rows
+    assert strong == "| all (3 tasks) | one-a | 1, no verdict | 0.60 |"  # one run: no interval
+    assert any(x.startswith("|  | strong | 5 | 0.90 [") and x.endswith("**> twin, weak** |") for x in lines)
+    assert sum(x.startswith(f"| {env} | one-a |") for x in lines for env in TASKS) == 3
 
 
-def test_leaderboard_writes_the_verdicts(tmp_path):
+def test_leaderboard_writes_the_verdicts_and_opens_with_the_summary(tmp_path):
     write(tmp_path / "eval", fixture())
     write_leaderboard(tmp_path / "eval", tmp_path / "lb", name="t")
     table = pd.read_csv(tmp_path / "lb" / "t-verdicts.csv")
-    assert list(table.columns) == list(verdicts.VERDICT_FIELDS) and len(table) == 10
-    md = (tmp_path / "lb" / "t-verdicts.md").read_text()
-    line = next(x for x in md.splitlines() if x.startswith("- `front / none`"))
-    assert line.startswith(
-        "- `front / none` (0°): significant: `strong` > `twin` (P 1.00 [1.00, 1.00], IQM intervals "
-        "disjoint); `strong` > `weak` (P 1.00 [1.00, 1.00], IQM intervals disjoint)"
-    )
-    assert "not significant (1): `twin`–`weak`" in line
-    assert "no verdict, one draw each (1): `one-a`–`one-b`" in line
-    assert "10 pairs were compared (3 between encoders with several runs each)" in md
+    assert list(table.columns) == list(verdicts.VERDICT_FIELDS) and len(table) == 40
+    md = (tmp_path / "lb" / "t.md").read_text()
+    heads = [x for x in md.splitlines() if x.startswith("## ")]
+    assert heads == ["## Summary", "## Success by condition", "## Success per checkpoint", "## Aggregates over runs"]
+    vmd = (tmp_path / "lb" / "t-verdicts.md").read_text()
+    assert "12 pairs corrected together; 2 hold." in vmd
+    line = next(x for x in vmd.splitlines() if x.startswith("- `front` (0°), pooled over 3 tasks:"))
+    assert "**`strong` > `twin`** (difference 0.70, p 1.2e-07, p_adj 1.5e-06; P(X > Y) 1.00 [1.00, 1.00])" in line
+    assert line.endswith("not significant: 1; no verdict, one run: 7.")
 
 
 def test_leaderboard_draws_a_one_run_encoder_with_no_successes(tmp_path):
-    """wilson(0, 50)'s lower bound is 1.7e-18, not 0: the shift plot's error bar for a one-run encoder that
-    never succeeds must not come out negative (matplotlib refused it, and `mvbench leaderboard` crashed)."""
-    from mvbench.evaluation.results import wilson
-
-    assert wilson(0, 50)[0] > 0  # the rounding this test is about; if wilson is made exact, it is moot
+    """A one-run encoder that never succeeds (a zero-width interval at 0) beside one with two runs: the shift
+    plot draws it (the earlier plot's Wilson error bar for it came out negative, and `mvbench leaderboard` crashed)."""
     rows = [row("never", env, v, 0, n=50) for env in TASKS for v in ("front", "front@+10")]
     rows += [row("strong", env, v, 40, n=50, pretrain_seed=s) for env in TASKS for v in ("front", "front@+10")
              for s in (0, 1)]  # fmt: skip

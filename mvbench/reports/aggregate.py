@@ -51,9 +51,14 @@ CONFIDENCE = 0.95
 TAUS = tuple(k / 20 for k in range(21))
 #: What one aggregate may pool over: runs of cells equal in all of these. Two settings never share a table.
 SETTING_KEYS = ("protocol", "policy_version", "train_views", "train_jitter", "demos", "budget", "width", "quality",
-                "harness_version")  # fmt: skip
+                "harness_version", "split", "conditioning", "train_scene")  # fmt: skip
+#: What a row older than these columns (result-row schema 6) was: every such cell ran on the test episodes, with
+#: no camera conditioning, in the backend's fixed scene. Read so, such cells pool with new cells of those settings.
+UNRECORDED = {"split": "test", "conditioning": "none", "train_scene": "fixed", "eval_scene": "fixed"}
 #: The scores aggregated: absolute success, and success relative to the same run's in-view success.
 SCORES = ("success", "relative")
+#: The scores' titles in the Markdown.
+SCORE_TITLES = {"success": "Success", "relative": "Success relative to the same run's in-view success"}
 #: Said wherever an aggregate rests on one run.
 ONE_DRAW = "one draw: intervals over one run are not a verdict"
 
@@ -88,7 +93,12 @@ def _none(v: Any) -> Any:
 
 def _rows(cells: pd.DataFrame | Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
     recs = cells.to_dict("records") if isinstance(cells, pd.DataFrame) else [dict(r) for r in cells]
-    return [{k: _none(v) for k, v in r.items()} for r in recs]
+    out = [{k: _none(v) for k, v in r.items()} for r in recs]
+    for r in out:
+        for k, default in UNRECORDED.items():
+            if r.get(k) is None:
+                r[k] = default
+    return out
 
 
 def _order(v: Any) -> tuple:
@@ -130,7 +140,9 @@ def setting_text(setting: Mapping[str, Any]) -> str:
     s = {k: "?" if _none(setting.get(k)) is None else setting[k] for k in SETTING_KEYS}
     return (f"{s['protocol']} · train {s['train_views']} · train jitter {s['train_jitter']} · {s['demos']} demos · "
             f"{s['budget']} steps · {s['width']} px {s['quality']} · policy {s['policy_version']} · "
-            f"harness {s['harness_version']}")  # fmt: skip
+            f"harness {s['harness_version']}"
+            + "".join(f" · {k.replace('_', ' ')} {s[k]}" for k in ("split", "conditioning", "train_scene")
+                      if s[k] not in ("?", UNRECORDED[k])))  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------- run scores
@@ -187,19 +199,20 @@ def run_scores(cells: pd.DataFrame | Iterable[Mapping[str, Any]]) -> pd.DataFram
         pseed, steps = _recorded(r, "pretrain_seed", seed_of), _recorded(r, "pretrain_steps", steps_of)
         key = (*(r.get(k) for k in SETTING_KEYS), r.get("encoder"), r.get("encoder_version"), steps,
                _run_label(r, pseed), r.get("env"), r.get("eval_view"),
-               r.get("eval_jitter") or "none")  # fmt: skip
+               r.get("eval_jitter") or "none", r.get("eval_scene"))  # fmt: skip
         groups.setdefault(key, []).append({**r, "pretrain_seed": pseed})
     out = []
     for key, cs in groups.items():
         setting = dict(zip(SETTING_KEYS, key))
-        encoder, version, steps, run, env, eval_view, eval_jitter = key[len(SETTING_KEYS) :]
+        encoder, version, steps, run, env, eval_view, eval_jitter, eval_scene = key[len(SETTING_KEYS) :]
+        scene = "" if eval_scene == "fixed" else f" / {eval_scene}"  # cells in other scenes: conditions apart
         n = sum(int(c.get("n") or 0) for c in cs)
         k = sum(int(c.get("successes") or 0) for c in cs)
         shifts = [float(c["shift_deg"]) for c in cs if c.get("shift_deg") is not None]
         out.append({**setting, "encoder": encoder, "encoder_version": version, "pretrain_steps": steps, "run": run,
                     "pretrain_seed": cs[0]["pretrain_seed"], "seed": cs[0].get("seed"),
                     "weights_hash": ",".join(sorted({str(c.get("weights_hash")) for c in cs})), "env": env,
-                    "condition": f"{eval_view} / {eval_jitter}", "eval_view": eval_view, "eval_jitter": eval_jitter,
+                    "condition": f"{eval_view} / {eval_jitter}{scene}", "eval_view": eval_view, "eval_jitter": eval_jitter,
                     "shift_deg": math.fsum(shifts) / len(shifts) if shifts else None,
                     "in_distribution": shared(c.get("in_distribution") for c in cs), "heldout": heldout(eval_jitter),
                     "reference": all(in_view(c.get("train_views"), eval_view, c.get("azimuth_offset"), eval_jitter)
@@ -312,6 +325,9 @@ class ScoreMatrix:
     missing_in_view: int
     """(relative) run-task scores left out because the run has no in-view cell there."""
     note: str
+    task: str | None = None
+    """The one task of a matrix restricted to it (:func:`mvbench.reports.verdicts.task_matrices`; ``tasks`` is
+    then that task alone); None for the matrix of all the condition's tasks."""
 
 
 def score_matrices(runs: pd.DataFrame) -> list[ScoreMatrix]:
@@ -435,6 +451,11 @@ def _keys(m: ScoreMatrix) -> dict[str, Any]:
     return {**m.setting, "score": m.score, **m.condition}
 
 
+def _stream(m: ScoreMatrix) -> tuple:
+    """What a matrix's bootstrap generators are keyed by (a task's matrix has its own)."""
+    return (m.setting, m.score, m.condition["condition"], *(() if m.task is None else (m.task,)))
+
+
 def aggregate(matrices: Sequence[ScoreMatrix], reps: int = REPS, seed: int = SEED) -> pd.DataFrame:
     """IQM and mean of each matrix with stratified-bootstrap :data:`CONFIDENCE` intervals, :data:`AGGREGATE_FIELDS`.
 
@@ -451,7 +472,7 @@ def aggregate(matrices: Sequence[ScoreMatrix], reps: int = REPS, seed: int = SEE
                "runs_dropped": len(m.runs_dropped), "excluded_zero_in_view": m.excluded_zero_in_view,
                "missing_in_view": m.missing_in_view, "note": m.note}  # fmt: skip
         if m.values is not None:
-            boot = _resample(m.values, reps, _rng(seed, m.setting, m.score, m.condition["condition"], m.label))
+            boot = _resample(m.values, reps, _rng(seed, *_stream(m), m.label))
             for name, point, stat in (("iqm", metrics.aggregate_iqm, _iqm), ("mean", metrics.aggregate_mean, _mean)):
                 lo, hi = _interval(stat(boot))
                 row |= {name: float(point(m.values)), f"{name}_low": float(lo), f"{name}_high": float(hi)}
@@ -462,7 +483,8 @@ def aggregate(matrices: Sequence[ScoreMatrix], reps: int = REPS, seed: int = SEE
 
 def improvement(matrices: Sequence[ScoreMatrix], reps: int = REPS, seed: int = SEED) -> pd.DataFrame:
     """Probability of improvement P(X > Y) for each ordered pair of encoders aggregated in the same
-    (setting, score, condition), with its stratified-bootstrap interval, :data:`IMPROVEMENT_FIELDS`.
+    (setting, score, condition) (and task, for matrices restricted to one), with its stratified-bootstrap
+    interval, :data:`IMPROVEMENT_FIELDS`.
 
     P(X > Y) is rliable's ``metrics.probability_of_improvement``: per task, the probability that a random
     run of X scores above a random run of Y (ties count half), averaged over tasks. X and Y are resampled
@@ -474,12 +496,12 @@ def improvement(matrices: Sequence[ScoreMatrix], reps: int = REPS, seed: int = S
     groups: dict[tuple, list[ScoreMatrix]] = {}
     for m in matrices:
         if m.values is not None:
-            groups.setdefault((tuple(_keys(m).items())), []).append(m)
+            groups.setdefault((tuple(_keys(m).items()), m.task), []).append(m)
     out = []
     for ms in groups.values():
         for i, x in enumerate(ms):
             for y in ms[i + 1 :]:
-                rng = _rng(seed, x.setting, x.score, x.condition["condition"], x.label, y.label)
+                rng = _rng(seed, *_stream(x), x.label, y.label)
                 bx, by = _resample(x.values, reps, rng), _resample(y.values, reps, rng)
                 p = float(metrics.probability_of_improvement(x.values, y.values))
                 lo, hi = _interval(_improvement(bx, by))
@@ -525,12 +547,14 @@ def _fmt(v: Any) -> str:
 
 def to_markdown(aggregates: pd.DataFrame, name: str = "results") -> str:
     """The ``## Aggregates over runs`` section of ``{name}.md``: per setting, a table of IQM [95% interval]
-    per encoder and condition, for success and for relative success, with every note below it."""
+    per encoder and condition, for success and for relative success, with every note below it. A table whose
+    matrices differ in shape (5 runs × 3 tasks beside 1 × 3) shows means instead, and says why."""
     recs = _rows(aggregates)
     out = ["## Aggregates over runs", "",
            "A *run* is one pretraining draw of an encoder (its pretraining seed; `fixed` for an encoder with no "
-           "checkpoint; else its weights hash) with one policy seed; a *task* is an env. Each entry is the IQM (interquartile mean) of an "
-           "encoder's runs × tasks matrix of per-run success rates in one condition (eval view / eval jitter), with "
+           "checkpoint; else its weights hash) with one policy seed; a *task* is an env. Each entry is the IQM "
+           "(interquartile mean; the mean where the encoders' matrices differ in shape) of an encoder's runs × tasks "
+           "matrix of per-run success rates in one condition (eval view / eval jitter), with "
            f"its stratified-bootstrap {CONFIDENCE:.0%} interval ({REPS} resamples of the runs within each task, seed "
            f"{SEED}); episodes of different runs are never pooled. *Relative* divides each run's success by the same "
            "run's in-view success in the same env. Means, probabilities of improvement and performance profiles: "
@@ -546,11 +570,11 @@ def to_markdown(aggregates: pd.DataFrame, name: str = "results") -> str:
             labels = sorted({r["label"] for r in rs})
             who = "every encoder here has one run" if one == labels else f"one run: {', '.join(one)}"
             out += ["", f"**{ONE_DRAW}** ({who})."]
-        titles = {"success": "Success", "relative": "Success relative to the same run's in-view success"}
-        for score, title in titles.items():
+        for score, title in SCORE_TITLES.items():
             part = [r for r in rs if r["score"] == score]
             if part:
-                out += ["", f"{title}, IQM [{CONFIDENCE:.0%} interval]:", "", *_table(part)]
+                metric, why = ("iqm", "IQM") if len(shapes(part)) <= 1 else ("mean", f"mean ({_not_iqm(part)})")
+                out += ["", f"{title}, {why} [{CONFIDENCE:.0%} interval]:", "", *_table(part, metric)]
         notes = [f"- {r['label']}, `{r['condition']}`, {r['score']}: {r['note']}" for r in rs
                  if r["note"] and r["note"] != ONE_DRAW]  # fmt: skip
         if notes:
@@ -560,15 +584,30 @@ def to_markdown(aggregates: pd.DataFrame, name: str = "results") -> str:
     return "\n".join(out) + "\n"
 
 
-def _table(rs: list[dict[str, Any]]) -> list[str]:
+def shapes(rs: Iterable[Mapping[str, Any]]) -> list[tuple[int, int]]:
+    """The (runs, tasks) shapes of the aggregate rows with a value, largest first."""
+    return sorted({(int(r["n_runs"]), int(r["n_tasks"])) for r in rs if _none(r["mean"]) is not None}, reverse=True)
+
+
+def _not_iqm(rs: Iterable[Mapping[str, Any]]) -> str:
+    """Why a table of aggregate rows shows means: their matrices differ in shape."""
+    sizes = " and ".join(f"{a} × {b}" for a, b in shapes(rs))
+    return (f"not IQM: the matrices differ in shape, {sizes} runs × tasks, and an IQM trims a quarter of each end "
+            "of however many scores its matrix has, so IQMs of different shapes do not compare")  # fmt: skip
+
+
+def condition_head(r: Mapping[str, Any]) -> str:
+    """A condition as a Markdown column header: ``front@+30 † (30°)`` (``†``: in distribution)."""
+    mark = " †" if r["in_distribution"] else ""
+    shift = "?" if _none(r["shift_deg"]) is None else f"{float(r['shift_deg']):.0f}°"
+    return f"{r['condition']}{mark} ({shift})".replace("|", "\\|")
+
+
+def _table(rs: list[dict[str, Any]], metric: str = "iqm") -> list[str]:
     conds: dict[str, dict[str, Any]] = {}
     for r in rs:
         conds.setdefault(r["condition"], r)
-    heads = []
-    for c, r in conds.items():
-        mark = " †" if r["in_distribution"] else ""
-        shift = "?" if r["shift_deg"] is None else f"{float(r['shift_deg']):.0f}°"
-        heads.append(f"{c}{mark} ({shift})".replace("|", "\\|"))
+    heads = [condition_head(r) for r in conds.values()]
     lines = ["| encoder | runs × tasks | " + " | ".join(heads) + " |", "|---|---:|" + "---:|" * len(conds)]
     for label in dict.fromkeys(r["label"] for r in rs):
         mine = {r["condition"]: r for r in rs if r["label"] == label}
@@ -578,10 +617,10 @@ def _table(rs: list[dict[str, Any]]) -> list[str]:
             r = mine.get(c)
             if r is None:
                 vals.append("—")
-            elif r["iqm"] is None:
+            elif r[metric] is None:
                 vals.append("skipped")
             else:
                 runs = "" if (int(r["n_runs"]), int(r["n_tasks"])) == size else f" ({r['n_runs']} runs)"
-                vals.append(f"{_fmt(r['iqm'])} [{_fmt(r['iqm_low'])}, {_fmt(r['iqm_high'])}]{runs}")
+                vals.append(f"{_fmt(r[metric])} [{_fmt(r[f'{metric}_low'])}, {_fmt(r[f'{metric}_high'])}]{runs}")
         lines.append(f"| {label} | {size[0]} × {size[1]} | " + " | ".join(vals) + " |")
     return lines

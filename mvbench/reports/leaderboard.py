@@ -31,7 +31,7 @@ from mvbench.errors import MvbenchError
 
 #: The configuration a summary row pools seeds over: everything but the seed (and the episode count)
 from mvbench.evaluation.results import CELLS, ROW_FIELDS, read_rows, wilson
-from mvbench.reports import aggregate, archive, task_metrics, verdicts
+from mvbench.reports import aggregate, archive, task_metrics, verdicts, verdicts_text
 from mvbench.reports.aggregate import shared as _shared
 from mvbench.reports.leaderboard_plots import _heatmap, _interval_plot, _profile_plot, _shift_plot
 from mvbench.reports.leaderboard_rows import (
@@ -336,22 +336,27 @@ def _tables(recs: Sequence[dict[str, Any]]) -> dict[tuple, list[dict[str, Any]]]
     return out
 
 
-def to_markdown(summary: pd.DataFrame, n_cells: int) -> str:
-    """``<name>.md``: one table per (env, protocol, train views) (and per jitter, demos, budget, image
-    size, quality and policy or harness code version where those differ): rows are encoders (one per
+def to_markdown(summary: pd.DataFrame, n_cells: int, head: str = "") -> str:
+    """The top of ``<name>.md``: its title, ``head`` (the verdicts' summary and compact table), then
+    ``## Success per checkpoint``: one table per (env, protocol, train views) (and per jitter, demos, budget,
+    image size, quality and policy or harness code version where those differ): rows are encoders (one per
     checkpoint: an encoder with several pretraining seeds has a row per seed), columns eval views,
     cells ``0.85 [0.64, 0.95]``, with a trailing ``†`` where the cell is in distribution."""
     recs = _records(summary)
     out = ["# Cross-view success", "",
-           f"Derived by `mvbench leaderboard` from {n_cells} result cells; do not edit by hand. Each cell is the "
-           "success rate of the final policy checkpoint at a fixed budget, episodes pooled over seeds, with its "
-           "Wilson 95% interval in brackets; the column header gives the eval view and its angular shift from the "
-           "train camera. See leaderboard/README.md for the columns of the CSV files."]  # fmt: skip
+           f"Derived by `mvbench leaderboard` from {n_cells} result cells; do not edit by hand. See "
+           "leaderboard/README.md for the columns of the CSV files."]  # fmt: skip
+    if head:
+        out += ["", head.rstrip("\n")]
+    out += ["", "## Success per checkpoint", "",
+            "Each cell is the success rate of the final policy checkpoint at a fixed budget, episodes pooled over "
+            "seeds, with its Wilson 95% interval in brackets; the column header gives the eval view and its angular "
+            "shift from the train camera."]  # fmt: skip
     for (env, protocol, train_views, *_), rs in _tables(recs).items():
         cols = _columns(rs)
         ns = sorted({int(r["n"]) for r in rs})
         seeds = sorted({_s(r["seeds"]) for r in rs})
-        out += ["", f"## {_md_escape(env)} · {_md_escape(protocol)} · train `{_md_escape(train_views)}`", "",
+        out += ["", f"### {_md_escape(env)} · {_md_escape(protocol)} · train `{_md_escape(train_views)}`", "",
                 f"{_extras_text(rs[0])}; seeds {' / '.join(seeds)}; "
                 f"{ns[0] if len(ns) == 1 else f'{ns[0]}–{ns[-1]}'} episodes per cell.", ""]  # fmt: skip
         if all(r["n_seeds"] == 1 for r in rs):
@@ -390,11 +395,13 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
     """Write the leaderboard files derived from the result cells under ``dirs`` into ``out_dir``.
 
     Files: ``{name}.csv`` (every cell, :data:`~mvbench.evaluation.results.ROW_FIELDS` columns),
-    ``{name}-summary.csv`` (seeds pooled, :data:`SUMMARY_FIELDS`), ``{name}.md`` (cross-view tables,
+    ``{name}-summary.csv`` (seeds pooled, :data:`SUMMARY_FIELDS`), ``{name}.md`` (the verdicts'
+    summary and compact table of :mod:`mvbench.reports.verdicts_text`, the cross-view tables per checkpoint,
     then the aggregates over runs), the aggregates of :mod:`mvbench.reports.aggregate`: ``{name}-runs.csv``
     (:data:`~mvbench.reports.aggregate.RUN_FIELDS`), ``{name}-aggregate.csv``, ``{name}-improvement.csv``,
     ``{name}-profiles.csv``, and :mod:`mvbench.reports.verdicts`' ``{name}-verdicts.csv`` and
-    ``{name}-verdicts.md`` (which differences are significant); then the plots: ``{name}-heatmap-<encoder>.png`` per encoder,
+    ``{name}-verdicts.md`` (which differences hold, Holm-corrected); then the plots:
+    ``{name}-heatmap-<encoder>.png`` per encoder,
     ``{name}-shift.png`` when a setting has two or more conditions, ``{name}-intervals.png`` when some
     aggregate has a value, and ``{name}-profiles.png`` when some encoder has a success profile. Every
     file is written atomically; the CSV and Markdown files are byte-identical for the same input (the
@@ -425,14 +432,16 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
     runs = aggregate.run_scores(cells)
     matrices = aggregate.score_matrices(runs)
     aggs = aggregate.aggregate(matrices)
+    task_aggs = aggregate.aggregate(verdicts.task_matrices(matrices))
     profs = aggregate.profiles(matrices)
-    text(out / f"{name}.md", to_markdown(summary, len(cells)) + "\n" + aggregate.to_markdown(aggs, name))
+    judged = verdicts.verdicts(matrices, pd.concat([aggs, task_aggs], ignore_index=True))
+    head = verdicts_text.summary(judged) + "\n" + verdicts_text.compact_table(aggs, task_aggs, judged, name)
+    text(out / f"{name}.md", to_markdown(summary, len(cells), head) + "\n" + aggregate.to_markdown(aggs, name))
     improvement = aggregate.improvement(matrices)
-    judged = verdicts.verdicts(improvement, aggs)
     for suffix, frame in (("runs", runs), ("aggregate", aggs), ("improvement", improvement), ("profiles", profs),
                           ("verdicts", judged)):  # fmt: skip
         text(out / f"{name}-{suffix}.csv", frame.to_csv(index=False, lineterminator="\n"))
-    text(out / f"{name}-verdicts.md", verdicts.to_markdown(judged, name))
+    text(out / f"{name}-verdicts.md", verdicts_text.to_markdown(judged, name))
 
     recs = _records(summary)
     encoders = sorted({_s(r["encoder"]) for r in recs})
@@ -443,7 +452,8 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
     pngs = []
     for e in encoders:
         pngs.append(_heatmap(e, [r for r in recs if _s(r["encoder"]) == e], out / f"{name}-heatmap-{slugs[e]}.png"))
-    plots = [_shift_plot(runs, aggs, out / f"{name}-shift.png"), _interval_plot(aggs, out / f"{name}-intervals.png"),
+    plots = [_shift_plot(aggs, task_aggs, out / f"{name}-shift.png"),
+             _interval_plot(aggs, out / f"{name}-intervals.png"),
              _profile_plot(profs, out / f"{name}-profiles.png")]  # fmt: skip
     pngs += [p for p in plots if p is not None]
     keep = set(pngs)

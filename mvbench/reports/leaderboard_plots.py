@@ -6,8 +6,8 @@ leaderboard/README.md say what each shows:
 
 - :func:`_heatmap`: one per encoder, pooled success of each (env, train view set, checkpoint) in each
   condition, one matrix per protocol and whatever else splits a setting;
-- :func:`_shift_plot`: success against viewpoint shift, one panel per encoder, every condition of a
-  setting in order of ``shift_deg``;
+- :func:`_shift_plot`: mean success against viewpoint shift (degrees), one axis pooled over the tasks and
+  one per task, each encoder a line with its 95% band;
 - :func:`_interval_plot`: rliable's interval estimates, IQM and mean of success and relative success;
 - :func:`_profile_plot`: rliable's performance profiles of success with their 95% bands.
 
@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from mvbench.evaluation.results import wilson
 from mvbench.reports import aggregate
 from mvbench.reports.leaderboard_rows import (
     _TABLE_EXTRAS,
@@ -149,89 +148,89 @@ def _tick(r: Mapping[str, Any]) -> str:
     return text + ("\n?°" if _isna(r.get("shift_deg")) else f"\n{float(r['shift_deg']):.0f}°")
 
 
-def _shift_plot(runs: pd.DataFrame, aggregates: pd.DataFrame, path: Path) -> Path | None:
-    """Success against viewpoint shift: one block per setting with two or more conditions, one panel per
-    encoder sharing the y axis 0..1, every condition on the x axis in order of ``shift_deg``. The bold line
-    is the mean over the encoder's runs × tasks with its stratified-bootstrap 95% interval; each faint line
-    is one pretraining draw (mean over its policy seeds and tasks); hollow markers are held-out eval
-    jitter. An encoder with one run also shows the Wilson 95% interval of that run's episodes."""
+def _shift_plot(aggregates: pd.DataFrame, per_task: pd.DataFrame, path: Path) -> Path | None:
+    """Success against viewpoint shift: per setting with two or more conditions, one axis pooled over the tasks
+    and one per task, sharing the y axis 0..1. Each encoder is a line of its mean success over runs against the
+    angular shift (degrees), with its stratified-bootstrap 95% band, through the conditions with eval jitter
+    ``none``; a condition with another eval jitter is a marker with its interval at its shift (hollow:
+    held-out). An encoder with one run is dashed, without a band (one draw)."""
     from matplotlib.lines import Line2D
 
-    aggs = [r for r in _records(aggregates) if r["score"] == "success"]
-    blocks = {k: rs for k, rs in _by_setting(aggs).items() if len({r["condition"] for r in rs}) > 1}
+    pooled = [r for r in _records(aggregates) if r["score"] == "success"]
+    blocks = {k: rs for k, rs in _by_setting(pooled).items() if len({r["condition"] for r in rs}) > 1}
     if not blocks:
         return None
-    run_blocks = _by_setting(_records(runs))
-    labels_all = sorted({_s(r["label"]) for r in aggs})
+    tasks = _by_setting(r for r in _records(per_task) if r["score"] == "success")
+    labels_all = sorted({_s(r["label"]) for r in pooled})
     colour = _colours(labels_all)
-    most = min(5, max(len({r["label"] for r in rs}) for rs in blocks.values()))  # panels of one size in every block
-    shapes = {k: (math.ceil(len({r["label"] for r in rs}) / most), most) for k, rs in blocks.items()}
-    ncond = max(len({r["condition"] for r in rs}) for rs in blocks.values())
-    width = max(c for _, c in shapes.values()) * max(3.0, 0.45 * ncond + 1.0) + 0.5
-    heights = [3.0 * rows + 0.7 for rows, _ in shapes.values()]
-    fig = _figure(width, sum(heights) + 0.8)
+    panels = {}  # per setting: (title, aggregate rows) of the pooled axis, then of each task's
+    for k, rs in blocks.items():
+        mine = tasks.get(k, [])
+        panels[k] = [(f"all {max(int(r['n_tasks']) for r in rs)} tasks (mean)", rs)]
+        panels[k] += [(t, [r for r in mine if r["tasks"] == t]) for t in sorted({r["tasks"] for r in mine})]
+    ncols = min(4, max(len(p) for p in panels.values()))
+    heights = [3.0 * math.ceil(len(p) / ncols) + 0.7 for p in panels.values()]
+    fig = _figure(3.4 * ncols + 0.6, sum(heights) + 0.9)
     subs = fig.subfigures(len(blocks), 1, squeeze=False, height_ratios=heights)[:, 0]
-    for sf, (key, rs) in zip(subs, blocks.items()):
-        conds = list(dict.fromkeys(r["condition"] for r in rs))  # aggregate rows are in order of shift
-        meta = {r["condition"]: r for r in rs}
-        labels = sorted({_s(r["label"]) for r in rs})
-        nrows, ncols = shapes[key]
-        axes = sf.subplots(nrows, ncols, squeeze=False, sharey=True).ravel()
-        for ax, label in zip(axes, labels):
-            c = colour[label]
-            mine = {r["condition"]: r for r in rs if r["label"] == label}
-            cells = [r for r in run_blocks.get(key, []) if r["label"] == label and r["success"] is not None]
-            draws: dict[str, dict[str, list[float]]] = {}
-            for r in cells:
-                draws.setdefault(_s(r["run"]).split("/")[0], {}).setdefault(r["condition"], []).append(r["success"])
-            for draw in sorted(draws):
-                xs = [i for i, cond in enumerate(conds) if cond in draws[draw]]
-                ys = [sum(draws[draw][conds[i]]) / len(draws[draw][conds[i]]) for i in xs]
-                ax.plot(xs, ys, color=c, alpha=0.3, linewidth=1, marker=".", markersize=3)
-            xs = [i for i, cond in enumerate(conds) if cond in mine and mine[cond]["mean"] is not None]
-            y = [float(mine[conds[i]]["mean"]) for i in xs]
-            lo = [float(mine[conds[i]]["mean_low"]) for i in xs]
-            hi = [float(mine[conds[i]]["mean_high"]) for i in xs]
-            ax.plot(xs, y, color=c, linewidth=2)
-            # clipped at 0: a percentile interval need not contain its point estimate, and float rounding
-            # can put a bound a hair on the wrong side of it (matplotlib refuses negative error bars)
-            ax.errorbar(xs, y, yerr=[[max(0.0, a - b) for a, b in zip(y, lo)], [max(0.0, b - a) for a, b in zip(y, hi)]],
-                        fmt="none", ecolor=c, capsize=3, linewidth=1.2)  # fmt: skip
-            for i, v in zip(xs, y):
-                face = "white" if meta[conds[i]]["heldout"] else c  # hollow: held-out eval jitter
-                ax.plot(i, v, marker="o", markersize=6, color=c, markerfacecolor=face)
-            n_runs = max((int(r["n_runs"]) for r in mine.values()), default=0)
-            n_tasks = max((int(r["n_tasks"]) for r in mine.values()), default=0)
-            if n_runs == 1:
-                for i in xs:
-                    here = [r for r in cells if r["condition"] == conds[i]]
-                    k, n = sum(int(r["successes"]) for r in here), sum(int(r["n"]) for r in here)
-                    a, b = wilson(k, n)
-                    # wilson(0, 50)'s lower bound is 1.7e-18, not 0: clip, as above
-                    ax.errorbar(i + 0.15, k / n, yerr=[[max(0.0, k / n - a)], [max(0.0, b - k / n)]], fmt="none",
-                                ecolor="0.45", capsize=2, linewidth=0.8)  # fmt: skip
-            draw_note = " · one draw" if n_runs == 1 else ""
-            ax.set_title(f"{label}\n{n_runs} run(s) × {n_tasks} task(s){draw_note}", fontsize=8)
-            ticks = [_tick(meta[cond]).replace("\n", " · ") for cond in conds]
-            ax.set_xticks(range(len(conds)), ticks, rotation=40, ha="right", rotation_mode="anchor", fontsize=6)
-            ax.set_xlim(-0.5, len(conds) - 0.5)
+    jitters: dict[str, str] = {}  # eval jitter other than none -> marker
+    for sf, (key, ps) in zip(subs, panels.items()):
+        axes = sf.subplots(math.ceil(len(ps) / ncols), ncols, squeeze=False, sharey=True).ravel()
+        shifts = sorted({float(r["shift_deg"]) for r in blocks[key] if r["shift_deg"] is not None})
+        span = (shifts[-1] - shifts[0]) if len(shifts) > 1 else 10.0
+        for ax, (title, rs) in zip(axes, ps):
+            labels = sorted({_s(r["label"]) for r in rs})
+            for i, label in enumerate(labels):
+                mine = [r for r in rs if _s(r["label"]) == label and r["mean"] is not None
+                        and r["shift_deg"] is not None]  # fmt: skip
+                dx = span * 0.008 * (i - (len(labels) - 1) / 2)  # spread the encoders' intervals apart
+                one = max((int(r["n_runs"]) for r in mine), default=0) == 1
+                line = sorted((r for r in mine if _s(r["eval_jitter"]) in ("", "none")), key=lambda r: r["shift_deg"])
+                xs = [float(r["shift_deg"]) + dx for r in line]
+                ax.plot(xs, [r["mean"] for r in line], color=colour[label], linewidth=1.6, marker="o", markersize=3.5,
+                        linestyle="--" if one else "-")  # fmt: skip
+                if not one:
+                    ax.fill_between(xs, [r["mean_low"] for r in line], [r["mean_high"] for r in line],
+                                    color=colour[label], alpha=0.15, linewidth=0)  # fmt: skip
+                for r in mine:
+                    if r in line:
+                        continue
+                    marker = jitters.setdefault(_s(r["eval_jitter"]), "osD^vP"[len(jitters) % 6])
+                    x, y = float(r["shift_deg"]) + dx + span * 0.03, float(r["mean"])
+                    # clipped at 0: a percentile interval need not contain its point estimate
+                    ax.errorbar(x, y, yerr=[[max(0.0, y - r["mean_low"])], [max(0.0, r["mean_high"] - y)]], fmt="none",
+                                ecolor=colour[label], capsize=2, linewidth=0.9)  # fmt: skip
+                    ax.plot(x, y, marker=marker, markersize=5, color=colour[label],
+                            markerfacecolor="white" if r["heldout"] else colour[label], linestyle="none")  # fmt: skip
+            ax.set_title(title.removeprefix("MultiView-"), fontsize=8)
+            ax.set_xticks(shifts, [_shift_tick(blocks[key], v) for v in shifts], fontsize=7)
+            ax.set_xlim(shifts[0] - 0.08 * span, shifts[-1] + 0.12 * span)
             ax.set_ylim(-0.03, 1.03)
             ax.tick_params(axis="y", labelsize=7)
             ax.grid(alpha=0.3)
+            ax.set_xlabel("viewpoint shift", fontsize=7)
         for ax in axes[::ncols]:
-            ax.set_ylabel("success", fontsize=8)
-        for ax in axes[len(labels) :]:
+            ax.set_ylabel("mean success", fontsize=8)
+        for ax in axes[len(ps) :]:
             ax.set_visible(False)
-        one = any(int(r["n_runs"]) == 1 for r in rs)
+        one = any(int(r["n_runs"]) == 1 for r in blocks[key])
         sf.suptitle(_setting_title(key) + (f"\n{aggregate.ONE_DRAW}" if one else ""), fontsize=8)
-    handles = [Line2D([], [], color="0.2", linewidth=2, marker="o", label="mean over runs × tasks, bootstrap 95%"),
-               Line2D([], [], color="0.2", alpha=0.3, linewidth=1, marker=".", label="one pretraining draw"),
-               Line2D([], [], color="0.2", linewidth=0, marker="o", markerfacecolor="white",
-                      label="held-out eval jitter"),
-               Line2D([], [], color="0.45", linewidth=0.8, label="Wilson 95%, episodes of a single run")]  # fmt: skip
-    fig.legend(handles=handles, loc="outside lower center", ncols=4 if width > 9 else 2, fontsize=7, frameon=False)
-    fig.suptitle("Viewpoint shift: success per condition, ordered by shift († in distribution)", fontsize=9)
+    runs = {label: max(int(r["n_runs"]) for r in pooled if _s(r["label"]) == label) for label in labels_all}
+    handles = [Line2D([], [], color=colour[lab], linewidth=1.6, linestyle="--" if runs[lab] == 1 else "-",
+                      label=f"{lab} ({runs[lab]} run{'s' * (runs[lab] > 1)})") for lab in labels_all]  # fmt: skip
+    handles += [Line2D([], [], color="0.3", marker=m, linestyle="none", label=f"eval jitter {j}",
+                       markerfacecolor="white" if "heldout" in j else "0.3") for j, m in jitters.items()]  # fmt: skip
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(5, len(handles)), fontsize=7, frameon=False)
+    fig.suptitle("Viewpoint shift: mean success over runs with stratified-bootstrap 95% bands, pooled and per task",
+                 fontsize=9)  # fmt: skip
     return _save_png(fig, path)
+
+
+def _shift_tick(rs: Iterable[Mapping[str, Any]], shift: float) -> str:
+    """An x tick of the shift plot: the shift, and the named views there (``left``; not ``front@+30``)."""
+    at = [r for r in rs if r["shift_deg"] is not None and float(r["shift_deg"]) == shift]
+    views = dict.fromkeys(_s(r["eval_view"]) for r in at)
+    named = [v for v in views if "@" not in v]
+    return f"{shift:.0f}°" + (f"\n{' / '.join(named)}" if named else "")
 
 
 _INTERVAL_ROWS = (("success", "iqm", "IQM success"), ("success", "mean", "mean success"),
