@@ -3,8 +3,10 @@
     build_encoder("random-cnn")                       # a built-in id
     build_encoder("my_pkg.enc:MyEncoder")             # a user's class, by import path
     build_encoder("path/to/my_encoder.py:MyEncoder")  # a user's file
+    build_encoder("torchvision:resnet18@w.pth")       # a model a user has: family, name, local weights
     # third-party packages: [project.entry-points."mvbench.encoders"] my-enc = "my_pkg.enc:MyEncoder"
 
+An adapter id (``torchvision:…``, ``timm:…``) is a model of that family with weights from a local file.
 Targets are imported only when asked for. Unknown ids say "did you mean" and list the known ones.
 """
 
@@ -35,6 +37,15 @@ BUILTIN: dict[str, str] = {
     "vipila": "mvbench.encoders.vipila:ViPILAEncoder",
     "vipila-self-view": "mvbench.encoders.vipila:ViPILASelfViewEncoder",
     "vipila-pair-only": "mvbench.encoders.vipila:ViPILAPairOnlyEncoder",
+    "supervised-state": "mvbench.encoders.supervised_state:SupervisedStateEncoder",
+    "imagenet-effnet-lite0": "mvbench.encoders.imagenet:EfficientNetLite0Encoder",
+}
+
+#: Model families a user may already have, by id prefix: ``FAMILY:NAME@PATH`` builds the family's model NAME
+#: with the state dict in the local file PATH (nothing is downloaded; :mod:`mvbench.encoders.adapters`).
+ADAPTERS: dict[str, str] = {
+    "torchvision": "mvbench.encoders.adapters:TorchvisionEncoder",
+    "timm": "mvbench.encoders.adapters:TimmEncoder",
 }
 
 
@@ -75,11 +86,23 @@ def _import_target(target: str) -> type:
     return cls
 
 
+def _adapter(name: str) -> tuple[type[FrozenEncoder], dict[str, Any]] | None:
+    """For a ``FAMILY:NAME@PATH`` id, its class and the constructor arguments the id gives (checked)."""
+    family, sep, _ = name.partition(":")
+    if not sep or family not in ADAPTERS:
+        return None
+    cls = _import_target(ADAPTERS[family])
+    return cls, cls.arguments(name)
+
+
 def encoder_class(name: str) -> type[FrozenEncoder]:
-    """The class behind an id or a ``module:Class`` target."""
+    """The class behind an id, a ``FAMILY:NAME@PATH`` adapter or a ``module:Class`` target."""
     known = known_encoders()
     if name in known:
         return _import_target(known[name])
+    adapter = _adapter(name)
+    if adapter:
+        return adapter[0]
     if ":" in name:
         return _import_target(name)
     raise unknown("encoder", name, known)
@@ -87,7 +110,8 @@ def encoder_class(name: str) -> type[FrozenEncoder]:
 
 def build_encoder(name: str, **config: Any) -> FrozenEncoder:
     """A fresh (untrained) encoder from an id or target and its constructor arguments."""
-    cls = encoder_class(name)
+    adapter = _adapter(name) if name not in known_encoders() else None
+    cls, config = (adapter[0], {**adapter[1], **config}) if adapter else (encoder_class(name), config)
     try:
         return cls(**config)
     except TypeError as exc:

@@ -2,7 +2,8 @@
 
 A pretrainable encoder without a checkpoint is pretrained once, with its CPU defaults
 (``mvbench pretrain``'s), on :data:`PRETRAIN_DEMOS` paired expert episodes of the evaluated env
-seen from the task's ``pretrain_views`` (manipulation: :data:`PRETRAIN_VIEWS`; navigation: ``ego``) with ``small`` jitter, and cached under
+seen from the task's ``pretrain_views`` (manipulation: :data:`PRETRAIN_VIEWS`; navigation: ``ego``) with ``small``
+jitter (an encoder class may name other demos, views and jitter: :func:`pretrain_data`), and cached under
 ``cache_dir("checkpoints")``, keyed by the encoder's defaults and code version and the harness
 version (so a code change that bumps either pretrains afresh), and by its budget where one is given
 (``steps``, a sweep's ``pretrain_steps``; none given keeps the key it had before budgets were a
@@ -50,6 +51,20 @@ def needs_checkpoint(encoder: str) -> bool:
     return issubclass(encoder_class(encoder), Pretrainable)
 
 
+def pretrain_data(encoder: str, env: str) -> tuple[int, list[str], str]:
+    """(demos, views, jitter) a default checkpoint of ``encoder`` for ``env`` is pretrained on.
+
+    :data:`PRETRAIN_DEMOS` paired demos from the task's ``pretrain_views`` under :data:`PRETRAIN_JITTER`,
+    unless the encoder class says otherwise with a classmethod ``default_pretrain_data(task)`` returning
+    ``{"demos": int, "views": [...], "jitter": str}`` (``supervised-state``: every orbit view, large jitter)."""
+    cls, task = encoder_class(encoder), get_task(env)
+    own = getattr(cls, "default_pretrain_data", None)
+    if own is None:
+        return PRETRAIN_DEMOS, list(task.pretrain_views), PRETRAIN_JITTER
+    spec = own(task)
+    return int(spec["demos"]), list(spec["views"]), str(spec["jitter"])
+
+
 def checkpoint_path(encoder: str, env: str, width: int = 64, quality: str = "fast", seed: int = 0,
                     steps: int | None = None) -> Path:  # fmt: skip
     """Where :func:`default_checkpoint` caches this checkpoint (nothing is rendered or pretrained).
@@ -61,7 +76,8 @@ def checkpoint_path(encoder: str, env: str, width: int = 64, quality: str = "fas
     from mvbench.data.demo_sets import demo_set_paths
 
     cls = encoder_class(encoder)
-    _, data = demo_set_paths(env, PRETRAIN_DEMOS, list(get_task(env).pretrain_views), PRETRAIN_JITTER, width, quality)
+    demos, views, jitter = pretrain_data(encoder, env)
+    _, data = demo_set_paths(env, demos, views, jitter, width, quality)
     init = {k: repr(v.default) for k, v in inspect.signature(cls.__init__).parameters.items() if k != "self"}
     key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": data.name, "seed": seed,
            "threads": PRETRAIN_THREADS, "dispatch": dispatch_key(), "encoder_version": code_version(cls),
@@ -86,15 +102,16 @@ def default_checkpoint(encoder: str, env: str, width: int = 64, quality: str = "
     from mvbench.data.demo_sets import demo_set
     from mvbench.train.pretrain import PretrainConfig, pretrain
 
+    demos, views, jitter = pretrain_data(encoder, env)
     with timed("demos"):
-        data = demo_set(env, PRETRAIN_DEMOS, list(get_task(env).pretrain_views), PRETRAIN_JITTER, width, quality,
-                        progress)  # fmt: skip
+        data = demo_set(env, demos, views, jitter, width, quality, progress)
     out = checkpoint_path(encoder, env, width, quality, seed, steps)
     with file_lock(out.with_suffix(".lock")):
         if progress and not (out / "config.json").exists():
             budget = "" if steps is None else f", {steps} steps"
             print(f"mvbench: no --checkpoint for {encoder!r}: pretraining one (seed {seed}{budget}) with its CPU "
-                  f"defaults on {PRETRAIN_DEMOS} paired demos of {env} (cached in {out})")  # fmt: skip
+                  f"defaults on {demos} paired demos of {env} ({'+'.join(views)}, {jitter} jitter; "
+                  f"cached in {out})")  # fmt: skip
         return pretrain(PretrainConfig(encoder=encoder, dataset=str(data), out=str(out), steps=steps, seed=seed,
                                        device="cpu", threads=PRETRAIN_THREADS),
                         progress=progress)  # fmt: skip
