@@ -1,16 +1,17 @@
 """``mv-mae``: the Multi-View Masked Autoencoder (Seo et al., 2023), scaled to a 2-core CPU.
 
-A training sample is a clip of ``frames`` time steps (``frame_gap`` apart) of every view of the
-dataset's time-synchronised views. Each 64x64 image goes through one conv stem **shared by all
-views** (the paper: "convolutional layers that share parameters"; the views are told apart by a
-learnable view embedding) to an 8x8 token grid; to each token we add a fixed 2-D sin-cos position,
-a learnable view embedding and a learnable time embedding. *View masking*: in every frame one whole
-view, drawn at random, is masked, and random tokens of the other views are masked too, so that
-``mask_ratio`` of all tokens are hidden (0.9: with two views 12 of 128 tokens per frame stay
-visible). A ViT encoder runs over the visible tokens of all frames and views; a ViT decoder gets
-them back with mask tokens (plus its own position/view/time embeddings) and one reward token per
-frame, and predicts the 8x8-pixel patches of **all** views (MSE over all patches, as the public
-code does) and the frame's reward (MSE in symlog space, weight ``reward_weight``).
+A training sample is a clip of ``frames`` consecutive time steps (``frame_gap`` apart; the public
+code's clips are 4 consecutive frames) of every view of the dataset's time-synchronised views. Each
+64x64 image goes through one conv stem **shared by all views** (the paper: "convolutional layers that
+share parameters"; the views are told apart by a learnable view embedding) to an 8x8 token grid; to
+each token we add a fixed 2-D sin-cos position, a learnable view embedding and a learnable time
+embedding. *View masking*: in every frame one whole view, drawn at random, is masked, and random
+tokens of the other views are masked too, so that ``mask_ratio`` of all tokens are hidden (0.95, the
+paper's multi-view ratio: with three views 9 of 192 tokens per frame stay visible, with two 6 of 128).
+A ViT encoder runs over the visible tokens of all frames and views; a ViT decoder gets them back with
+mask tokens (plus its own position/view/time embeddings) and one reward token per frame, and predicts
+the 8x8-pixel patches of **all** views (MSE over all patches, as the public code does) and the frame's
+reward (MSE in symlog space, weight ``reward_weight``, 1 as in the code).
 
 Frozen features (the agent's view of it): one frame, no mask. ``per_view[v]`` is the encoder run
 on view ``v``'s tokens alone, mean-pooled, so a single-view agent gets the same features whichever
@@ -27,29 +28,29 @@ image / token grid / patch    96x96 / 6x6 / 16x16           64x64 / 8x8 / 8x8
 conv stem                     4 convs 16-128 ch, shared     3 convs 32-128 (MWM), shared
 encoder                       d 256, 8 blocks, 4 heads      d 128, 3 blocks, 4 heads
 decoder                       d 256, 6 blocks               d 128, 2 blocks
-frames per clip               4                             2 (``frames``)
-mask ratio                    0.95 (multi-view)             0.9 (``mask_ratio``)
-optimiser                     Adam 3e-4, wd 1e-6, warmup    AdamW 1e-3, wd 0.05, no warmup
-batch / steps                 1024 / 10k, then online RL    16 clips / 1500 (``defaults``)
+frames per clip               4 consecutive                 the same (``frames``, ``frame_gap``)
+mask ratio                    0.95 (multi-view)             the same (``mask_ratio``)
+optimiser                     Adam 3e-4, wd 1e-6            the same (AdamW with wd 1e-6)
+learning-rate warm-up         2500 of 10k offline steps     375 of 1500 (``warmup_steps``: the same quarter)
+batch / steps                 1024 frames / 10k, then RL    8 clips (32 frames) / 1500 (``defaults``)
 input and target pixels       ImageNet mean/std             the same (as the code)
 proprio into encoder          yes (for the agent)           no (images only)
 view/time embedding init      not stated (MAE: 0.02)        0.5 (``EMBED_STD``), to learn in CPU budgets
-reward loss weight            1                             0.1 (``reward_weight``)
+reward loss weight            1                             the same (``reward_weight``)
 stem tokens                   added to the embeddings       LayerNorm first (``stem_norm``)
-pixel output bias             zero                          starts at the mean image (``pixel_bias``)
+pixel output bias             the head's bias               plus a learnable per-view, per-patch bias, from zero
 ============================  ============================  ====================
 
-The last three rows are what makes a CPU budget learn anything (docs/encoders.md): with reward
-weight 1 the symlog reward error dominates the early gradient and after 200 steps the decoder
-reproduces not even the *visible* patches better than the mean image (standardised MSE 0.384 vs
-0.383; 0.31 with weight 0.1, 0.16 with 0); unnormalised, the stem's tokens (norm ~0.6) are a 5%
-perturbation of the embeddings (~11).
+Unnormalised, the stem's tokens (norm ~0.6) are a 5% perturbation of the embeddings (~11), hence
+``stem_norm``. Until code version 2 the output bias started at the training frames' mean image, the
+reward weight was 0.1, the mask ratio 0.9 over 2-frame clips and AdamW ran at 1e-3 (wd 0.05) without
+warm-up; docs/encoders.md has what the paper's settings do at this budget.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -63,6 +64,7 @@ from mvbench.errors import MvbenchError, unknown
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 EMBED_STD = 0.5  # initial scale of the learnable view and time embeddings
+BIAS_INITS = ("zero", "mean")  # where the per-patch output bias starts: zero (the paper) or the mean image
 
 
 def symlog(x: torch.Tensor) -> torch.Tensor:
@@ -71,17 +73,22 @@ def symlog(x: torch.Tensor) -> torch.Tensor:
 
 class MVMAEEncoder(Pretrainable, FrozenEncoder):
     id = "mv-mae"
-    code_version = 1
-    defaults = {"steps": 1500, "batch_size": 16, "lr": 1e-3, "weight_decay": 0.05}
-    # MV-MWM code: d 256, 8 + 6 layers, T 4, ~5% of tokens kept, reward weight 1, Adam 3e-4, 10k steps
-    gpu_settings = {"steps": 10000, "batch_size": 32, "lr": 3e-4, "weight_decay": 1e-6,
-                    "config": {"dim": 256, "depth": 8, "decoder_depth": 6, "frames": 4, "mask_ratio": 0.95,
-                               "reward_weight": 1.0}}  # fmt: skip
+    code_version = 2
+    # MV-MWM code: Adam 3e-4, weight decay 1e-6, linear warm-up over the first 2500 of its 10k offline steps;
+    # here the same quarter of the CPU budget (a 2500-step warm-up does not fit in 1500 steps)
+    # 8 clips of 4 frames: the 32 frames a step of version 1 trained on (16 clips of 2), at ~1.1x its time
+    defaults = {"steps": 1500, "batch_size": 8, "lr": 3e-4, "weight_decay": 1e-6, "warmup_steps": 375}
+    # MV-MWM code: d 256, 8 + 6 layers; 10k steps with its warm-up
+    gpu_settings = {"steps": 10000, "batch_size": 32, "lr": 3e-4, "weight_decay": 1e-6, "warmup_steps": 2500,
+                    "config": {"dim": 256, "depth": 8, "decoder_depth": 6}}  # fmt: skip
 
     def __init__(self, views: Sequence[str] = ("front", "wrist"), dim: int = 128, depth: int = 3,
-                 decoder_depth: int = 2, heads: int = 4, mask_ratio: float = 0.9, frames: int = 2,
-                 frame_gap: int = 1, reward_weight: float = 0.1, image_size: int = 64):  # fmt: skip
+                 decoder_depth: int = 2, heads: int = 4, mask_ratio: float = 0.95, frames: int = 4,
+                 frame_gap: int = 1, reward_weight: float = 1.0, image_size: int = 64,
+                 bias_init: str = "zero"):  # fmt: skip
         super().__init__()
+        if bias_init not in BIAS_INITS:
+            raise unknown("bias_init", bias_init, BIAS_INITS)
         self.views = tuple(views)
         if len(self.views) < 2 or len(set(self.views)) != len(self.views):
             raise MvbenchError(f"MV-MAE needs at least two distinct views, got {list(self.views)}")
@@ -90,6 +97,7 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
         self.dim, self.depth, self.decoder_depth, self.heads = dim, depth, decoder_depth, heads
         self.mask_ratio, self.frames, self.frame_gap = float(mask_ratio), int(frames), int(frame_gap)
         self.reward_weight, self.image_size, self.feature_dim = float(reward_weight), int(image_size), dim
+        self.bias_init = bias_init
         self.stem = ConvStem(dim)
         # The conv stem's tokens start at norm ~0.6, the position + view + time embeddings at ~11: without a
         # norm the images start as a ~5% perturbation of what the encoder sees.
@@ -118,8 +126,8 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
         self.decoder = transformer(dim, decoder_depth, heads)
         self.dec_norm = nn.LayerNorm(dim)
         self.pixel_head = nn.Linear(dim, self.patch * self.patch * 3)
-        # A learnable output bias per view and patch; from_demos starts it at the training frames' mean image
-        # (standardised), so the decoder learns what the other views tell beyond that mean.
+        # A learnable output bias per view and patch, from zero; bias_init="mean": from_demos starts it at the
+        # training frames' mean image (standardised), as code version 1 did (docs/encoders.md).
         self.pixel_bias = nn.Parameter(torch.zeros(n_views, self.n_tokens, self.patch * self.patch * 3))
         self.reward_head = nn.Linear(dim, 1)
 
@@ -127,7 +135,7 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
         return {"views": list(self.views), "dim": self.dim, "depth": self.depth, "decoder_depth": self.decoder_depth,
                 "heads": self.heads, "mask_ratio": self.mask_ratio, "frames": self.frames,
                 "frame_gap": self.frame_gap, "reward_weight": self.reward_weight,
-                "image_size": self.image_size}  # fmt: skip
+                "image_size": self.image_size, "bias_init": self.bias_init}  # fmt: skip
 
     @classmethod
     def from_demos(cls, demos: DemoData, **config: Any) -> MVMAEEncoder:
@@ -141,10 +149,11 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
                 )
         demos.require_views(list(views), paired=True)
         model = cls(views=views, **config)
-        with torch.no_grad():
-            for j, view in enumerate(model.views):
-                mean = model.standardize(torch.as_tensor(mean_image(demos, view)).permute(2, 0, 1))
-                model.pixel_bias[j] = patchify(mean[None], model.patch)[0]
+        if model.bias_init == "mean":
+            with torch.no_grad():
+                for j, view in enumerate(model.views):
+                    mean = model.standardize(torch.as_tensor(mean_image(demos, view)).permute(2, 0, 1))
+                    model.pixel_bias[j] = patchify(mean[None], model.patch)[0]
         return model
 
     def fused_dim(self, views: Sequence[str]) -> int:
@@ -287,15 +296,27 @@ def held_out_hiding(masking: str, view: int, n_views: int, clips: int, frames: i
     return hidden, scored
 
 
+class HiddenView(NamedTuple):
+    """One view's patches where it was hidden, ``(clips, scored frames, N, p*p*3)`` in [0, 1] pixel units."""
+
+    pred: torch.Tensor
+    """The model's reconstruction."""
+    truth: torch.Tensor
+    """What the camera showed."""
+    last_seen: torch.Tensor
+    """Each patch as it was the last time the model saw it in the clip (zeros where it never did)."""
+    seen: torch.Tensor
+    """``(clips, scored frames, N)`` bool: whether the model saw that patch in an earlier frame of the clip."""
+
+
 @torch.no_grad()
 def hidden_view_reconstructions(model: MVMAEEncoder, held_out: DemoData, clips: int = 64, seed: int = 0,
-                                masking: str = "clip") -> dict[str, tuple[torch.Tensor, torch.Tensor]]:  # fmt: skip
-    """Per view: (reconstruction, truth) of that view where it is hidden, in ``clips`` held-out clips.
+                                masking: str = "clip") -> dict[str, HiddenView]:  # fmt: skip
+    """Per view: that view's reconstruction where it is hidden, in ``clips`` held-out clips (:class:`HiddenView`).
 
     ``masking`` says where the view is hidden (see :func:`held_out_hiding`); the other views are
-    masked as in training (``keep_per_frame`` random visible tokens per frame). Both are patches
-    ``(clips, scored frames, N, p*p*3)`` in [0, 1] pixel units (:func:`mvbench.encoders.vit.unpatchify`
-    makes images of them).
+    masked as in training (``keep_per_frame`` random visible tokens per frame). The patches are in
+    [0, 1] pixel units (:func:`mvbench.encoders.vit.unpatchify` makes images of them).
     """
     was_training = model.training
     model.eval()
@@ -303,32 +324,50 @@ def hidden_view_reconstructions(model: MVMAEEncoder, held_out: DemoData, clips: 
     batch = model.sample_batch(held_out, np.random.default_rng(seed), clips)
     x, _ = model._targets(batch["images"].to(device))
     images = to_unit_float(batch["images"].to(device))
-    target = patchify(images.flatten(0, 2), model.patch).reshape(*images.shape[:3], model.n_tokens, -1)
+    t, v, n = images.shape[1], images.shape[2], model.n_tokens
+    target = patchify(images.flatten(0, 2), model.patch).reshape(clips, t, v, n, -1)
     gen = torch.Generator().manual_seed(seed)
     out = {}
     for j, view in enumerate(model.views):
         hidden, scored = held_out_hiding(masking, j, len(model.views), clips, model.frames, gen)
-        pred, _ = model.reconstruct(x, model.view_mask(clips, device, hidden=hidden.to(device), generator=gen))
+        keep = model.view_mask(clips, device, hidden=hidden.to(device), generator=gen)
+        pred, _ = model.reconstruct(x, keep)
+        visible = torch.zeros(clips, t * v * n, dtype=torch.bool, device=device).scatter_(1, keep, True)
+        visible = visible.reshape(clips, t, v, n)[:, :, j]  # (clips, frames, N) for this view
+        last_seen, seen = torch.zeros_like(target[:, :, j]), torch.zeros_like(visible)
+        for f in range(1, t):  # what the clip showed of each patch before frame f, the latest first
+            last_seen[:, f] = torch.where(visible[:, f - 1, :, None], target[:, f - 1, j], last_seen[:, f - 1])
+            seen[:, f] = visible[:, f - 1] | seen[:, f - 1]
         scored = scored.to(device)
-        out[view] = model.unstandardize_patches(pred)[:, scored, j], target[:, scored, j]
+        out[view] = HiddenView(model.unstandardize_patches(pred)[:, scored, j], target[:, scored, j],
+                               last_seen[:, scored], seen[:, scored])  # fmt: skip
     model.train(was_training)
     return out
 
 
 def masked_view_errors(model: MVMAEEncoder, held_out: DemoData, train: DemoData, clips: int = 64,
-                       seed: int = 0, masking: str = "clip") -> dict[str, dict[str, float]]:  # fmt: skip
-    """Per view: MSE of reconstructing that view where it is hidden, in held-out clips, vs the mean image.
+                       seed: int = 0, masking: str = "clip") -> dict[str, dict[str, Any]]:  # fmt: skip
+    """Per view: MSE of reconstructing that view where it is hidden, in held-out clips, against two baselines.
 
     The reconstructions are :func:`hidden_view_reconstructions`'. ``mean`` is the MSE of predicting
-    the per-pixel mean image of ``train``'s frames. Both are over all pixels of the hidden view in
-    the scored frames, in [0, 1] units; ``diff_ci95`` is the 95% interval of their difference over
-    clips (:func:`paired_ci95`).
+    the per-pixel mean image of ``train``'s frames; ``copy`` of copying each patch from the last
+    earlier frame of the clip in which the model saw it, the mean image where it never did (with
+    ``clip`` masking that is the mean image itself). All are over all pixels of the hidden view in
+    the scored frames, in [0, 1] units; ``diff_ci95`` is the 95% interval of the difference model −
+    mean over clips and ``diff_copy_ci95`` of model − copy (:func:`paired_ci95`); ``seen`` is the
+    fraction of the hidden view's patches the copy takes from an earlier frame.
     """
     out = {}
-    for view, (pred, truth) in hidden_view_reconstructions(model, held_out, clips, seed, masking).items():
-        mean = torch.as_tensor(mean_image(train, view), device=truth.device).permute(2, 0, 1)[None]
+    for view, h in hidden_view_reconstructions(model, held_out, clips, seed, masking).items():
+        mean = torch.as_tensor(mean_image(train, view), device=h.truth.device).permute(2, 0, 1)[None]
         mean = patchify(mean, model.patch)
-        per_clip = ((pred - truth) ** 2).flatten(1).mean(1), ((mean - truth) ** 2).flatten(1).mean(1)
-        out[view] = {"model": float(per_clip[0].mean()), "mean": float(per_clip[1].mean()),
-                     "diff_ci95": paired_ci95((per_clip[0] - per_clip[1]).cpu().numpy(), seed)}  # fmt: skip
+        copy = torch.where(h.seen[..., None], h.last_seen, mean)
+
+        def per_clip(pred):
+            return ((pred - h.truth) ** 2).flatten(1).mean(1)
+
+        m, b, c = per_clip(h.pred), per_clip(mean.expand_as(h.truth)), per_clip(copy)
+        out[view] = {"model": float(m.mean()), "mean": float(b.mean()), "copy": float(c.mean()),
+                     "seen": float(h.seen.float().mean()), "diff_ci95": paired_ci95((m - b).cpu().numpy(), seed),
+                     "diff_copy_ci95": paired_ci95((m - c).cpu().numpy(), seed)}  # fmt: skip
     return out

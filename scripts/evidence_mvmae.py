@@ -6,8 +6,11 @@ Trains with ``mvbench pretrain``'s own loop (the class defaults unless ``--steps
 say otherwise) on a copy of the dataset without its last ``--held-out`` episodes, then, on clips of
 the held-out episodes, hides one whole view (the other views masked as in training) and compares
 the MSE of its reconstruction with that of predicting the per-pixel mean image of the training
-frames, for both held-out maskings (``mvbench.encoders.mvmae.held_out_hiding``): ``clip``, the view
-hidden in every frame, and ``frame``, hidden in the last frame only. Prints and writes
+frames, and with that of copying each patch from the last earlier frame of the clip that showed it to
+the model (the mean image elsewhere), for both held-out maskings
+(``mvbench.encoders.mvmae.held_out_hiding``): ``clip``, the view hidden in every frame, and ``frame``,
+hidden in the last frame only. ``--checkpoint DIR`` evaluates a checkpoint trained elsewhere (e.g. by an
+earlier code version, on the same split) instead of training one. Prints and writes
 ``OUT/evidence.json`` and ``OUT/reconstructions.png`` (held-out clips: each view's frame, its
 reconstruction while hidden with ``clip`` masking, and the mean image). Run again on the same
 ``--out``, a finished training run is kept and only the evaluation is redone.
@@ -25,10 +28,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from mvbench.cli import parse_settings
 from mvbench.data.demos import DemoData
 from mvbench.diagnostics.grid import labelled_grid, write_image
 from mvbench.encoders.mvmae import MASKINGS, MVMAEEncoder, hidden_view_reconstructions, masked_view_errors, mean_image
 from mvbench.encoders.vit import unpatchify
+from mvbench.evaluation.results import git_sha
 from mvbench.host import host_info
 from mvbench.train.pretrain import PretrainConfig, pretrain
 
@@ -63,7 +68,7 @@ def reconstruction_figure(model: MVMAEEncoder, held_out: DemoData, train: DemoDa
     rows = []
     for c in range(clips):
         tiles = {}
-        for view, (pred, truth) in recon.items():
+        for view, (pred, truth, *_) in recon.items():
             tiles[f"{view}"] = u8(unpatchify(truth[c, -1:], model.patch))[0]
             tiles[f"{view}: mv-mae"] = u8(unpatchify(pred[c, -1:], model.patch))[0]
             tiles[f"{view}: mean"] = means[view]
@@ -80,6 +85,9 @@ def main() -> None:
     ap.add_argument("--held-out", type=int, default=4, help="episodes kept out of training")
     ap.add_argument("--clips", type=int, default=128, help="held-out clips to reconstruct")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--checkpoint", default=None, help="evaluate this checkpoint instead of training OUT/checkpoint")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a constructor argument for training, as mvbench pretrain --set (repeatable)")
     args = ap.parse_args()
 
     out = Path(args.out)
@@ -90,12 +98,19 @@ def main() -> None:
     n_train = len(train.episodes)
     held_out = DemoData(full.root, full.episodes[n_train:], full.config)  # episodes in file order, as loaded
 
-    trained_before = (out / "checkpoint" / "config.json").exists()  # then pretrain() only loads it
-    previous = json.loads((out / "evidence.json").read_text()) if trained_before and (out / "evidence.json").exists() else {}
-    start = time.perf_counter()
-    ckpt = pretrain(PretrainConfig(TARGET, str(train_dir), str(out / "checkpoint"), steps=args.steps,
-                                   batch_size=args.batch_size, seed=args.seed), progress=True)  # fmt: skip
-    seconds = previous.get("train_seconds") if trained_before else time.perf_counter() - start  # None: not known
+    if args.checkpoint:  # trained elsewhere: its own evidence.json, if any, has the training time
+        ckpt = Path(args.checkpoint)
+        evidence = ckpt.parent / "evidence.json"
+        seconds = json.loads(evidence.read_text()).get("train_seconds") if evidence.exists() else None
+    else:
+        trained_before = (out / "checkpoint" / "config.json").exists()  # then pretrain() only loads it
+        evidence = out / "evidence.json"
+        previous = json.loads(evidence.read_text()) if trained_before and evidence.exists() else {}
+        start = time.perf_counter()
+        ckpt = pretrain(PretrainConfig(TARGET, str(train_dir), str(out / "checkpoint"), steps=args.steps,
+                                       batch_size=args.batch_size, seed=args.seed,
+                                       encoder_config=parse_settings(args.set)), progress=True)  # fmt: skip
+        seconds = previous.get("train_seconds") if trained_before else time.perf_counter() - start  # None: not known
 
     cfg = json.loads((ckpt / "config.json").read_text())
     model = MVMAEEncoder(**cfg["config"])
@@ -107,7 +122,11 @@ def main() -> None:
     rows = list(csv.DictReader(open(ckpt / "loss.csv")))
     losses = np.array([float(r["loss"]) for r in rows])
     k = max(1, min(50, len(losses) // 10))
+    training = cfg["training"]
     report = {
+        "git_sha": git_sha(), "checkpoint": str(ckpt.resolve()), "checkpoint_config": cfg["config"],
+        "training": {k: training.get(k) for k in ("steps", "batch_size", "lr", "weight_decay", "warmup_steps",
+                                                  "seed", "torch_threads")},
         "dataset": str(Path(args.dataset).resolve()), "env": full.config.get("env"), "views": list(model.views),
         "train_episodes": n_train, "held_out_episodes": len(held_out.episodes),
         "steps": int(cfg["training"]["steps"]), "batch_size": int(cfg["training"]["batch_size"]),
@@ -118,6 +137,7 @@ def main() -> None:
         "masked_view_mse": errors,
         "beats_mean_image": {m: {v: e["model"] < e["mean"] for v, e in errs.items()} for m, errs in errors.items()},
         "beats_mean_image_ci95": {m: {v: e["diff_ci95"][1] < 0 for v, e in errs.items()} for m, errs in errors.items()},
+        "beats_copy_ci95": {m: {v: e["diff_copy_ci95"][1] < 0 for v, e in errs.items()} for m, errs in errors.items()},
     }  # fmt: skip
     (out / "evidence.json").write_text(json.dumps({**report, "host": host_info()}, indent=2))
     print(json.dumps(report, indent=2))

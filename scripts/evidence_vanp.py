@@ -32,13 +32,15 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--out", required=True)
     ap.add_argument("--steps", type=int, default=None, help=f"default: {VANPEncoder.defaults['steps']}")
     ap.add_argument("--batch-size", type=int, default=None, help=f"default: {VANPEncoder.defaults['batch_size']}")
-    ap.add_argument("--loss", default="barlow", choices=["barlow", "vicreg"])
+    ap.add_argument("--loss", default=None, choices=["barlow", "vicreg"],
+                    help="default: the method's for the dataset (Barlow Twins; VICReg on a mobile robot's data)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--window", type=int, default=10)
     args = ap.parse_args(argv)
     out = Path(args.out)
     cfg = PretrainConfig(TARGET, args.dataset, str(out / "checkpoint"), steps=args.steps, seed=args.seed,
-                         batch_size=args.batch_size, device="cpu", encoder_config={"loss": args.loss})  # fmt: skip
+                         batch_size=args.batch_size, device="cpu",
+                         encoder_config={"loss": args.loss} if args.loss else {})  # fmt: skip
     start = time.perf_counter()
     ckpt = pretrain(cfg, progress=True)
     seconds = time.perf_counter() - start
@@ -50,7 +52,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     report = {
         "dataset": str(Path(args.dataset).resolve()),
-        "loss_fn": args.loss,
+        "loss_fn": json.loads((ckpt / "config.json").read_text())["config"]["loss"],
         "steps": len(rows),
         "batch_size": args.batch_size or VANPEncoder.defaults["batch_size"],
         "loss_first": mean("loss", rows[:w]),

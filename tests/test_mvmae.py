@@ -10,26 +10,43 @@ from safetensors.torch import load_file
 
 from mvbench.data.demos import DemoData
 from mvbench.encoders.check import check_encoder, sample_batch
-from mvbench.encoders.mvmae import MASKINGS, MVMAEEncoder, held_out_hiding, masked_view_errors, paired_ci95
+from mvbench.encoders.mvmae import (
+    MASKINGS,
+    MVMAEEncoder,
+    held_out_hiding,
+    hidden_view_reconstructions,
+    masked_view_errors,  # fmt: skip
+    paired_ci95,
+)
 from mvbench.encoders.registry import build_encoder
 from mvbench.errors import MvbenchError
-from mvbench.train.pretrain import PretrainConfig, pretrain
+from mvbench.train.pretrain import PretrainConfig, learning_rate, pretrain
 
 TARGET = "mvbench.encoders.mvmae:MVMAEEncoder"
 
 
-def _train(demos, steps, batch_size, seed=0):
-    """The trainer's loop (AdamW at the class defaults) on an in-memory split; returns (model, losses)."""
+def vit_patches(image):
+    """uint8 (H, W, 3) -> the model's [0, 1] patches (N, p*p*3)."""
+    from mvbench.encoders.base import to_unit_float
+    from mvbench.encoders.vit import patchify
+
+    return patchify(to_unit_float(torch.as_tensor(image))[None], 8)[0].numpy()
+
+
+def _train(demos, steps, batch_size, seed=0, **config):
+    """The trainer's loop (AdamW and warm-up at the class defaults) on an in-memory split; returns (model, losses)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    model = MVMAEEncoder.from_demos(demos).train()
+    model = MVMAEEncoder.from_demos(demos, **config).train()
     hp = MVMAEEncoder.defaults
     opt = torch.optim.AdamW(model.parameters(), lr=hp["lr"], weight_decay=hp["weight_decay"])
     losses = []
-    for _ in range(steps):
+    for step in range(steps):
         loss, _ = model.training_loss(model.sample_batch(demos, rng, batch_size))
         opt.zero_grad()
         loss.backward()
+        for group in opt.param_groups:
+            group["lr"] = learning_rate(hp, step)
         opt.step()
         losses.append(loss.item())
     return model, losses
@@ -54,6 +71,24 @@ def test_check_encoder_and_any_subset_of_views():
         enc.encode({"left": data["front"]})
 
 
+def test_the_paper_settings_are_the_defaults():
+    """MV-MWM's code and paper: 4 consecutive frames, 95% of the tokens masked (multi-view), reward weight 1,
+    Adam 3e-4 with weight decay 1e-6 and a warm-up over the first quarter of the offline budget (2500 of 10k)."""
+    enc = MVMAEEncoder(views=("front", "left", "wrist"))
+    assert (enc.frames, enc.frame_gap, enc.mask_ratio, enc.reward_weight) == (4, 1, 0.95, 1.0)
+    assert enc.keep_per_frame == 9  # of 3 x 64 tokens per frame
+    hp = MVMAEEncoder.defaults
+    assert (hp["lr"], hp["weight_decay"]) == (3e-4, 1e-6)
+    assert hp["warmup_steps"] == hp["steps"] // 4 and MVMAEEncoder.gpu_settings["warmup_steps"] == 2500
+    assert MVMAEEncoder().pixel_bias.abs().max() == 0
+
+
+def test_warm_up_ramps_the_learning_rate_then_holds_it():
+    hp = {"lr": 3e-4, "warmup_steps": 4}
+    assert [learning_rate(hp, s) for s in range(6)] == pytest.approx([7.5e-5, 1.5e-4, 2.25e-4, 3e-4, 3e-4, 3e-4])
+    assert learning_rate({"lr": 1e-3}, 0) == learning_rate({"lr": 1e-3, "warmup_steps": 0}, 7) == 1e-3
+
+
 def test_view_mask_hides_one_whole_view_per_frame():
     enc = MVMAEEncoder(views=("front", "left", "wrist"), frames=3)
     t, v, n = enc.frames, len(enc.views), enc.n_tokens
@@ -61,7 +96,7 @@ def test_view_mask_hides_one_whole_view_per_frame():
     visible = torch.zeros(5, t * v * n, dtype=torch.bool)
     visible.scatter_(1, keep, True)
     visible = visible.reshape(5, t, v, n)
-    assert 0.9 <= 1 - visible.float().mean() <= 0.95
+    assert 0.95 <= 1 - visible.float().mean() <= 0.96
     assert (visible.sum(dim=(2, 3)) == enc.keep_per_frame).all()
     assert ((~visible.any(dim=3)).sum(dim=2) >= 1).all()  # at least one whole view hidden in every frame
     forced = enc.view_mask(5, "cpu", hidden=torch.ones(5, t, dtype=torch.long), generator=torch.Generator().manual_seed(0))
@@ -105,6 +140,37 @@ def test_sample_batch_clips(tiny_demos):
     assert all(float(r) in ep_rewards for r in a["rewards"].flatten())
 
 
+def test_default_clips_are_four_consecutive_frames(tiny_demos):
+    demos = DemoData.load(tiny_demos)
+    enc = MVMAEEncoder.from_demos(demos)
+    clips = enc.sample_batch(demos, np.random.default_rng(0), 8)["images"]
+    assert clips.shape[1:3] == (4, 2)
+    for clip in clips.numpy():
+        starts = [(e, t) for e, ep in enumerate(demos.episodes) for t in range(len(ep) - 3)
+                  if np.array_equal(ep.images["front"][t], clip[0, 0])]  # fmt: skip
+        assert any(np.array_equal(np.stack([demos.episodes[e].images[v][t : t + 4] for v in enc.views], axis=1), clip)
+                   for e, t in starts)  # fmt: skip
+
+
+def test_copy_baseline_copies_what_the_model_saw(tiny_demos):
+    """``last_seen`` is each hidden patch as the clip last showed it to the model; under ``clip`` masking it saw none."""
+    demos = DemoData.load(tiny_demos)
+    torch.manual_seed(0)
+    model = MVMAEEncoder.from_demos(demos)
+    frame = hidden_view_reconstructions(model, demos, clips=4, masking="frame")["front"]
+    assert frame.truth.shape == frame.pred.shape == frame.last_seen.shape and frame.truth.shape[1] == 1
+    assert 0 < frame.seen.float().mean() < 0.5  # ~6 of 128 tokens per earlier frame, of either view
+    seen = frame.seen[..., None].expand_as(frame.truth)
+    assert (frame.last_seen[~seen] == 0).all()
+    batch = model.sample_batch(demos, np.random.default_rng(0), 4)["images"]  # the clips it drew
+    earlier = torch.stack([torch.as_tensor(np.stack([vit_patches(f) for f in clip[:-1, 0]])) for clip in batch])
+    # every copied patch is that position's patch in one of the clip's earlier frames
+    match = (earlier == frame.last_seen[:, :1]).all(-1).any(1)  # (clips, N)
+    assert match[frame.seen[:, 0]].all()
+    clip = hidden_view_reconstructions(model, demos, clips=4, masking="clip")["front"]
+    assert not clip.seen.any()
+
+
 def test_pretrain_cli_path_writes_a_loadable_checkpoint(tiny_demos, tmp_path):
     out = pretrain(PretrainConfig(TARGET, str(tiny_demos), str(tmp_path / "mv"), steps=3, batch_size=2), progress=False)
     rows = list(csv.DictReader(open(out / "loss.csv")))
@@ -112,22 +178,41 @@ def test_pretrain_cli_path_writes_a_loadable_checkpoint(tiny_demos, tmp_path):
     import json
 
     cfg = json.loads((out / "config.json").read_text())
-    assert cfg["id"] == "mv-mae" and cfg["views"] == ["front", "wrist"] and cfg["config"]["frames"] == 2
+    assert cfg["id"] == "mv-mae" and cfg["views"] == ["front", "wrist"] and cfg["config"]["frames"] == 4
     enc = build_encoder(TARGET, **cfg["config"])
     enc.load_state_dict(load_file(str(out / "model.safetensors")), strict=True)
     check_encoder(enc)
 
 
-def test_decoder_starts_at_the_training_mean_image(tiny_demos):
-    """from_demos starts the output bias at the mean image: a decoder that outputs nothing predicts exactly it."""
+def test_decoder_does_not_start_at_the_mean_image(tiny_demos):
+    """As in the paper the output starts from the head alone: a decoder that outputs nothing predicts the
+    ImageNet mean colour (0 in standardised units), not the training frames' mean image (code version 1 did)."""
+    from mvbench.encoders.mvmae import IMAGENET_MEAN
+
     train, held_out = _split(tiny_demos)
     torch.manual_seed(0)
     model = MVMAEEncoder.from_demos(train)
-    assert MVMAEEncoder().pixel_bias.abs().max() == 0  # built directly (as a checkpoint is loaded): zeros
+    assert model.pixel_bias.abs().max() == 0
+    torch.nn.init.zeros_(model.pixel_head.weight)
+    torch.nn.init.zeros_(model.pixel_head.bias)
+    for view, h in hidden_view_reconstructions(model, held_out, clips=4).items():
+        grey = torch.tensor(IMAGENET_MEAN).repeat(model.patch * model.patch)
+        assert torch.allclose(h.pred, grey.expand_as(h.pred), atol=1e-6), view
+    for view, e in masked_view_errors(model, held_out, train, clips=4).items():
+        assert e["copy"] == e["mean"] and e["seen"] == 0, view  # clip masking: nothing to copy
+
+
+def test_decoder_can_start_at_the_training_mean_image(tiny_demos):
+    """``bias_init="mean"`` (code version 1's start): a decoder that outputs nothing predicts exactly the mean image."""
+    train, held_out = _split(tiny_demos)
+    torch.manual_seed(0)
+    model = MVMAEEncoder.from_demos(train, bias_init="mean")
     torch.nn.init.zeros_(model.pixel_head.weight)
     torch.nn.init.zeros_(model.pixel_head.bias)
     for view, e in masked_view_errors(model, held_out, train, clips=8).items():
         assert e["model"] == pytest.approx(e["mean"], rel=1e-5), view
+    with pytest.raises(MvbenchError, match="unknown bias_init 'means'"):
+        MVMAEEncoder(bias_init="means")
 
 
 def test_unpatchify_inverts_patchify():

@@ -1,10 +1,10 @@
 """Held-out data shares no env seed with training data: demos (and the default checkpoints pretrained on
 them), evaluation episodes and probe episodes draw from disjoint seed ranges."""
 
-from mvbench.data.demo_sets import DEMO_SEED
-from mvbench.diagnostics.probe import PROBE_SEED, ProbeConfig
 import pytest
 
+from mvbench.data.demo_sets import DEMO_SEED
+from mvbench.diagnostics.probe import PROBE_SEED, ProbeConfig
 from mvbench.errors import MvbenchError
 from mvbench.evaluation.closed_loop import EVAL_SEED, SPLITS, eval_seeds
 from mvbench.evaluation.evaluate import EvalConfig

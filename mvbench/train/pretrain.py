@@ -8,6 +8,11 @@ everything else: seeding, AdamW, an optional EMA of the weights, a progress bar 
 periodic checkpoints (weights, optimizer, EMA and RNG states, one safetensors file), resuming after
 an interruption, a loss curve as CSV and PNG next to the final checkpoint, and ``--device auto|cpu|cuda``.
 
+Warm-up: a training setting ``warmup_steps`` (a method's ``defaults``; absent or 0: none) raises the
+learning rate linearly from ``lr / warmup_steps`` at the first step to ``lr`` at step ``warmup_steps``, and
+holds it there (MV-MWM's schedule). The rate depends on the step alone, so a resumed run and a
+``--snapshots`` checkpoint follow the same schedule as an uninterrupted run.
+
 EMA: a training setting ``ema_decay`` (a method's ``defaults``; absent or ``None``: off) keeps
 ``diffusers.training_utils.EMAModel``'s average of the parameters (warm-up power 3/4, as the
 diffusion-policy reference; decay capped at ``ema_decay``), and the averaged parameters are the
@@ -335,6 +340,13 @@ def _build(cls, demos: DemoData, encoder_config: dict[str, Any], user: dict[str,
 
 
 # ---------------------------------------------------------------------------- the loop
+def learning_rate(hp: dict[str, Any], step: int) -> float:
+    """The learning rate of update ``step`` (0 for the first): ``lr``, ramped up linearly over the first
+    ``warmup_steps`` updates when the training settings have them."""
+    warmup = int(hp.get("warmup_steps") or 0)
+    return float(hp["lr"]) * min(1.0, (step + 1) / warmup) if warmup > 0 else float(hp["lr"])
+
+
 def _finish(model, ema, demos: DemoData, rng: np.random.Generator, hp: dict, history: list, cfg: PretrainConfig,
             out: Path, identity: dict) -> None:  # fmt: skip
     """The checkpoint a run ends with: the EMA's weights, ``finish_training``, weights, config and curve."""
@@ -412,6 +424,9 @@ def _pretrain(cfg: PretrainConfig, progress: bool) -> Path:
             raise MvbenchError(f"training loss became {loss.item()} at step {step}; lower --lr")
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        if hp.get("warmup_steps"):  # without a warm-up the rate is never written: the same updates as before
+            for group in opt.param_groups:
+                group["lr"] = learning_rate(hp, step)
         opt.step()
         if ema is not None:
             ema.step(model.parameters())
