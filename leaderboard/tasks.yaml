@@ -7,6 +7,13 @@
 #   mvbench tasks leaderboard/tasks.yaml --dry-run
 #   mvbench tasks leaderboard/tasks.yaml --workers 2
 #
+# Across sessions, from a clean checkout: the finished cells are kept in docs/evidence/tasks-sweep/cells.jsonl.gz;
+# restore them first, then resume, then keep them again:
+#
+#   python -m mvbench.reports.archive unpack docs/evidence/tasks-sweep/cells.jsonl.gz --out runs/tasks
+#   mvbench tasks leaderboard/tasks.yaml --workers 2
+#   python -m mvbench.reports.archive pack runs/tasks --out docs/evidence/tasks-sweep/cells.jsonl.gz
+#
 # The demo counts start from what the published ladders needed (docs/evaluation.md: robosuite 300, Fetch 500,
 # Meta-World 50); a candidate refused for too few demos gets a second entry with more, chosen here, on
 # validation episodes.
