@@ -92,3 +92,30 @@ def test_a_tiny_admission_run_writes_the_table(tmp_path, mvbench_cache):
     again = admission.measure(cfg, workers=1, progress=False)  # resumes: the same cells, nothing recomputed
     assert {k: [r["cell_hash"] for r in v] for k, v in again.items()} == {k: [r["cell_hash"] for r in v]
                                                                           for k, v in rows.items()}  # fmt: skip
+
+
+def test_a_dead_worker_is_one_line_saying_the_cells_are_kept(tmp_path, monkeypatch):
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    class DeadPool:  # every job's worker was killed, as the OOM killer does
+        def __init__(self, *args, **kwargs):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def submit(self, *args):
+            fut = Future()
+            fut.set_exception(BrokenProcessPool("A process in the process pool was terminated abruptly"))
+            return fut
+
+    monkeypatch.setattr(admission, "ProcessPoolExecutor", DeadPool)
+    cfg = admission.load_config(write(tmp_path))
+    with pytest.raises(MvbenchError) as err:
+        admission.measure(cfg, workers=2, progress=False)
+    assert "a worker died while computing state on MultiView-Reach-v0 from front, 3 demos" in str(err.value)
+    assert "run the same command again" in str(err.value) and "\n" not in str(err.value)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import json
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -189,8 +190,15 @@ def measure(cfg: AdmissionConfig, workers: int = 1, progress: bool = True) -> di
             ctx = multiprocessing.get_context("spawn")  # GL contexts and torch do not survive a fork
             with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
                 futures = {pool.submit(_evaluate, cfg, c, e): (c, e) for c, e in jobs}
-                for fut, job in futures.items():
-                    out[job] = fut.result()
+                for fut, (c, e) in futures.items():
+                    try:
+                        out[(c, e)] = fut.result()
+                    except BrokenProcessPool:  # a worker killed (the OOM killer) or crashed: say so in one line
+                        raise MvbenchError(
+                            f"a worker died while computing {e} on {c.label} (killed, e.g. out of memory, or crashed); "
+                            f"the finished cells are kept in {cfg.out}: run the same command again, with fewer "
+                            "--workers if memory is short"
+                        ) from None
                     bar.update(1)
     finally:
         bar.close()
