@@ -363,8 +363,8 @@ def masked_view_errors(model: MVMAEEncoder, held_out: DemoData, train: DemoData,
         mean = patchify(mean, model.patch)
         copy = torch.where(h.seen[..., None], h.last_seen, mean)
 
-        def per_clip(pred):
-            return ((pred - h.truth) ** 2).flatten(1).mean(1)
+        def per_clip(pred, truth=h.truth):
+            return ((pred - truth) ** 2).flatten(1).mean(1)
 
         m, b, c = per_clip(h.pred), per_clip(mean.expand_as(h.truth)), per_clip(copy)
         out[view] = {"model": float(m.mean()), "mean": float(b.mean()), "copy": float(c.mean()),

@@ -105,9 +105,9 @@ def main() -> None:
     ap.add_argument("--encoders", type=int, default=11, help="v1's 9, supervised-state and imagenet-effnet-lite0")
     ap.add_argument("--pretrained", type=int, default=6, help="tcn, vanp, mae, vipila, mv-mae, supervised-state")
     args = ap.parse_args()
+    from mvbench.evaluation.results import git_sha
     from mvbench.host import host_info
     from mvbench.reports.archive import iter_cells
-    from mvbench.evaluation.results import git_sha
 
     cells = list(iter_cells(ARCHIVE / "cells.jsonl.gz"))
     lines = [json.loads(x) for x in (ARCHIVE / "sweep-cost.jsonl").read_text().splitlines() if x.strip()]
