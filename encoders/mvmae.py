@@ -1,17 +1,16 @@
 """``mv-mae``: the Multi-View Masked Autoencoder (Seo et al., 2023), scaled to a 2-core CPU.
 
-A training sample is a clip of ``frames`` consecutive time steps (``frame_gap`` apart; the public
-code's clips are 4 consecutive frames) of every view of the dataset's time-synchronised views. Each
-64x64 image goes through one conv stem **shared by all views** (the paper: "convolutional layers that
-share parameters"; the views are told apart by a learnable view embedding) to an 8x8 token grid; to
-each token we add a fixed 2-D sin-cos position, a learnable view embedding and a learnable time
-embedding. *View masking*: in every frame one whole view, drawn at random, is masked, and random
-tokens of the other views are masked too, so that ``mask_ratio`` of all tokens are hidden (0.95, the
-paper's multi-view ratio: with three views 9 of 192 tokens per frame stay visible, with two 6 of 128).
-A ViT encoder runs over the visible tokens of all frames and views; a ViT decoder gets them back with
-mask tokens (plus its own position/view/time embeddings) and one reward token per frame, and predicts
-the 8x8-pixel patches of **all** views (MSE over all patches, as the public code does) and the frame's
-reward (MSE in symlog space, weight ``reward_weight``, 1 as in the code).
+A training sample is a clip of ``frames`` time steps (``frame_gap`` apart) of every view of the
+dataset's time-synchronised views. Each 64x64 image goes through one conv stem **shared by all
+views** (the paper: "convolutional layers that share parameters"; the views are told apart by a
+learnable view embedding) to an 8x8 token grid; to each token we add a fixed 2-D sin-cos position,
+a learnable view embedding and a learnable time embedding. *View masking*: in every frame one whole
+view, drawn at random, is masked, and random tokens of the other views are masked too, so that
+``mask_ratio`` of all tokens are hidden (0.9: with two views 12 of 128 tokens per frame stay
+visible). A ViT encoder runs over the visible tokens of all frames and views; a ViT decoder gets
+them back with mask tokens (plus its own position/view/time embeddings) and one reward token per
+frame, and predicts the 8x8-pixel patches of **all** views (MSE over all patches, as the public
+code does) and the frame's reward (MSE in symlog space, weight ``reward_weight``).
 
 Frozen features (the agent's view of it): one frame, no mask. ``per_view[v]`` is the encoder run
 on view ``v``'s tokens alone, mean-pooled, so a single-view agent gets the same features whichever
@@ -19,7 +18,7 @@ other cameras are present; ``fused`` is the encoder run jointly over the tokens 
 given, mean-pooled (``fused_dim`` = ``dim`` for any number of views). Any subset of the pretraining
 views can be encoded; another view is an error.
 
-Paper (MV-MWM code) vs these CPU defaults:
+Paper (MV-MWM code) vs these CPU defaults (``--preset gpu`` has the paper's, at d 256 and 8 + 6 blocks):
 
 ============================  ============================  ====================
 setting                       paper                         here
@@ -28,23 +27,24 @@ image / token grid / patch    96x96 / 6x6 / 16x16           64x64 / 8x8 / 8x8
 conv stem                     4 convs 16-128 ch, shared     3 convs 32-128 (MWM), shared
 encoder                       d 256, 8 blocks, 4 heads      d 128, 3 blocks, 4 heads
 decoder                       d 256, 6 blocks               d 128, 2 blocks
-frames per clip               4 consecutive                 the same (``frames``, ``frame_gap``)
-mask ratio                    0.95 (multi-view)             the same (``mask_ratio``)
-optimiser                     Adam 3e-4, wd 1e-6            the same (AdamW with wd 1e-6)
-learning-rate warm-up         2500 of 10k offline steps     375 of 1500 (``warmup_steps``: the same quarter)
-batch / steps                 1024 frames / 10k, then RL    8 clips (32 frames) / 1500 (``defaults``)
+frames per clip               4 consecutive                 2 consecutive (``frames``, ``frame_gap``)
+mask ratio                    0.95 (multi-view)             0.9 (``mask_ratio``)
+optimiser                     Adam 3e-4, wd 1e-6            AdamW 1e-3, wd 0.05
+learning-rate warm-up         2500 of 10k offline steps     none (``warmup_steps`` in the training settings)
+batch / steps                 1024 frames / 10k, then RL    16 clips / 1500 (``defaults``)
 input and target pixels       ImageNet mean/std             the same (as the code)
 proprio into encoder          yes (for the agent)           no (images only)
 view/time embedding init      not stated (MAE: 0.02)        0.5 (``EMBED_STD``), to learn in CPU budgets
-reward loss weight            1                             the same (``reward_weight``)
+reward loss weight            1                             0.1 (``reward_weight``)
 stem tokens                   added to the embeddings       LayerNorm first (``stem_norm``)
-pixel output bias             the head's bias               plus a learnable per-view, per-patch bias, from zero
+pixel output bias             zero                          starts at the mean image (``bias_init``)
 ============================  ============================  ====================
 
 Unnormalised, the stem's tokens (norm ~0.6) are a 5% perturbation of the embeddings (~11), hence
-``stem_norm``. Until code version 2 the output bias started at the training frames' mean image, the
-reward weight was 0.1, the mask ratio 0.9 over 2-frame clips and AdamW ran at 1e-3 (wd 0.05) without
-warm-up; docs/encoders.md has what the paper's settings do at this budget.
+``stem_norm``. Each of the paper's settings in the rows from frames to bias was measured against these at
+the 1500-step budget on the same data (docs/encoders.md, "MV-MAE at the paper's settings"): every one of
+them, alone or together, left the hidden views' reconstructions nearer the mean image than these, so
+they stay the CPU defaults and the paper's are ``--preset gpu``.
 """
 
 from __future__ import annotations
@@ -73,19 +73,20 @@ def symlog(x: torch.Tensor) -> torch.Tensor:
 
 class MVMAEEncoder(Pretrainable, FrozenEncoder):
     id = "mv-mae"
-    code_version = 2
-    # MV-MWM code: Adam 3e-4, weight decay 1e-6, linear warm-up over the first 2500 of its 10k offline steps;
-    # here the same quarter of the CPU budget (a 2500-step warm-up does not fit in 1500 steps)
-    # 8 clips of 4 frames: the 32 frames a step of version 1 trained on (16 clips of 2), at ~1.1x its time
-    defaults = {"steps": 1500, "batch_size": 8, "lr": 3e-4, "weight_decay": 1e-6, "warmup_steps": 375}
-    # MV-MWM code: d 256, 8 + 6 layers; 10k steps with its warm-up
+    code_version = 3
+    # the CPU budget's settings: the paper's optimiser, warm-up, clip length, mask ratio, reward weight and zero
+    # output bias each learnt less in 1500 steps (docs/encoders.md, "MV-MAE at the paper's settings")
+    defaults = {"steps": 1500, "batch_size": 16, "lr": 1e-3, "weight_decay": 0.05}
+    # MV-MWM code: d 256, 8 + 6 layers, T 4 consecutive, ~5% of tokens kept, reward weight 1, output bias from zero,
+    # Adam 3e-4 with weight decay 1e-6 and a linear warm-up over the first 2500 of its 10k offline steps
     gpu_settings = {"steps": 10000, "batch_size": 32, "lr": 3e-4, "weight_decay": 1e-6, "warmup_steps": 2500,
-                    "config": {"dim": 256, "depth": 8, "decoder_depth": 6}}  # fmt: skip
+                    "config": {"dim": 256, "depth": 8, "decoder_depth": 6, "frames": 4, "mask_ratio": 0.95,
+                               "reward_weight": 1.0, "bias_init": "zero"}}  # fmt: skip
 
     def __init__(self, views: Sequence[str] = ("front", "wrist"), dim: int = 128, depth: int = 3,
-                 decoder_depth: int = 2, heads: int = 4, mask_ratio: float = 0.95, frames: int = 4,
-                 frame_gap: int = 1, reward_weight: float = 1.0, image_size: int = 64,
-                 bias_init: str = "zero"):  # fmt: skip
+                 decoder_depth: int = 2, heads: int = 4, mask_ratio: float = 0.9, frames: int = 2,
+                 frame_gap: int = 1, reward_weight: float = 0.1, image_size: int = 64,
+                 bias_init: str = "mean"):  # fmt: skip
         super().__init__()
         if bias_init not in BIAS_INITS:
             raise unknown("bias_init", bias_init, BIAS_INITS)
@@ -126,8 +127,9 @@ class MVMAEEncoder(Pretrainable, FrozenEncoder):
         self.decoder = transformer(dim, decoder_depth, heads)
         self.dec_norm = nn.LayerNorm(dim)
         self.pixel_head = nn.Linear(dim, self.patch * self.patch * 3)
-        # A learnable output bias per view and patch, from zero; bias_init="mean": from_demos starts it at the
-        # training frames' mean image (standardised), as code version 1 did (docs/encoders.md).
+        # A learnable output bias per view and patch; with bias_init="mean" from_demos starts it at the training
+        # frames' mean image (standardised), so the decoder learns what the other views tell beyond that mean;
+        # "zero": the paper's start. Built directly (as a checkpoint is loaded) it is zero.
         self.pixel_bias = nn.Parameter(torch.zeros(n_views, self.n_tokens, self.patch * self.patch * 3))
         self.reward_head = nn.Linear(dim, 1)
 

@@ -10,7 +10,8 @@ frames, and with that of copying each patch from the last earlier frame of the c
 the model (the mean image elsewhere), for both held-out maskings
 (``mvbench.encoders.mvmae.held_out_hiding``): ``clip``, the view hidden in every frame, and ``frame``,
 hidden in the last frame only. ``--checkpoint DIR`` evaluates a checkpoint trained elsewhere (e.g. by an
-earlier code version, on the same split) instead of training one. Prints and writes
+earlier code version, on the same split) instead of training one; ``--set`` and ``--train-setting`` change
+a constructor argument or a training default for an ablation. Prints and writes
 ``OUT/evidence.json`` and ``OUT/reconstructions.png`` (held-out clips: each view's frame, its
 reconstruction while hidden with ``clip`` masking, and the mean image). Run again on the same
 ``--out``, a finished training run is kept and only the evaluation is redone.
@@ -38,6 +39,7 @@ from mvbench.host import host_info
 from mvbench.train.pretrain import PretrainConfig, pretrain
 
 TARGET = "mvbench.encoders.mvmae:MVMAEEncoder"
+TRAIN_SETTINGS = ("lr", "weight_decay", "warmup_steps")
 
 
 def split_dataset(dataset: Path, held_out: int, out: Path) -> Path:
@@ -88,7 +90,16 @@ def main() -> None:
     ap.add_argument("--checkpoint", default=None, help="evaluate this checkpoint instead of training OUT/checkpoint")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a constructor argument for training, as mvbench pretrain --set (repeatable)")
+    ap.add_argument("--train-setting", action="append", default=[], metavar="KEY=VALUE",
+                    help=f"replace one of the training defaults ({', '.join(TRAIN_SETTINGS)}) for this run, an "
+                         "ablation (repeatable; evidence.json records them)")  # fmt: skip
     args = ap.parse_args()
+
+    overrides = parse_settings(args.train_setting)
+    for key in overrides:
+        if key not in TRAIN_SETTINGS:
+            raise SystemExit(f"error: --train-setting {key}: one of {', '.join(TRAIN_SETTINGS)}")
+    MVMAEEncoder.defaults = {**MVMAEEncoder.defaults, **overrides}  # this process's runs only (read by pretrain)
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -20,7 +20,7 @@ from mvbench.encoders.mvmae import (
 )
 from mvbench.encoders.registry import build_encoder
 from mvbench.errors import MvbenchError
-from mvbench.train.pretrain import PretrainConfig, learning_rate, pretrain
+from mvbench.train.pretrain import PretrainConfig, learning_rate, preset_settings, pretrain
 
 TARGET = "mvbench.encoders.mvmae:MVMAEEncoder"
 
@@ -71,16 +71,23 @@ def test_check_encoder_and_any_subset_of_views():
         enc.encode({"left": data["front"]})
 
 
-def test_the_paper_settings_are_the_defaults():
-    """MV-MWM's code and paper: 4 consecutive frames, 95% of the tokens masked (multi-view), reward weight 1,
-    Adam 3e-4 with weight decay 1e-6 and a warm-up over the first quarter of the offline budget (2500 of 10k)."""
-    enc = MVMAEEncoder(views=("front", "left", "wrist"))
-    assert (enc.frames, enc.frame_gap, enc.mask_ratio, enc.reward_weight) == (4, 1, 0.95, 1.0)
+def test_the_paper_settings_are_the_gpu_preset():
+    """MV-MWM's code and paper: 4 consecutive frames, 95% of the tokens masked (multi-view), reward weight 1, the
+    output bias from zero, Adam 3e-4 with weight decay 1e-6 and a 2500-step warm-up; they build and train."""
+    hp, config = preset_settings(MVMAEEncoder, "gpu", {})
+    enc = MVMAEEncoder(views=("front", "left", "wrist"), **{**config, "dim": 128, "depth": 1, "decoder_depth": 1})
+    assert (enc.frames, enc.frame_gap, enc.mask_ratio, enc.reward_weight, enc.bias_init) == (4, 1, 0.95, 1.0, "zero")
     assert enc.keep_per_frame == 9  # of 3 x 64 tokens per frame
-    hp = MVMAEEncoder.defaults
-    assert (hp["lr"], hp["weight_decay"]) == (3e-4, 1e-6)
-    assert hp["warmup_steps"] == hp["steps"] // 4 and MVMAEEncoder.gpu_settings["warmup_steps"] == 2500
-    assert MVMAEEncoder().pixel_bias.abs().max() == 0
+    assert (hp["lr"], hp["weight_decay"], hp["warmup_steps"]) == (3e-4, 1e-6, 2500)
+
+
+def test_the_cpu_defaults_are_the_measured_ones():
+    """At 1500 CPU steps each of the paper's settings learnt less than these (docs/encoders.md, "MV-MAE at the
+    paper's settings"), so they stay: 2 frames, 90% masked, reward weight 0.1, the mean image as the output's
+    start, AdamW 1e-3 with weight decay 0.05 and no warm-up, 16 clips a step."""
+    enc = MVMAEEncoder()
+    assert (enc.frames, enc.mask_ratio, enc.reward_weight, enc.bias_init) == (2, 0.9, 0.1, "mean")
+    assert MVMAEEncoder.defaults == {"steps": 1500, "batch_size": 16, "lr": 1e-3, "weight_decay": 0.05}
 
 
 def test_warm_up_ramps_the_learning_rate_then_holds_it():
@@ -96,7 +103,7 @@ def test_view_mask_hides_one_whole_view_per_frame():
     visible = torch.zeros(5, t * v * n, dtype=torch.bool)
     visible.scatter_(1, keep, True)
     visible = visible.reshape(5, t, v, n)
-    assert 0.95 <= 1 - visible.float().mean() <= 0.96
+    assert 0.9 <= 1 - visible.float().mean() <= 0.95
     assert (visible.sum(dim=(2, 3)) == enc.keep_per_frame).all()
     assert ((~visible.any(dim=3)).sum(dim=2) >= 1).all()  # at least one whole view hidden in every frame
     forced = enc.view_mask(5, "cpu", hidden=torch.ones(5, t, dtype=torch.long), generator=torch.Generator().manual_seed(0))
@@ -140,9 +147,10 @@ def test_sample_batch_clips(tiny_demos):
     assert all(float(r) in ep_rewards for r in a["rewards"].flatten())
 
 
-def test_default_clips_are_four_consecutive_frames(tiny_demos):
+def test_the_gpu_presets_clips_are_four_consecutive_frames(tiny_demos):
     demos = DemoData.load(tiny_demos)
-    enc = MVMAEEncoder.from_demos(demos)
+    _, config = preset_settings(MVMAEEncoder, "gpu", {})
+    enc = MVMAEEncoder.from_demos(demos, frames=config["frames"], frame_gap=config.get("frame_gap", 1))
     clips = enc.sample_batch(demos, np.random.default_rng(0), 8)["images"]
     assert clips.shape[1:3] == (4, 2)
     for clip in clips.numpy():
@@ -159,7 +167,7 @@ def test_copy_baseline_copies_what_the_model_saw(tiny_demos):
     model = MVMAEEncoder.from_demos(demos)
     frame = hidden_view_reconstructions(model, demos, clips=4, masking="frame")["front"]
     assert frame.truth.shape == frame.pred.shape == frame.last_seen.shape and frame.truth.shape[1] == 1
-    assert 0 < frame.seen.float().mean() < 0.5  # ~6 of 128 tokens per earlier frame, of either view
+    assert 0 < frame.seen.float().mean() < 0.5  # the other view hidden in the earlier frame: 12 of its 64 tokens
     seen = frame.seen[..., None].expand_as(frame.truth)
     assert (frame.last_seen[~seen] == 0).all()
     batch = model.sample_batch(demos, np.random.default_rng(0), 4)["images"]  # the clips it drew
@@ -178,20 +186,20 @@ def test_pretrain_cli_path_writes_a_loadable_checkpoint(tiny_demos, tmp_path):
     import json
 
     cfg = json.loads((out / "config.json").read_text())
-    assert cfg["id"] == "mv-mae" and cfg["views"] == ["front", "wrist"] and cfg["config"]["frames"] == 4
+    assert cfg["id"] == "mv-mae" and cfg["views"] == ["front", "wrist"] and cfg["config"]["frames"] == 2
     enc = build_encoder(TARGET, **cfg["config"])
     enc.load_state_dict(load_file(str(out / "model.safetensors")), strict=True)
     check_encoder(enc)
 
 
-def test_decoder_does_not_start_at_the_mean_image(tiny_demos):
-    """As in the paper the output starts from the head alone: a decoder that outputs nothing predicts the
-    ImageNet mean colour (0 in standardised units), not the training frames' mean image (code version 1 did)."""
+def test_decoder_can_start_from_zero(tiny_demos):
+    """``bias_init="zero"`` (the paper's, in the GPU preset): a decoder that outputs nothing predicts the ImageNet
+    mean colour (0 in standardised units), not the training frames' mean image."""
     from mvbench.encoders.mvmae import IMAGENET_MEAN
 
     train, held_out = _split(tiny_demos)
     torch.manual_seed(0)
-    model = MVMAEEncoder.from_demos(train)
+    model = MVMAEEncoder.from_demos(train, bias_init="zero")
     assert model.pixel_bias.abs().max() == 0
     torch.nn.init.zeros_(model.pixel_head.weight)
     torch.nn.init.zeros_(model.pixel_head.bias)
@@ -202,11 +210,12 @@ def test_decoder_does_not_start_at_the_mean_image(tiny_demos):
         assert e["copy"] == e["mean"] and e["seen"] == 0, view  # clip masking: nothing to copy
 
 
-def test_decoder_can_start_at_the_training_mean_image(tiny_demos):
-    """``bias_init="mean"`` (code version 1's start): a decoder that outputs nothing predicts exactly the mean image."""
+def test_decoder_starts_at_the_training_mean_image(tiny_demos):
+    """from_demos starts the output bias at the mean image: a decoder that outputs nothing predicts exactly it."""
     train, held_out = _split(tiny_demos)
     torch.manual_seed(0)
-    model = MVMAEEncoder.from_demos(train, bias_init="mean")
+    model = MVMAEEncoder.from_demos(train)
+    assert MVMAEEncoder().pixel_bias.abs().max() == 0  # built directly (as a checkpoint is loaded): zeros
     torch.nn.init.zeros_(model.pixel_head.weight)
     torch.nn.init.zeros_(model.pixel_head.bias)
     for view, e in masked_view_errors(model, held_out, train, clips=8).items():
