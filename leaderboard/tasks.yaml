@@ -41,6 +41,11 @@ tasks:
     demos: 50
     train_views: right
     note: "the handle faces the robot: from front the door hides it; right sees it"
+  # refused at 50 demos for pixels (PickPlace 0.12, Push 0.07, Reach 0.12 in view; state 1.00, 1.00, 0.85):
+  # the second entries give the pixels baseline more demos, as the robosuite and Fetch ladders needed
+  - {env: MultiView-PickPlace-v0, demos: 300}
+  - {env: MultiView-Push-v0, demos: 300}
+  - {env: MultiView-Reach-v0, demos: 200}
   - {env: MultiView-Lift-v0, demos: 300}
   - {env: MultiView-Stack-v0, demos: 300}
   - {env: MultiView-FetchReach-v0, demos: 500}

@@ -34,6 +34,10 @@ def test_paired_layout(tmp_path):
     ep = ds.read_episode(ds.episode_path(root, 1))
     assert ep.seed == 1 and ep.success[-1]
     assert ep.view_specs["front"]["azimuth"] == -90.0 and ep.view_specs["wrist"]["body"] == "hand"
+    light = ds.read_episode(ds.episode_path(root, 1), images=False)  # what policy training keeps in memory
+    assert light.images == {} and len(light) == len(ep)
+    np.testing.assert_array_equal(light.actions, ep.actions)
+    np.testing.assert_array_equal(light.cameras["front"]["extrinsics"], ep.cameras["front"]["extrinsics"])
 
 
 def test_unpaired_one_view_per_episode(tmp_path):

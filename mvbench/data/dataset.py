@@ -250,7 +250,9 @@ def _write_next_obs(g: h5py.Group) -> None:
         g.create_virtual_dataset(f"next_obs/{key}", layout)
 
 
-def read_episode(path: Path) -> Episode:
+def read_episode(path: Path, images: bool = True) -> Episode:
+    """The episode stored at ``path``; ``images=False`` leaves the frames on disk (``images`` is then empty), for
+    callers that need only actions, proprioception and cameras: a 300-demo set's frames are gigabytes."""
     with h5py.File(path, "r") as f:
         (name,) = list(f["data"])
         g = f["data"][name]
@@ -260,7 +262,7 @@ def read_episode(path: Path) -> Episode:
             rewards=g["rewards"][()],
             dones=g["dones"][()],
             states=g["states"][()],
-            images={v: g[f"obs/{v}_image"][()] for v in views},
+            images={v: g[f"obs/{v}_image"][()] for v in views} if images else {},
             proprio=g["obs/proprio"][()],
             privileged=g["obs/privileged_state"][()] if "obs/privileged_state" in g else None,
             success=g["success"][()],
@@ -369,9 +371,9 @@ def load_config(root: Path) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
-def iter_episodes(root: Path) -> Iterator[tuple[int, Episode]]:
+def iter_episodes(root: Path, images: bool = True) -> Iterator[tuple[int, Episode]]:
     for i in finished_episodes(root):
-        yield i, read_episode(episode_path(root, i))
+        yield i, read_episode(episode_path(root, i), images)
 
 
 def check_dataset(root: Path, need: tuple[str, ...] = ()) -> dict[str, Any]:

@@ -272,7 +272,7 @@ def _demo_episodes(p: Plan, encoder, progress: bool) -> tuple[list[EpisodeFeatur
     views = list(dict.fromkeys(v for vs in p.train_sets for v in vs.views))
     with timed("demos"):
         root = demo_set(c.env, c.demos, views, c.train_jitter, c.width, c.quality, progress, scene=c.train_scene)
-    eps = [ep for _, ep in ds.iter_episodes(root)]
+    eps = [ep for _, ep in ds.iter_episodes(root, images=False)]  # the frames are read again, one episode at a time, to encode
     if not eps:
         raise MvbenchError(f"demo dataset {str(root)!r} is empty")
     prompts = None
