@@ -155,6 +155,10 @@ class Pretrainable:
     #: ``--preset gpu``: settings closer to the paper's, for a GPU. Training keys as in ``defaults``
     #: plus ``config``, constructor arguments (e.g. sizes). Empty: no GPU preset.
     gpu_settings: ClassVar[dict[str, Any]] = {}
+    #: Whether it can pretrain on several tasks' demos at once (``mvbench pretrain --dataset A,B``; a sweep's
+    #: ``pretrain_on: all``); when not, ``multi_task_note`` says why, and a sweep pretrains it per task.
+    multi_task: ClassVar[bool] = True
+    multi_task_note: ClassVar[str] = ""
 
     @classmethod
     def from_demos(cls, demos: DemoData, **config: Any):

@@ -49,6 +49,8 @@ class SupervisedStateEncoder(Pretrainable, FrozenEncoder):
     id = "supervised-state"
     code_version = 1
     defaults = {"steps": 1500, "batch_size": 64, "lr": 1e-3, "weight_decay": 1e-4}
+    multi_task = False
+    multi_task_note = "target is one task's privileged state, whose dimensions and meaning differ between tasks"
 
     def __init__(self, state_dim: int = 39, dim: int = 256, channels: tuple[int, ...] = (32, 64, 128, 128),
                  shift: int = 4, image_size: int = 64):  # fmt: skip

@@ -89,7 +89,7 @@ def projector(dim_in: int, dim: int) -> nn.Sequential:
 
 class VANPEncoder(Pretrainable, FrozenEncoder):
     id = "vanp"
-    code_version = 2
+    code_version = 3  # 3: default checkpoints of a mobile robot's env get nav_defaults (see _task_of)
     defaults = {"steps": 400, "batch_size": 64, "lr": 5e-4, "weight_decay": 0.03}
     # official code: VICReg, 6 history frames, goal = frame +12 (0.7 goal / 0.3 action), 4-layer transformers,
     # projector 1024, batch 128, AdamW 5e-4 / 0.03; full-width ResNet-18 (the code's default is ResNet-50)
@@ -247,4 +247,4 @@ def _task_of(demos):
     """The registered task a dataset was collected on (None when the dataset does not say or it is not registered)."""
     from mvbench.envs.registry import TASKS
 
-    return TASKS.get(str(demos.config.get("env", "")))
+    return TASKS.get(str(demos.env or ""))  # a re-rendered dataset (every default demo set) names it in its source

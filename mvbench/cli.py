@@ -196,6 +196,18 @@ def _pretrain_seeds(encoder: str, checkpoints: list[str] | None, text: str | Non
     return checks.seed_list("--pretrain-seeds", INTS("--pretrain-seeds", text))
 
 
+def _pretrain_envs(cfg, seeds: list[int] | None, text: str | None) -> str | list[str]:
+    """The envs a default checkpoint pretrains on: the evaluated env, or ``--pretrain-envs`` (multi-task)."""
+    from mvbench.train.quick import pretrain_envs
+
+    if text is None:
+        return cfg.env
+    if seeds is None:
+        raise MvbenchError("--pretrain-envs picks the data of default checkpoints: leave it out with --checkpoint "
+                           f"or an encoder with nothing to pretrain ({cfg.encoder!r})")  # fmt: skip
+    return pretrain_envs(cfg.encoder, [e.strip() for e in text.split(",")])
+
+
 def _checkpoint(encoder: str, checkpoint: str | None, env: str, width: int, quality: str) -> str | None:
     """The given checkpoint, or for a pretrainable encoder without one, its cached default."""
     from mvbench.train.quick import default_checkpoint, needs_checkpoint
@@ -220,6 +232,7 @@ def cmd_evaluate(args) -> int:
         raise MvbenchError(f"--checkpoint repeats a directory in {' '.join(given)}; give each once")
     cfg = to_config(EvalConfig, args, checkpoint=given[0])
     seeds = _pretrain_seeds(cfg.encoder, args.checkpoint, args.pretrain_seeds)
+    pretrain_on = _pretrain_envs(cfg, seeds, args.pretrain_envs)
     runs = [dataclasses.replace(cfg, checkpoint=c) for c in given]
     for run in runs:
         plan(run)  # every id, number and given checkpoint checked before any work
@@ -229,7 +242,7 @@ def cmd_evaluate(args) -> int:
             rows += evaluate(run)
     else:  # one default checkpoint per pretraining seed, each pretrained (or found cached) just before its cells
         for s in seeds:
-            ckpt = default_checkpoint(cfg.encoder, cfg.env, cfg.width, cfg.quality, seed=s)
+            ckpt = default_checkpoint(cfg.encoder, pretrain_on, cfg.width, cfg.quality, seed=s)
             rows += evaluate(dataclasses.replace(cfg, checkpoint=str(ckpt)))
     print(format_table(rows))
     draws = len({r["weights_hash"] for r in rows}), len(cfg.seeds)
@@ -356,6 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--pretrain-seeds", default=None,
                         help="comma-separated pretraining seeds of the default checkpoint, each pretrained (cached) "
                         "and evaluated: the unit of replication (default 0)")  # fmt: skip
+        sp.add_argument("--pretrain-envs", default=None, metavar="ENV,ENV,...",
+                        help="pretrain the default checkpoint once on every listed env's demos (multi-task; "
+                        "default: the evaluated env's only)")  # fmt: skip
 
     command("evaluate", "train policies on frozen features from some views, test them on others", cmd_evaluate,
             EvalConfig, explicit={"checkpoint": checkpoints})  # fmt: skip

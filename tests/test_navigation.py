@@ -242,6 +242,13 @@ def test_vanp_pretrains_on_navigation_demos_with_its_own_setting(tmp_path):
     assert torch.isfinite(loss) and "loss_goal" in metrics
     with pytest.raises(MvbenchError, match="mobile robot"):
         type(enc).from_demos(DemoData.load(_manipulation_demos(tmp_path)), targets="positions")
+    # every default checkpoint pretrains on a re-rendered demo set, whose config names the env only in its
+    # source's: until VANP code version 3 those got the manipulation setting (action targets) on SocialNav
+    from mvbench.data.collect import rerender
+
+    again = DemoData.load(rerender(root, tmp_path / "nav-small", jitter="small", progress=False))
+    assert again.config.get("env") is None and again.env == ENV
+    assert type(enc).from_demos(again, width=8, proj_dim=64, action_width=32, action_depth=1).targets == "positions"
 
 
 def _manipulation_demos(tmp_path):

@@ -6,6 +6,10 @@
 # held-out robots (`embodiment-heldout`: 0.15-0.3 m lower or higher), on a legged robot's head (0.3 m higher,
 # 0.75 m) and on a low base (0.25 m lower, 0.2 m). Every row has the social metrics (docs/environments.md).
 #
+# CAVEAT (found 2026-12-24): the published rows (commit 408bbe2) have vanp's default checkpoints pretrained in the
+# manipulation setting (action targets), not VANP's navigation one: a re-rendered demo set did not name its env
+# (docs/encoders.md, "Code version 3 of vanp"). A re-run of this config pretrains vanp code version 3.
+#
 # Resumable across sessions; run from a clean checkout:
 #
 #   mvbench sweep leaderboard/sweeps/socialnav.yaml --dry-run

@@ -1,6 +1,7 @@
 """Demonstrations in memory, for pretraining: every episode of an mvbench dataset directory.
 
     demos = DemoData.load("data/pickplace")
+    demos = DemoData.load(["data/pickplace", "data/push"])   # several tasks' demos, one after the other
     demos.views                     # views present in at least one episode
     ep = demos.episodes[0]          # mvbench.data.dataset.Episode (images, actions, rewards, ...)
     idx = demos.frames("front")     # (episode, t) pairs of every frame that has the view
@@ -11,6 +12,7 @@ need them; this module only indexes.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,13 +29,48 @@ class DemoData:
     config: dict
 
     @classmethod
-    def load(cls, root: str | Path) -> DemoData:
+    def load(cls, root: str | Path | Sequence[str | Path]) -> DemoData:
+        """One dataset directory, or several (multi-task pretraining: every episode of each, in the order given).
+
+        Several datasets must agree on the image size and the action dimension (one encoder, one action space);
+        ``config`` is then the first's, with ``env`` None unless all share it, and ``envs`` and ``datasets``
+        naming each."""
+        if not isinstance(root, str | Path):
+            roots = [Path(r) for r in root]
+            if len(roots) == 1:
+                return cls.load(roots[0])
+            if not roots:
+                raise MvbenchError("no dataset given")
+            return cls._merge([cls.load(r) for r in roots])
         root = Path(root)
         config = ds.load_config(root)
         episodes = [ep for _, ep in ds.iter_episodes(root)]
         if not episodes:
             raise MvbenchError(f"dataset {str(root)!r} has no finished episodes; run mvbench collect first")
         return cls(root, episodes, config)
+
+    @classmethod
+    def _merge(cls, parts: list[DemoData]) -> DemoData:
+        first = parts[0]
+        for d in parts[1:]:
+            for what, a, b in (("image size", first.image_size, d.image_size),
+                               ("action dimension", first.action_dim, d.action_dim)):  # fmt: skip
+                if a != b:
+                    raise MvbenchError(f"datasets {str(first.root)!r} and {str(d.root)!r} differ in {what} ({a} vs "
+                                       f"{b}): one encoder pretrains on one {what}")  # fmt: skip
+        envs = [d.env for d in parts]
+        config = {**first.config, "env": envs[0] if len(set(envs)) == 1 else None, "envs": envs,
+                  "datasets": [str(d.root) for d in parts]}  # fmt: skip
+        return cls(first.root, [ep for d in parts for ep in d.episodes], config)
+
+    @property
+    def env(self) -> str | None:
+        """The env the episodes were recorded on (a re-rendered dataset's, from its source's config); None: the
+        config does not say, or several datasets of different envs were loaded."""
+        config = self.config
+        while config.get("env") is None and isinstance(config.get("source_config"), dict) and "envs" not in config:
+            config = config["source_config"]
+        return config.get("env")
 
     @property
     def views(self) -> list[str]:

@@ -407,7 +407,8 @@ def _row(p: Plan, cell: Cell, encoder, outcomes_by_step: dict[int, list[dict]], 
         "quality": c.quality, "azimuth_offset": cell.vs.azimuth, "shift_deg": shift,
         "in_distribution": in_distribution(p, cell.vs), "shift_range": shift_range(p, cell.vs, shift),
         "pretrain_seed": c.init_seed if c.init_seed is not None else pretrain_seed(c.checkpoint),
-        "pretrain_steps": pretrain_steps(c.checkpoint), "seed": cell.seed, "split": c.split,
+        "pretrain_steps": pretrain_steps(c.checkpoint), "pretrain_envs": pretrain_envs(c.checkpoint),
+        "seed": cell.seed, "split": c.split,
         "conditioning": c.condition, "train_scene": c.train_scene, "eval_scene": c.eval_scene,
         "demos": c.demos, "budget": p.budget, "n": len(final), "successes": succ, "success": succ / len(final),
         "ci_low": lo, "ci_high": hi, "auc": auc, "max": mx, "last4": last4,
@@ -481,6 +482,19 @@ def pretrain_steps(checkpoint: str | None) -> int | None:
     """The pretraining budget (steps trained) a checkpoint's ``config.json`` records (None: no checkpoint,
     or none recorded)."""
     return _training_int(checkpoint, "steps")
+
+
+def pretrain_envs(checkpoint: str | None) -> str | None:
+    """The envs a checkpoint was pretrained on, ``+``-joined in its data's order (several: multi-task), from its
+    ``config.json`` (None: no checkpoint, or a checkpoint that does not record its env)."""
+    if not checkpoint:
+        return None
+    try:
+        training = json.loads((Path(checkpoint) / "config.json").read_text()).get("training", {})
+    except (OSError, ValueError, AttributeError):
+        return None
+    envs = training.get("envs") or ([training["env"]] if training.get("env") else [])
+    return "+".join(map(str, envs)) or None
 
 
 def cell_steps(p: Plan) -> list[int]:

@@ -24,19 +24,20 @@ from typing import Any
 
 from mvbench.storage import write_atomic
 
-SCHEMA = 6
+SCHEMA = 7
 """Version of the row format (2: ``width``, ``quality`` and the code versions became columns;
 3: ``pretrain_seed`` and ``in_distribution``; 4: ``pretrain_steps``; 5: ``cpu_model`` and ``cpu_capability``,
 with the whole :func:`mvbench.host.host_info` under ``host``; 6: ``split`` (the episode seeds' range),
 ``conditioning`` (``--condition``), ``train_scene`` and ``eval_scene``, and ``shift_range`` (in view,
-interpolation or extrapolation); earlier rows were all ``test``, ``none`` and ``fixed``)."""
+interpolation or extrapolation); earlier rows were all ``test``, ``none`` and ``fixed``; 7: ``pretrain_envs``, the
+envs whose demos the checkpoint was pretrained on, ``+``-joined: one, or several for multi-task pretraining)."""
 CELLS = "cells"
 
 #: The columns of a result row, in leaderboard order.
 ROW_FIELDS = (
     "env", "env_version", "encoder", "weights_hash", "encoder_version", "protocol", "policy_version",
     "train_views", "eval_view", "train_jitter", "eval_jitter", "width", "quality", "azimuth_offset", "shift_deg",
-    "in_distribution", "shift_range", "pretrain_seed", "pretrain_steps", "seed", "split", "conditioning",
+    "in_distribution", "shift_range", "pretrain_seed", "pretrain_steps", "pretrain_envs", "seed", "split", "conditioning",
     "train_scene", "eval_scene", "demos", "budget", "n", "successes", "success",
     "ci_low", "ci_high", "auc", "max", "last4", "mean_length", "harness_version", "mvbench_version", "git_sha",
     "cpu_model", "cpu_capability", "config_hash", "cell_hash", "date", "wall_s", "schema",
@@ -45,7 +46,7 @@ ROW_FIELDS = (
 #: Columns a row of an older schema may lack; read as None ("not recorded"), so that upgrading mvbench
 #: does not recompute finished cells (their hash, which covers what changes the number, is unchanged).
 LATER_FIELDS = {"in_distribution": 3, "pretrain_seed": 3, "pretrain_steps": 4, "cpu_model": 5, "cpu_capability": 5,
-                "split": 6, "conditioning": 6, "shift_range": 6, "train_scene": 6, "eval_scene": 6}
+                "split": 6, "conditioning": 6, "shift_range": 6, "train_scene": 6, "eval_scene": 6, "pretrain_envs": 7}
 
 
 def wilson(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:

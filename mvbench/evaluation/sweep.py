@@ -90,7 +90,7 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
         checkpoint = None
         if unit.pretrain_seed is not None:
             c = unit.configs[0]
-            checkpoint = str(default_checkpoint(unit.encoder, unit.env, c.width, c.quality, progress=False,
+            checkpoint = str(default_checkpoint(unit.encoder, unit.pretrain_on, c.width, c.quality, progress=False,
                                                 seed=unit.pretrain_seed, steps=unit.pretrain_steps))  # fmt: skip
         cells = sum(len(evaluate(replace(cfg, checkpoint=checkpoint), progress=False)) for cfg in unit.configs)
     except Exception as exc:
@@ -118,7 +118,8 @@ def _kept_cells(unit: Unit) -> int | None:
     from mvbench.train.quick import checkpoint_path
 
     c = unit.configs[0]
-    checkpoint = checkpoint_path(unit.encoder, unit.env, c.width, c.quality, unit.pretrain_seed, unit.pretrain_steps)
+    checkpoint = checkpoint_path(unit.encoder, unit.pretrain_on, c.width, c.quality, unit.pretrain_seed,
+                                 unit.pretrain_steps)  # fmt: skip
     if (checkpoint / "config.json").exists():
         return None  # finished and cached: evaluate finds the cells at once (a part-trained one does not count)
     rows = read_rows([c.out])

@@ -27,7 +27,12 @@ from mvbench.sim.render import get_quality
 #: Top-level keys: the lists the sweep crosses, where the results go, and settings shared by every cell.
 LIST_KEYS = ("encoders", "envs", "pretrain_seeds", "seeds", "protocols", "evaluations")
 SETTING_KEYS = ("demos", "episodes", "budget", "curve", "width", "quality", "prompt_views", "prompt_k", "split")
-TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", "pair_seeds", *SETTING_KEYS)
+TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", "pair_seeds", "pretrain_on", *SETTING_KEYS)
+#: ``pretrain_on``: ``per-task`` (each env's checkpoint pretrained on its own demos) or ``all`` (one checkpoint per
+#: encoder, seed and budget, pretrained on the demos of every env of the sweep and evaluated on each: R3M's and
+#: VC-1's setting, and the sweep's cost lever); an encoder that cannot pretrain on several tasks
+#: (``multi_task = False``: supervised-state) stays per task.
+PRETRAIN_ON = ("per-task", "all")
 REQUIRED_KEYS = ("out", "encoders", "envs")
 #: Keys of one entry of ``evaluations``: what the policy is trained on and what it is evaluated on (views,
 #: jitters, camera conditioning, scenes), and for which of the sweep's encoders (``encoders``, default all: an
@@ -53,6 +58,14 @@ class Unit:
     """The pretraining budget of the checkpoint (None: the encoder's CPU default, or nothing to pretrain)."""
     init_seed: int | None = None
     """The seed of an encoder built without a checkpoint (random-cnn's initialisation; None: its default)."""
+    pretrain_envs: tuple[str, ...] | None = None
+    """Multi-task (``pretrain_on: all``): the envs whose demos the one checkpoint is pretrained on; the unit then
+    evaluates it on every env its configs name, and ``env`` reads ``all``. None: pretrained on ``env``'s own."""
+
+    @property
+    def pretrain_on(self) -> str | tuple[str, ...]:
+        """What :func:`mvbench.train.quick.default_checkpoint` is given for this unit's checkpoint."""
+        return self.pretrain_envs or self.env
 
     @property
     def name(self) -> str:
@@ -61,7 +74,8 @@ class Unit:
         init = "" if self.init_seed is None else f" (init seed {self.init_seed})"
         seeds = self.configs[0].seeds if self.configs else [0]
         policy = f", policy seed {seeds[0]}" if len(seeds) == 1 and seeds != [0] else ""  # a paired run's
-        return f"{self.encoder}{seed}{init} on {self.env}{policy}"
+        where = f"{len(self.pretrain_envs)} tasks (pretrained on all)" if self.pretrain_envs else self.env
+        return f"{self.encoder}{seed}{init} on {where}{policy}"
 
 
 @dataclass
@@ -323,6 +337,10 @@ def _parse(path: str, data: dict) -> Sweep:
                            f"{len(data['pretrain_seeds'])} pretrain_seeds and {len(data['seeds'])} seeds")  # fmt: skip
     pretrained = [e for e in data["encoders"] if needs_checkpoint(e)]
     budgets = _pretrain_steps(data["pretrain_steps"], data["encoders"], pretrained) if "pretrain_steps" in data else {}
+    pretrain_on = data.get("pretrain_on", "per-task")
+    if pretrain_on not in PRETRAIN_ON:
+        raise unknown("pretrain_on", pretrain_on, PRETRAIN_ON)
+    multi = [e for e in pretrained if pretrain_on == "all" and getattr(encoder_class(e), "multi_task", True)]
     evaluations, settings = _evaluations(data["evaluations"], data["encoders"], data["envs"]), _settings(data)
     # Seed-major order: the encoders with nothing to pretrain first, then every pretrained encoder's units of
     # the first pretraining seed, then of the next, so that a sweep stopped part-way (it runs over days) has
@@ -338,7 +356,27 @@ def _parse(path: str, data: dict) -> Sweep:
         for env in data["envs"]
     ]
     units = [u for u in units if u.configs]  # an (encoder, env) that no evaluation entry covers has no unit
+    if multi and len(data["envs"]) > 1:
+        units = _merge_multi_task(units, multi, tuple(data["envs"]))
     return Sweep(path, data["out"], units)
+
+
+def _merge_multi_task(units: list[Unit], multi: list[str], envs: tuple[str, ...]) -> list[Unit]:
+    """One unit per (encoder, pretraining seed, budget) of the multi-task encoders, holding every env's configs:
+    one worker pretrains the shared checkpoint once, instead of several waiting on its lock."""
+    out: list[Unit] = []
+    merged: dict[tuple, Unit] = {}
+    for u in units:
+        if u.encoder not in multi:
+            out.append(u)
+            continue
+        key = (u.encoder, u.pretrain_seed, u.pretrain_steps)
+        if key not in merged:
+            merged[key] = Unit(u.encoder, u.pretrain_seed, "all", [], 0, u.pretrain_steps, u.init_seed, envs)
+            out.append(merged[key])
+        merged[key].configs.extend(u.configs)
+        merged[key].cells += u.cells
+    return out
 
 
 def load_sweep(path: str | os.PathLike) -> Sweep:

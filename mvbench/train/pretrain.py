@@ -60,7 +60,8 @@ class PretrainConfig:
     """What ``mvbench pretrain`` trains; each field is one of its options (:mod:`mvbench.cli_args`)."""
 
     encoder: str = field(metadata=option("encoder id (`mvbench ls encoders`)"))
-    dataset: str = field(metadata=option("a directory written by mvbench collect"))
+    dataset: str = field(metadata=option(
+        "a directory written by mvbench collect, or several, comma-separated (multi-task: every episode of each)"))  # fmt: skip
     out: str = field(metadata=option("checkpoint directory"))
     steps: int | None = field(default=None, metadata=option("default: the method's CPU default"))
     seed: int = 0
@@ -95,13 +96,27 @@ class PretrainConfig:
         return d
 
 
+def dataset_dirs(dataset: str) -> list[str]:
+    """The dataset directories of ``--dataset`` (comma-separated: several tasks' demos, multi-task pretraining)."""
+    dirs = [d.strip() for d in str(dataset).split(",")]
+    if not all(dirs):
+        raise MvbenchError(f"--dataset {dataset!r} has an empty entry; give DIR or DIR,DIR,...")
+    if len(set(dirs)) < len(dirs):
+        raise MvbenchError(f"--dataset {dataset!r} repeats a directory; give each once")
+    return dirs
+
+
 def dataset_key(dataset: str) -> str:
     """The training data's part of a run's identity: what the dataset holds, not where it lies (a moved cache
-    resumes its runs). A directory that is not a dataset yet keys by its path, so validation can name it."""
+    resumes its runs). A directory that is not a dataset yet keys by its path, so validation can name it.
+    Several datasets key by each one's key, in order (the order is the order of the episodes)."""
     from mvbench.data.dataset import CONFIG as DATASET_CONFIG
     from mvbench.data.dataset import content_key
 
-    path = Path(dataset)
+    dirs = dataset_dirs(dataset)
+    if len(dirs) > 1:
+        return "+".join(dataset_key(d) for d in dirs)
+    path = Path(dirs[0])
     return f"content:{content_key(path)}" if (path / DATASET_CONFIG).exists() else str(path.resolve())
 
 
@@ -321,7 +336,12 @@ def validate(cfg: PretrainConfig) -> tuple[type, dict[str, Any], torch.device, d
     checks.positive_int("--batch-size", hp["batch_size"])
     checks.positive_float("--lr", hp["lr"])
     checks.out_dir("--out", cfg.out)
-    ds.check_dataset(cfg.dataset)  # a truncated or foreign dataset: one line, not an h5py traceback
+    dirs = dataset_dirs(cfg.dataset)
+    for d in dirs:
+        ds.check_dataset(d)  # a truncated or foreign dataset: one line, not an h5py traceback
+    if len(dirs) > 1 and not getattr(cls, "multi_task", True):
+        raise MvbenchError(f"encoder {cfg.encoder!r} pretrains on one task's demos (its {cls.multi_task_note}); "
+                           "give one --dataset")  # fmt: skip
     return cls, encoder_config, device, hp
 
 
@@ -353,8 +373,11 @@ def _finish(model, ema, demos: DemoData, rng: np.random.Generator, hp: dict, his
     if ema is not None:
         ema.copy_to(model.parameters())
     finished = model.finish_training(demos, rng, hp["batch_size"])
-    training = {"dataset": str(Path(cfg.dataset).resolve()), "views": demos.views, "episodes": len(demos.episodes),
-                "env": demos.config.get("env"), "seed": cfg.seed, **hp, "identity": identity,
+    dirs = dataset_dirs(cfg.dataset)
+    several = {"datasets": [str(Path(d).resolve()) for d in dirs], "envs": demos.config["envs"]} if len(dirs) > 1 else {}
+    training = {"dataset": str(Path(dirs[0]).resolve()), **several, "views": demos.views,
+                "episodes": len(demos.episodes), "env": demos.env, "seed": cfg.seed, **hp,
+                "identity": identity,
                 "torch_threads": torch.get_num_threads(), "host": host_info(),
                 "final_loss": history[-1]["loss"] if history else None, **finished}  # fmt: skip
     save_encoder(model, out, training=training)
@@ -388,7 +411,7 @@ def pretrain(cfg: PretrainConfig, progress: bool = True) -> Path:
 
 def _pretrain(cfg: PretrainConfig, progress: bool) -> Path:
     cls, encoder_config, device, hp = validate(cfg)
-    demos = DemoData.load(cfg.dataset)
+    demos = DemoData.load(dataset_dirs(cfg.dataset))
     out = Path(cfg.out)
     identity = {**cfg.identity(), **hp}
     final_cfg = out / CONFIG

@@ -19,6 +19,10 @@ The exact equivalent commands are::
     mvbench collect --env ENV --views front,wrist --jitter small --episodes 20 --out DATA
     mvbench pretrain --encoder ID --dataset DATA --seed 0 --threads 2 --out CKPT
 
+Multi-task (R3M's and VC-1's setting: pretrain once, evaluate on every task): given several envs instead of one,
+the checkpoint is pretrained on the union of each env's default demos, in the order given (``mvbench pretrain
+--dataset A,B,...``), and cached under one name for them all; a sweep's ``pretrain_on: all`` uses it.
+
 (A pinned thread count also gives the same weights on every machine only as far as its CPU's float kernels
 agree; a CPU with other vector instructions may still round differently.)
 
@@ -28,12 +32,14 @@ Nothing is downloaded. Pretraining is resumable like ``mvbench pretrain`` itself
 from __future__ import annotations
 
 import inspect
+from collections.abc import Sequence
 from pathlib import Path
 
 # versions.HARNESS_VERSION is read when used (tests change it)
 from mvbench import checks, versions
 from mvbench.encoders.registry import encoder_class
 from mvbench.envs.registry import get_task
+from mvbench.errors import MvbenchError, unknown
 from mvbench.host import dispatch_key
 from mvbench.storage import cache_dir, file_lock, stable_hash
 from mvbench.timing import timed
@@ -65,7 +71,26 @@ def pretrain_data(encoder: str, env: str) -> tuple[int, list[str], str]:
     return int(spec["demos"]), list(spec["views"]), str(spec["jitter"])
 
 
-def checkpoint_path(encoder: str, env: str, width: int = 64, quality: str = "fast", seed: int = 0,
+def pretrain_envs(encoder: str, env: str | Sequence[str]) -> list[str]:
+    """The envs whose default demos ``encoder``'s checkpoint pretrains on: ``[env]``, or several (multi-task),
+    checked: each registered, none repeated, and the encoder able to pretrain on several."""
+    from mvbench.envs.registry import TASKS
+
+    envs = [env] if isinstance(env, str) else list(env)
+    if not envs:
+        raise MvbenchError("no env to pretrain on")
+    for e in envs:
+        if e not in TASKS:
+            raise unknown("env id", e, TASKS)
+    if len(set(envs)) < len(envs):
+        raise MvbenchError(f"pretraining envs repeat one in {','.join(envs)}; give each once")
+    cls = encoder_class(encoder)
+    if len(envs) > 1 and not getattr(cls, "multi_task", True):
+        raise MvbenchError(f"encoder {encoder!r} pretrains on one task's demos (its {cls.multi_task_note})")
+    return envs
+
+
+def checkpoint_path(encoder: str, env: str | Sequence[str], width: int = 64, quality: str = "fast", seed: int = 0,
                     steps: int | None = None) -> Path:  # fmt: skip
     """Where :func:`default_checkpoint` caches this checkpoint (nothing is rendered or pretrained).
 
@@ -76,42 +101,50 @@ def checkpoint_path(encoder: str, env: str, width: int = 64, quality: str = "fas
     from mvbench.data.demo_sets import demo_set_paths
 
     cls = encoder_class(encoder)
-    demos, views, jitter = pretrain_data(encoder, env)
-    _, data = demo_set_paths(env, demos, views, jitter, width, quality)
+    envs = pretrain_envs(encoder, env)
+    names = []
+    for e in envs:
+        demos, views, jitter = pretrain_data(encoder, e)
+        names.append(demo_set_paths(e, demos, views, jitter, width, quality)[1].name)
     init = {k: repr(v.default) for k, v in inspect.signature(cls.__init__).parameters.items() if k != "self"}
-    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": data.name, "seed": seed,
+    key = {"encoder": cls.id, "defaults": cls.defaults, "init": init, "data": names[0] if len(names) == 1 else names,
+           "seed": seed,
            "threads": PRETRAIN_THREADS, "dispatch": dispatch_key(), "encoder_version": code_version(cls),
            "harness_version": versions.HARNESS_VERSION}  # fmt: skip
     if steps is not None:
         key["steps"] = steps
     suffix = ("" if seed == 0 else f"-s{seed}") + ("" if steps is None else f"-n{steps}")
-    return cache_dir("checkpoints") / f"{cls.id}-{env}-{stable_hash(key, 10)}{suffix}"
+    what = envs[0] if len(envs) == 1 else f"multitask{len(envs)}"
+    return cache_dir("checkpoints") / f"{cls.id}-{what}-{stable_hash(key, 10)}{suffix}"
 
 
-def default_checkpoint(encoder: str, env: str, width: int = 64, quality: str = "fast", progress: bool = True,
-                       seed: int = 0, steps: int | None = None) -> Path:
+def default_checkpoint(encoder: str, env: str | Sequence[str], width: int = 64, quality: str = "fast",
+                       progress: bool = True, seed: int = 0, steps: int | None = None) -> Path:  # fmt: skip
     """The cached default checkpoint of ``encoder`` for ``env`` pretrained with ``seed`` (now, if missing).
 
     The pretraining seed is the unit of replication (``mvbench evaluate --pretrain-seeds``): the demos
     are the same for every seed, the initial weights and the batches drawn are not. ``steps`` is the
     pretraining budget (None: the encoder's CPU default); another budget is another checkpoint, cached
-    under its own key (:func:`checkpoint_path`)."""
+    under its own key (:func:`checkpoint_path`). Several envs: one checkpoint pretrained on all their demos."""
     checks.seed("--pretrain-seeds", seed)
     if steps is not None:
         checks.positive_int("pretrain steps", steps)
     from mvbench.data.demo_sets import demo_set
     from mvbench.train.pretrain import PretrainConfig, pretrain
 
-    demos, views, jitter = pretrain_data(encoder, env)
-    with timed("demos"):
-        data = demo_set(env, demos, views, jitter, width, quality, progress)
-    out = checkpoint_path(encoder, env, width, quality, seed, steps)
+    envs = pretrain_envs(encoder, env)
+    data = []
+    for e in envs:
+        demos, views, jitter = pretrain_data(encoder, e)
+        with timed("demos"):
+            data.append(str(demo_set(e, demos, views, jitter, width, quality, progress)))
+    out = checkpoint_path(encoder, envs, width, quality, seed, steps)
     with file_lock(out.with_suffix(".lock")):
         if progress and not (out / "config.json").exists():
             budget = "" if steps is None else f", {steps} steps"
             print(f"mvbench: no --checkpoint for {encoder!r}: pretraining one (seed {seed}{budget}) with its CPU "
-                  f"defaults on {demos} paired demos of {env} ({'+'.join(views)}, {jitter} jitter; "
+                  f"defaults on {demos} paired demos {'each ' if len(envs) > 1 else ''}of {' and '.join(envs)} ({'+'.join(views)}, {jitter} jitter; "
                   f"cached in {out})")  # fmt: skip
-        return pretrain(PretrainConfig(encoder=encoder, dataset=str(data), out=str(out), steps=steps, seed=seed,
+        return pretrain(PretrainConfig(encoder=encoder, dataset=",".join(data), out=str(out), steps=steps, seed=seed,
                                        device="cpu", threads=PRETRAIN_THREADS),
                         progress=progress)  # fmt: skip

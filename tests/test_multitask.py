@@ -1,0 +1,110 @@
+"""Multi-task pretraining: one checkpoint pretrained on several tasks' demos (``--dataset A,B``, ``--pretrain-envs``,
+a sweep's ``pretrain_on: all``), keyed by every dataset, recorded in its rows, and refused where it cannot be."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from mvbench.data.collect import CollectConfig, collect
+from mvbench.data.demos import DemoData
+from mvbench.errors import MvbenchError
+from mvbench.evaluation.evaluate import pretrain_envs
+from mvbench.evaluation.sweep_config import load_sweep
+from mvbench.train.pretrain import PretrainConfig, dataset_key, pretrain
+from mvbench.train.quick import checkpoint_path
+
+REACH, PICK = "MultiView-Reach-v0", "MultiView-PickPlace-v0"
+
+
+@pytest.fixture(scope="module")
+def pick_demos(tmp_path_factory):
+    """Two paired PickPlace episodes (front + wrist): a second task with Reach's image size and action space."""
+    root = tmp_path_factory.mktemp("demos") / "pick"
+    collect(CollectConfig(env=PICK, episodes=2, out=str(root), views=["front", "wrist"], jitter="small"),
+            progress=False)  # fmt: skip
+    return root
+
+
+def test_several_datasets_load_as_one_in_order(tiny_demos, pick_demos):
+    one, two = DemoData.load(tiny_demos), DemoData.load(pick_demos)
+    both = DemoData.load([tiny_demos, pick_demos])
+    assert len(both.episodes) == len(one.episodes) + len(two.episodes) == 6
+    np.testing.assert_array_equal(both.episodes[4].actions, two.episodes[0].actions)
+    assert both.config["env"] is None and both.config["envs"] == [REACH, PICK]
+    assert DemoData.load([tiny_demos]).config["env"] == REACH  # one in a list is that one
+
+
+def test_datasets_of_another_image_size_are_refused(tiny_demos, tmp_path):
+    small = collect(CollectConfig(env=REACH, episodes=1, out=str(tmp_path / "s"), views=["front", "wrist"], width=32,
+                                  height=32), progress=False)  # fmt: skip
+    with pytest.raises(MvbenchError, match="image size"):
+        DemoData.load([tiny_demos, small])
+
+
+def test_a_multi_task_run_is_keyed_by_every_dataset_and_records_its_envs(tiny_demos, pick_demos, tmp_path):
+    data = f"{tiny_demos},{pick_demos}"
+    assert dataset_key(data) == f"{dataset_key(str(tiny_demos))}+{dataset_key(str(pick_demos))}"
+    assert dataset_key(f"{pick_demos},{tiny_demos}") != dataset_key(data)  # the order is the episodes' order
+    out = pretrain(PretrainConfig("mae", data, str(tmp_path / "mae"), steps=3, batch_size=4), progress=False)
+    training = json.loads((out / "config.json").read_text())["training"]
+    assert training["envs"] == [REACH, PICK] and training["episodes"] == 6 and training["env"] is None
+    assert pretrain_envs(str(out)) == f"{REACH}+{PICK}"  # the rows' pretrain_envs column
+    single = pretrain(PretrainConfig("mae", str(tiny_demos), str(tmp_path / "one"), steps=3, batch_size=4),
+                      progress=False)  # fmt: skip
+    assert pretrain_envs(str(single)) == REACH and pretrain_envs(None) is None
+
+
+@pytest.mark.parametrize("dataset, match", [(",", "empty entry"), ("{a},{a}", "repeats")])
+def test_bad_dataset_lists_are_one_line(tiny_demos, tmp_path, dataset, match):
+    with pytest.raises(MvbenchError, match=match):
+        pretrain(PretrainConfig("mae", dataset.format(a=tiny_demos), str(tmp_path / "x"), steps=1), progress=False)
+    assert not (tmp_path / "x").exists()
+
+
+def test_an_encoder_that_cannot_pretrain_on_several_tasks_says_why(tiny_demos, pick_demos, tmp_path):
+    with pytest.raises(MvbenchError, match="one task's demos.*privileged state"):
+        pretrain(PretrainConfig("supervised-state", f"{tiny_demos},{pick_demos}", str(tmp_path / "x"), steps=1),
+                 progress=False)  # fmt: skip
+    with pytest.raises(MvbenchError, match="one task's demos"):
+        checkpoint_path("supervised-state", [REACH, PICK])
+
+
+def test_default_checkpoint_names(tmp_path, monkeypatch):
+    """One env keeps the name it always had; several name one multi-task checkpoint, their order part of it."""
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path))
+    assert checkpoint_path("tcn", REACH) == checkpoint_path("tcn", [REACH])
+    multi = checkpoint_path("tcn", [REACH, PICK], seed=2)
+    assert multi.name.startswith("tcn-multitask2-") and multi.name.endswith("-s2")
+    assert multi != checkpoint_path("tcn", [PICK, REACH], seed=2)
+    with pytest.raises(MvbenchError, match="repeat"):
+        checkpoint_path("tcn", [REACH, REACH])
+    with pytest.raises(MvbenchError, match="env id 'Nope'"):
+        checkpoint_path("tcn", [REACH, "Nope"])
+
+
+def _sweep(tmp_path, **changes):
+    config = {"out": str(tmp_path / "out"), "encoders": ["state", "tcn", "supervised-state"], "envs": [REACH, PICK],
+              "pretrain_seeds": [0, 1], "seeds": [0, 1], "pair_seeds": True, "demos": 2, "episodes": 2,
+              "budget": 5, "evaluations": [{"eval_views": "front"}], **changes}  # fmt: skip
+    path = tmp_path / "sweep.yaml"
+    path.write_text(yaml.safe_dump(config, sort_keys=False))
+    return load_sweep(path)
+
+
+def test_a_sweep_pretrained_on_all_tasks_has_one_unit_per_checkpoint(tmp_path, monkeypatch):
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    per_task, multi = _sweep(tmp_path), _sweep(tmp_path, pretrain_on="all")
+    assert per_task.cells == multi.cells
+    tcn = [u for u in multi.units if u.encoder == "tcn"]
+    assert [(u.pretrain_seed, u.env, u.pretrain_envs) for u in tcn] == [(0, "all", (REACH, PICK)),
+                                                                         (1, "all", (REACH, PICK))]
+    assert [c.env for c in tcn[0].configs] == [REACH, PICK] and tcn[0].configs[0].seeds == [0]
+    assert tcn[1].name == "tcn (pretrain seed 1) on 2 tasks (pretrained on all), policy seed 1"
+    sup = [u for u in multi.units if u.encoder == "supervised-state"]  # its target is per task: it stays so
+    assert [(u.env, u.pretrain_envs) for u in sup] == [(REACH, None), (PICK, None), (REACH, None), (PICK, None)]
+    assert [u.pretrain_on for u in per_task.units if u.encoder == "tcn"] == [REACH, PICK, REACH, PICK]
+    with pytest.raises(MvbenchError, match="pretrain_on 'both'.*all, per-task"):
+        _sweep(tmp_path, pretrain_on="both")
+    assert not (tmp_path / "out").exists()
