@@ -108,3 +108,17 @@ def test_a_sweep_pretrained_on_all_tasks_has_one_unit_per_checkpoint(tmp_path, m
     with pytest.raises(MvbenchError, match="pretrain_on 'both'.*all, per-task"):
         _sweep(tmp_path, pretrain_on="both")
     assert not (tmp_path / "out").exists()
+
+
+def test_each_env_may_have_its_own_demo_count(tmp_path, monkeypatch):
+    """The admitted tasks need their own demo counts (leaderboard/tasks.md): ``demos`` may map env to count."""
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    sweep = _sweep(tmp_path, demos={PICK: 7, "default": 3}, pretrain_on="all")
+    demos = {(c.encoder, c.env): c.demos for u in sweep.units for c in u.configs}
+    assert demos == {(e, env): 7 if env == PICK else 3 for e in ("state", "tcn", "supervised-state") for env in (REACH, PICK)}
+    with pytest.raises(MvbenchError, match="demos gives no count for 'MultiView-PickPlace-v0'"):
+        _sweep(tmp_path, demos={REACH: 3})
+    with pytest.raises(MvbenchError, match="demos: unknown env id 'Nope'"):
+        _sweep(tmp_path, demos={"Nope": 3, "default": 2})
+    with pytest.raises(MvbenchError, match="demos.default"):
+        _sweep(tmp_path, demos={"default": 0})

@@ -191,11 +191,33 @@ def _string(key: str, value) -> str:
     return value
 
 
+def _demos(value, envs: list[str]) -> int | dict[str, int]:
+    """``demos``: one count for every env, or a mapping of env id to its count (tasks need their own: the
+    admission table's), with an optional ``default`` for the envs it leaves out."""
+    if not isinstance(value, dict):
+        return checks.positive_int("demos", value)
+    for key, n in value.items():
+        if key != "default" and key not in envs:
+            raise MvbenchError(f"demos: {unknown('env id', key, [*envs, 'default'])} (the sweep's envs, or default)")
+        checks.positive_int(f"demos.{key}", n)
+    missing = [e for e in envs if e not in value and "default" not in value]
+    if missing:
+        raise MvbenchError(f"demos gives no count for {missing[0]!r}; give every env one, or a default")
+    return dict(value)
+
+
+def _env_settings(settings: dict, env: str) -> dict:
+    """The shared settings as one env's cells take them (``demos`` per env)."""
+    demos = settings["demos"]
+    return {**settings, "demos": demos.get(env, demos.get("default")) if isinstance(demos, dict) else demos}
+
+
 def _settings(data: dict) -> dict:
     """The shared EvalConfig settings, each checked under its YAML name (plan() would name a CLI flag)."""
     d = EvalConfig(encoder="")
     s = {k: data.get(k, getattr(d, k)) for k in SETTING_KEYS}
-    for key in ("demos", "episodes", "prompt_k"):
+    s["demos"] = _demos(s["demos"], data["envs"])
+    for key in ("episodes", "prompt_k"):
         checks.positive_int(key, s[key])
     checks.positive_int("width", s["width"], MAX_IMAGE_SIZE)
     if s["budget"] is not None:
@@ -258,7 +280,8 @@ def _unit(encoder: str, pretrain_seed: int | None, pretrain_steps: int | None, e
         ev = {k: v for k, v in entry.items() if k not in ("encoders", "envs")}
         for protocol in data["protocols"]:
             cfg = EvalConfig(encoder=encoder, checkpoint=None, env=env, protocol=protocol, seeds=list(seeds),
-                             out=data["out"], threads=1, init_seed=init_seed, **ev, **settings)  # fmt: skip
+                             out=data["out"], threads=1, init_seed=init_seed, **ev,
+                             **_env_settings(settings, env))  # fmt: skip
             try:
                 p = plan(cfg)
             except MvbenchError as exc:
