@@ -56,7 +56,7 @@ def to_unit(images: torch.Tensor) -> torch.Tensor:
 
 class ViPILAEncoder(Pretrainable, LatentActionEncoder):
     id = "vipila"
-    code_version = 1
+    code_version = 2  # 2: the frozen z statistics are recomputed on true pairs (finish_training)
     defaults = {"steps": 300, "batch_size": 8, "lr": 3e-4, "weight_decay": 1e-2, "ema_decay": 0.9999}
     # UniSkill sizes (d 256, 8 ST blocks, z 64), every loss term, DDPM 1000 steps, AdamW 1e-4 / 1e-2
     gpu_settings = {"steps": 20000, "batch_size": 64, "lr": 1e-4, "weight_decay": 1e-2, "ema_decay": 0.9999,
@@ -228,13 +228,24 @@ class ViPILAEncoder(Pretrainable, LatentActionEncoder):
         for bn in norms:
             bn.reset_running_stats()
             bn.momentum = None  # None: a plain average over the batches
-        for _ in range(batches):
-            batch = {k: v.to(self.device) for k, v in self.sample_batch(demos, rng, batch_size).items()}
-            cur, fut, _, src, rows = self._terms(batch)
-            self.idm(cur[src, rows], fut[src, rows], src)
+        # The statistics describe the true views' latents: drawn from the time-synchronised pairs when the data has
+        # any (code version 2). Training batches of the unpaired multi-task setting are 82% pseudo-pairs, whose exo
+        # latents come from other episodes; their statistics left the frozen latents of true pairs pointing apart
+        # (issue "Each paper's headline claim"; docs/encoders.md, "ViPILA's frozen statistics").
+        sources, probs = self.sources(demos), self._sources[2]
+        paired = np.array([s.paired for s in sources])
+        if paired.any() and not paired.all():
+            self._sources = (self._sources[0], [s for s in sources if s.paired], probs[paired] / probs[paired].sum())
+        try:
+            for _ in range(batches):
+                batch = {k: v.to(self.device) for k, v in self.sample_batch(demos, rng, batch_size).items()}
+                cur, fut, _, src, rows = self._terms(batch)
+                self.idm(cur[src, rows], fut[src, rows], src)
+        finally:
+            self._sources = (self._sources[0], sources, probs)
         for bn, m in zip(norms, momenta):
             bn.momentum = m
-        return {"z_norm_recalibrated_batches": batches}
+        return {"z_norm_recalibrated_batches": batches, "z_norm_recalibrated_on": "pairs" if paired.any() else "all"}
 
 
 class ViPILASelfViewEncoder(ViPILAEncoder):

@@ -257,3 +257,26 @@ def test_seed_summary_pairs_the_two_encoders_per_seed(tmp_path):
     other.write_text(json.dumps({**json.loads(Path(files[0]).read_text()), "seed": 4, "settings": {"z_norm": False}}))
     with pytest.raises(SystemExit, match="different --set settings"):
         mod.load_runs(files + [str(other)])
+
+
+def test_frozen_statistics_come_from_the_true_pairs_when_the_data_has_them(tiny_demos, unpaired, monkeypatch):
+    """Code version 2: with paired and pseudo-paired sources, finish_training draws its batches from the true
+    pairs alone (the pseudo-pairs' exo latents come from other episodes), and training goes on with every source."""
+    from mvbench.encoders.vipila import ViPILAEncoder
+
+    paired = DemoData.load(tiny_demos)
+    mixed = DemoData(paired.root, paired.episodes + unpaired.episodes, paired.config)
+    enc = ViPILAEncoder.from_demos(mixed, **TINY)
+    before = list(enc.sources(mixed))
+    assert {s.paired for s in before} == {True, False}
+    seen = []
+    real = enc.sample_batch
+
+    def spy(demos, rng, batch_size):
+        seen.append({s.paired for s in enc.sources(demos)})
+        return real(demos, rng, batch_size)
+
+    monkeypatch.setattr(enc, "sample_batch", spy)
+    info = enc.finish_training(mixed, np.random.default_rng(0), 4, batches=3)
+    assert seen == [{True}] * 3 and info["z_norm_recalibrated_on"] == "pairs"
+    assert enc.sources(mixed) == before  # training (and a resumed run) sees every source again
