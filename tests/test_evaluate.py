@@ -193,6 +193,7 @@ def test_two_processes_share_one_results_dir(tmp_path, cache):
         ({"init_seed": 1}, "encoder 'state' takes no seed"),
         ({"encoder": "tcn", "init_seed": 1}, "vary its pretraining seed instead"),
         ({"encoder": "random-cnn", "init_seed": -1}, "--init-seed must be"),
+        ({"device": "tpu"}, "unknown device 'tpu'; valid choices: auto, cpu, cuda"),
     ],
 )
 def test_bad_config_is_one_clear_error_before_any_work(tmp_path, change, message):
@@ -281,3 +282,45 @@ def test_features_are_cached_per_encoder_dataset_and_views(tmp_path, monkeypatch
     other = load_frozen("pixels")  # another weights hash: another cache entry, so it must compute
     with pytest.raises(AssertionError, match="recomputed"):
         features.episode_features(other, root, ("front",), progress=False)
+
+
+def test_a_gpu_is_refused_where_there_is_none_or_the_protocol_cannot_use_it(tmp_path, monkeypatch):
+    import torch
+
+    import mvbench.train.pretrain as pretrain
+
+    if not torch.cuda.is_available():
+        with pytest.raises(MvbenchError, match="--device cuda but no CUDA GPU is available"):
+            plan(tiny(tmp_path, device="cuda"))
+    monkeypatch.setattr(pretrain, "resolve_device", lambda device: torch.device("cuda"))  # as on a GPU machine
+    with pytest.raises(MvbenchError, match="protocol 'ppo' runs the frozen encoder inside its training envs"):
+        plan(tiny(tmp_path, protocol="ppo", device="auto"))
+    assert plan(tiny(tmp_path, device="auto")).device == "cuda"
+
+
+def test_a_device_other_than_the_cpu_is_part_of_the_identity_and_the_feature_cache(tmp_path):
+    """GPU features differ from the CPU's in the last bits: a non-CPU device is another cell, another policy and
+    another feature file, while cpu (and auto without a GPU) keep the identities every cell had before."""
+    import dataclasses
+
+    import torch
+
+    from mvbench.encoders.registry import build_encoder
+    from mvbench.evaluation.evaluate import _train_identity, cells
+    from mvbench.evaluation.features import _feature_path
+
+    p = plan(tiny(tmp_path, encoder="random-cnn"))
+    cls = type(build_encoder("random-cnn"))
+    cpu = [c.hash for c in cells(p, cls, "w")]
+    if not torch.cuda.is_available():
+        assert [c.hash for c in cells(plan(tiny(tmp_path, encoder="random-cnn", device="auto")), cls, "w")] == cpu
+    gpu = dataclasses.replace(p, device="cuda")
+    assert _train_identity(gpu, cls, "w", 0)["device"] == "cuda" and "device" not in _train_identity(p, cls, "w", 0)
+    assert not set(cpu) & {c.hash for c in cells(gpu, cls, "w")}
+    enc = build_encoder("random-cnn")
+    enc.weights_hash = "0" * 64
+    root = tmp_path / "data"
+    root.mkdir()
+    (root / "config.json").write_text("{}")
+    on_cpu = _feature_path(enc, root, "front")
+    assert _feature_path(enc.to("meta"), root, "front") != on_cpu  # any device but the CPU keys its own file

@@ -147,6 +147,7 @@ def test_the_subsample_follows_frames(pixels):
         ({"jitter": "enormous"}, "unknown jitter preset"),
         ({"episodes": 2}, "at least 3"),
         ({"encoder": "random-cnm"}, "unknown encoder 'random-cnm'"),
+        ({"device": "gpu"}, "unknown device 'gpu'; valid choices: auto, cpu, cuda"),
     ],
 )
 def test_bad_input_is_one_line_before_any_collection(change, match, tmp_path, monkeypatch):

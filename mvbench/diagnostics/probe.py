@@ -95,6 +95,9 @@ class ProbeConfig:
     out: str | None = field(default=None, metadata=option(
         "also write the results to this JSON file", flag="--json"))  # fmt: skip
     """Optional JSON file for the result (written atomically)."""
+    device: str = field(default="cpu", metadata=option(
+        "where the frozen encoder runs: cpu, cuda or auto (default %(default)s)"))  # fmt: skip
+    """The frozen encoder's device (the ridge probes and retrieval run on the CPU); recorded in the result."""
 
 
 # ---------------------------------------------------------------------------- validation
@@ -118,6 +121,9 @@ def _validate(cfg: ProbeConfig) -> list[str]:
     if cfg.frames < 10:
         raise MvbenchError(f"--frames must be at least 10, got {cfg.frames}")
     parse_jitter(cfg.jitter)
+    from mvbench.train.pretrain import resolve_device
+
+    resolve_device(cfg.device)  # an unknown device, or cuda without a GPU: one line
     return views
 
 
@@ -403,7 +409,9 @@ def run_probe(cfg: ProbeConfig, progress: bool = True) -> dict[str, Any]:
     views = _validate(cfg)
     from mvbench.envs.registry import get_task
 
-    enc = load_frozen(cfg.encoder, cfg.checkpoint, views=views, task=get_task(cfg.env))
+    from mvbench.train.pretrain import resolve_device
+
+    enc = load_frozen(cfg.encoder, cfg.checkpoint, views=views, task=get_task(cfg.env)).to(resolve_device(cfg.device))
     episodes = _collect(cfg, views, enc.image_size, progress)
 
     rng = np.random.default_rng(cfg.seed)

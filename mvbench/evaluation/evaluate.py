@@ -118,6 +118,11 @@ class EvalConfig:
     width: int = field(default=64, metadata=option("square image size"))
     quality: str = "fast"
     out: str = field(default="runs/eval", metadata=option("results directory (default %(default)s)"))
+    device: str = field(default="cpu", metadata=option(
+        "where the frozen encoder runs: cpu, cuda or auto (a GPU when present) (default %(default)s); a GPU's "
+        "features differ from the CPU's in the last bits, so a non-CPU device is part of every cell's identity"))  # fmt: skip
+    """The frozen encoder's device (:func:`mvbench.train.pretrain.resolve_device`): a ViT-sized encoder needs a GPU.
+    The policies stay on the CPU (MLPs of a few hundred units: a GPU buys them nothing)."""
     threads: int = field(default=1, metadata=option("torch threads (default %(default)s)"))
     """torch threads (1: on two cores it leaves the other to the renderer, and small nets run
     many times faster single-threaded on a busy machine)."""
@@ -132,6 +137,8 @@ class Plan:
     prompt_views: list[str]
     policy_cls: type[Policy]
     budget: int
+    device: str = "cpu"
+    """The frozen encoder's resolved device type (``cpu`` or ``cuda``)."""
 
 
 def _check_views(env_id: str, sets: list[ViewSet], what: str) -> None:
@@ -203,6 +210,12 @@ def plan(cfg: EvalConfig) -> Plan:
     if not checks.is_int(budget) or not checks.is_int(cfg.curve) or budget <= 0 or not 0 <= cfg.curve <= budget:
         raise MvbenchError(f"--budget must be positive and --curve in [0, budget]; got {budget} and {cfg.curve}")
     checks.out_dir("--out", cfg.out)
+    from mvbench.train.pretrain import resolve_device
+
+    device = resolve_device(cfg.device).type
+    if cls.online and device != "cpu":
+        raise MvbenchError(f"protocol {cfg.protocol!r} runs the frozen encoder inside its training envs, on the CPU; "
+                           f"use --device cpu (got {cfg.device!r})")  # fmt: skip
     # the encoder last: its checks read a checkpoint's config.json, and must see every view it will encode
     views = list(dict.fromkeys([v for vs in train + evals for v in vs.views] + prompts))
     enc_cls = check_input(cfg.encoder, cfg.checkpoint, views, cfg.width)
@@ -210,7 +223,7 @@ def plan(cfg: EvalConfig) -> Plan:
         check_init_seed(cfg.encoder, enc_cls, cfg.checkpoint, cfg.init_seed)
     if prompts and not issubclass(enc_cls, LatentActionEncoder):
         raise MvbenchError(f"protocol {cfg.protocol!r} needs a latent-action encoder; {cfg.encoder!r} is not one")
-    return Plan(cfg, train, evals, prompts, cls, budget)
+    return Plan(cfg, train, evals, prompts, cls, budget, device)
 
 
 # ------------------------------------------------------------------------------------ cells
@@ -232,7 +245,9 @@ def _train_identity(p: Plan, encoder_cls: type, weights_hash: str, seed: int) ->
             **({"train_scene": c.train_scene} if c.train_scene != "fixed" else {}),
             # the policy's weights depend on the torch thread count; the default (1) is left out of
             # the identity so that cells recorded before it was added keep their hashes
-            **({"threads": c.threads} if c.threads != 1 else {})}  # fmt: skip
+            **({"threads": c.threads} if c.threads != 1 else {}),
+            # the CPU is where every cell was computed before devices were a choice: left out likewise
+            **({"device": p.device} if p.device != "cpu" else {})}  # fmt: skip
 
 
 @dataclass
@@ -514,7 +529,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
     torch.set_num_threads(cfg.threads)
     all_views = [v for vs in p.train_sets + p.eval_sets for v in vs.views]
     encoder = load_frozen(cfg.encoder, cfg.checkpoint, views=list(dict.fromkeys(all_views)), image_size=cfg.width,
-                          task=get_task(cfg.env), init_seed=cfg.init_seed)  # fmt: skip
+                          task=get_task(cfg.env), init_seed=cfg.init_seed).to(p.device)  # fmt: skip
     if p.prompt_views and not isinstance(encoder, LatentActionEncoder):
         raise MvbenchError(f"protocol 'latent-prompt' needs a latent-action encoder; {cfg.encoder!r} is not one")
     out = Path(cfg.out)

@@ -34,8 +34,9 @@ def _feature_path(encoder: FrozenEncoder, root: Path, what: str) -> Path:
     """Cache file of ``what`` (views, or a latent spec) that ``encoder`` computed from dataset ``root``:
     keyed by its weights, its code version and the harness version as well as the dataset, so features
     computed by older code (a fixed preprocessing, say) are recomputed rather than reused."""
+    device = {"device": encoder.device.type} if encoder.device.type != "cpu" else {}  # (absent: the keys of before)
     code = stable_hash({"encoder_version": code_version(type(encoder)), "harness_version": versions.HARNESS_VERSION,
-                        "dispatch": dispatch_key()})  # fmt: skip
+                        "dispatch": dispatch_key(), **device})  # fmt: skip
     return cache_dir("features", encoder.weights_hash[:16]) / f"{ds.content_key(root)}-{code[:10]}-{what}.npz"
 
 

@@ -26,7 +26,8 @@ from mvbench.sim.render import get_quality
 
 #: Top-level keys: the lists the sweep crosses, where the results go, and settings shared by every cell.
 LIST_KEYS = ("encoders", "envs", "pretrain_seeds", "seeds", "protocols", "evaluations")
-SETTING_KEYS = ("demos", "episodes", "budget", "curve", "width", "quality", "prompt_views", "prompt_k", "split")
+SETTING_KEYS = ("demos", "episodes", "budget", "curve", "width", "quality", "prompt_views", "prompt_k", "split",
+                "device")  # fmt: skip
 TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", "pair_seeds", "pretrain_on", *SETTING_KEYS)
 #: ``pretrain_on``: ``per-task`` (each env's checkpoint pretrained on its own demos) or ``all`` (one checkpoint per
 #: encoder, seed and budget, pretrained on the demos of every env of the sweep and evaluated on each: R3M's and
