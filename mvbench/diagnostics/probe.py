@@ -408,7 +408,6 @@ def run_probe(cfg: ProbeConfig, progress: bool = True) -> dict[str, Any]:
     start = time.perf_counter()
     views = _validate(cfg)
     from mvbench.envs.registry import get_task
-
     from mvbench.train.pretrain import resolve_device
 
     enc = load_frozen(cfg.encoder, cfg.checkpoint, views=views, task=get_task(cfg.env)).to(resolve_device(cfg.device))
