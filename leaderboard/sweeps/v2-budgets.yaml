@@ -1,0 +1,31 @@
+# v2's pretraining budgets and the policy seed's share of the variance (issue "Leaderboard v2", points 2 and 4),
+# on VALIDATION episodes only (env seeds 20,000,000 + 1000 s + i: no test episode of any table).
+#
+# Every pretrained encoder of v2 except supervised-state (the positive control keeps its default; its target is
+# per task) pretrains once per seed on the default demos of all of v2's tasks (pretrain_on: all, as v2 does), at
+# its CPU default and at one other budget (2x; mv-mae 0.5x, which v1's study preferred), with pretraining seeds
+# 100 and 101 (none of v2's), each CROSSED with policy seeds 100 and 101: the nested design that separates the
+# pretraining seed's variance from the policy seed's (mvbench/reports/variance.py). In view only, 10 episodes.
+#
+#   mvbench sweep leaderboard/sweeps/v2-budgets.yaml --dry-run
+#   mvbench sweep leaderboard/sweeps/v2-budgets.yaml --workers 2          # resumable
+#   python scripts/v2_budgets.py runs/v2-budgets --json docs/evidence/v2-budgets.json --md docs/evidence/v2-budgets.md
+#
+# The tasks and demo counts are leaderboard/tasks.md's admitted ones.
+out: runs/v2-budgets
+encoders: [tcn, vanp, mae, vipila, mv-mae]
+envs: [MultiView-PickPlace-v0, MultiView-Push-v0, MultiView-Reach-v0, MultiView-FetchReach-v0, MultiView-FetchPush-v0]
+demos: {MultiView-PickPlace-v0: 300, MultiView-Push-v0: 300, MultiView-Reach-v0: 200, MultiView-FetchReach-v0: 500,
+        MultiView-FetchPush-v0: 500}
+pretrain_on: all
+pretrain_seeds: [100, 101]
+seeds: [100, 101]
+pair_seeds: false
+pretrain_steps: {tcn: [300, 600], vanp: [400, 800], mae: [1500, 3000], vipila: [300, 600], mv-mae: [750, 1500]}
+split: validation
+episodes: 10
+evaluations:
+  - train_views: front
+    eval_views: front
+    train_jitter: small
+    eval_jitter: none

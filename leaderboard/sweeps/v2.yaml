@@ -1,0 +1,41 @@
+# Leaderboard v2 (issue "Leaderboard v2"): the core sweep. NOT YET RUN; the budgets below are placeholders until
+# scripts/v2_budgets.py has chosen them on validation episodes (leaderboard/sweeps/v2-budgets.yaml).
+#
+# The tasks are leaderboard/tasks.md's admitted ones, each with the demo count it was admitted at. Every encoder
+# of v1, the positive control (supervised-state) and the ImageNet encoder, over paired runs: run i is pretraining
+# seed i with policy seed i (random-cnn's initialisation is its pretraining seed; state, blind, pixels and
+# imagenet-effnet-lite0 vary the policy seed alone). Each pretrained encoder but supervised-state pretrains once
+# per seed on the default demos of all five tasks (pretrain_on: all) and is evaluated on each. Test episodes,
+# BC trained from `front` with `small` jitter, evaluated in view, at +10, +20, +30 deg, from `left` (60 deg) and
+# under held-out jitter. The runs x episodes come from the power analysis (docs/evaluation.md) and the cost
+# measured by the budget sweep.
+#
+#   mvbench sweep leaderboard/sweeps/v2.yaml --dry-run
+#   mvbench sweep leaderboard/sweeps/v2.yaml --workers 2          # resumable, from a clean checkout
+#   mvbench leaderboard runs/v2 --out leaderboard --name published
+out: runs/v2
+encoders: [state, blind, pixels, random-cnn, imagenet-effnet-lite0, supervised-state, tcn, vanp, mae, vipila, mv-mae]
+envs: [MultiView-PickPlace-v0, MultiView-Push-v0, MultiView-Reach-v0, MultiView-FetchReach-v0, MultiView-FetchPush-v0]
+demos: {MultiView-PickPlace-v0: 300, MultiView-Push-v0: 300, MultiView-Reach-v0: 200, MultiView-FetchReach-v0: 500,
+        MultiView-FetchPush-v0: 500}
+pretrain_on: all
+pretrain_seeds: [0, 1, 2, 3, 4]
+seeds: [0, 1, 2, 3, 4]
+pair_seeds: true
+split: test
+episodes: 10
+evaluations:
+  - train_views: front
+    eval_views: front,front@+10,front@+20,front@+30,left
+    train_jitter: small
+    eval_jitter: none
+    encoders: [state, blind, pixels, random-cnn, imagenet-effnet-lite0, supervised-state, tcn, vanp, mae, vipila]
+  - train_views: front
+    eval_views: front,front@+10,front@+20,front@+30
+    train_jitter: small
+    eval_jitter: none
+    encoders: [mv-mae]
+  - train_views: front
+    eval_views: front
+    train_jitter: small
+    eval_jitter: small-heldout

@@ -1,0 +1,94 @@
+"""v2's pretraining budgets, chosen on validation episodes, and the policy seed's share of the variance.
+
+    python scripts/v2_budgets.py runs/v2-budgets --json docs/evidence/v2-budgets.json --md docs/evidence/v2-budgets.md
+
+Reads the cells of ``leaderboard/sweeps/v2-budgets.yaml`` (validation split; multi-task checkpoints of two
+pretraining seeds, each crossed with two policy seeds, at two budgets per encoder) and writes:
+
+* per (encoder, budget): the mean in-view validation success over tasks and runs, with the SD over runs of the
+  per-run task means; the **rule**: the budget with the higher mean, the cheaper one when the two are within
+  ``TIE`` (the same rule v1's budget study used);
+* the nested variance components (:mod:`mvbench.reports.variance`): pretraining seed, policy seed and
+  binomial, and the policy seed's share.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from mvbench.evaluation.results import git_sha
+from mvbench.host import host_info
+from mvbench.reports.leaderboard import load_rows
+from mvbench.reports.variance import nested_components
+from mvbench.storage import write_atomic
+
+TIE = 0.02
+
+
+def choose(rows: list[dict]) -> dict:
+    """encoder -> {budgets: {steps: {mean, sd_runs, runs, cells}}, chosen: steps}."""
+    per: dict[str, dict[int, dict[tuple, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    for r in rows:
+        if r["split"] != "validation" or r["eval_view"] != r["train_views"]:
+            continue
+        per[r["encoder"]][int(r["pretrain_steps"])][(r["pretrain_seed"], r["seed"])].append(r["success"])
+    out = {}
+    for enc, budgets in sorted(per.items()):
+        stats = {}
+        for steps, runs in sorted(budgets.items()):
+            means = [float(np.mean(v)) for v in runs.values()]  # a run's mean over tasks
+            stats[steps] = {"mean": float(np.mean(means)), "sd_runs": float(np.std(means, ddof=1)) if len(means) > 1
+                            else None, "runs": len(means), "cells": sum(len(v) for v in runs.values())}  # fmt: skip
+        best = max(stats, key=lambda s: stats[s]["mean"])
+        chosen = min(s for s in stats if stats[s]["mean"] >= stats[best]["mean"] - TIE)
+        out[enc] = {"budgets": stats, "chosen": chosen}
+    return out
+
+
+def to_markdown(result: dict) -> str:
+    lines = ["# v2's pretraining budgets and the policy seed's share", "",
+             f"Written by `python scripts/v2_budgets.py` at {result['git_sha'][:12]} from `{result['source']}` "
+             f"({result['cells']} cells, validation episodes only); do not edit by hand.", "",
+             f"Rule: the budget with the higher mean in-view validation success over the tasks and runs, the cheaper "
+             f"one when they are within {TIE}.", "",
+             "| encoder | budget (steps) | runs | mean success | SD over runs | chosen |", "|---|---:|---:|---:|---:|---|"]  # fmt: skip
+    for enc, e in result["budgets"].items():
+        for steps, s in e["budgets"].items():
+            sd = "" if s["sd_runs"] is None else f"{s['sd_runs']:.3f}"
+            lines.append(f"| {enc} | {steps} | {s['runs']} | {s['mean']:.3f} | {sd} | "
+                         f"{'**yes**' if int(steps) == e['chosen'] else ''} |")  # fmt: skip
+    v = result["variance"]
+    lines += ["", "## Variance of a run's success", ""]
+    if not v.get("groups"):
+        lines.append("No group had a full cross of checkpoints and policy seeds with mean success in [0.1, 0.9].")
+    else:
+        lines += [f"Over {v['groups']} groups (encoder, budget, task, condition; {v['skipped']} left out at 0 or 1 "
+                  "or incomplete), method of moments on the nested cross (mvbench/reports/variance.py):", "",
+                  f"- pretraining seed SD {v['sd_pretrain']:.3f}, policy seed SD {v['sd_policy']:.3f}, binomial SD "
+                  f"{v['sd_binomial']:.3f};",
+                  f"- the policy seed's share of the seeds' variance: {v['policy_share']:.2f}."]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", help="the budget sweep's out (or a kept cells archive)")
+    ap.add_argument("--json", required=True)
+    ap.add_argument("--md", required=True)
+    args = ap.parse_args()
+    rows = load_rows([args.runs]).to_dict("records")
+    variance = nested_components([r for r in rows if r["eval_view"] == r["train_views"]])
+    result = {"source": args.runs, "cells": len(rows), "git_sha": git_sha(), "host": host_info(),
+              "budgets": choose(rows), "variance": variance}  # fmt: skip
+    write_atomic(Path(args.json), json.dumps(result, indent=2, default=str))
+    write_atomic(Path(args.md), to_markdown(result))
+    print(Path(args.md).read_text())
+
+
+if __name__ == "__main__":
+    main()
