@@ -103,3 +103,25 @@ def host_info() -> dict[str, Any]:
         "torch": torch.__version__,
         "dispatch_pins": {k: os.environ[k] for k in PORTABLE_DISPATCH if k in os.environ},
     }
+
+
+def release_memory() -> bool:
+    """Hand the C heap's free pages back to the OS (glibc's ``malloc_trim``); False where there is no glibc.
+
+    A long-lived worker (a sweep's, task admission's) runs one evaluation after another; each frees its arrays,
+    but glibc keeps the freed pages of its arenas, so the resident size only grew: an admission worker reached
+    9.2 GB and the OOM killer ended it. Measured here: four evaluations in one process grew it from 791 to 1,132
+    MB, and ``malloc_trim`` after each brought it back to 510-526 MB (Python's own allocations grew by 0.3 MB).
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    if platform.system() != "Linux" or not name:
+        return False
+    try:
+        trim = ctypes.CDLL(name).malloc_trim
+    except (OSError, AttributeError):  # musl and others have no malloc_trim
+        return False
+    trim(0)
+    return True

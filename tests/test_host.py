@@ -55,3 +55,26 @@ def test_a_process_of_the_mvbench_command_runs_at_avx2(tmp_path):
     (row,) = json.loads(out.read_text())
     assert row["host"]["dispatch_pins"] == host.PORTABLE_DISPATCH
     assert row["host"]["cpu_capability"] in ("AVX2", "DEFAULT")  # AVX2, or less on a CPU without it
+
+
+def test_release_memory_hands_freed_heap_pages_back():
+    """A long-lived worker's resident size only grew (an admission worker reached 9.2 GB) until evaluate() began
+    to trim the C heap after each config: freed small allocations stay resident until then."""
+    import platform
+
+    import numpy as np
+
+    from mvbench.host import release_memory
+
+    if platform.system() != "Linux":
+        assert release_memory() is False
+        return
+
+    def rss_mb() -> float:
+        return int(open("/proc/self/status").read().split("VmRSS:")[1].split()[0]) / 1024
+
+    chunks = [np.ones(4096) for _ in range(40_000)]  # 1.25 GB in 32 KB arrays, below glibc's mmap threshold
+    del chunks[:-1]  # free all but the last, which pins the top of the heap (so glibc does not trim by itself)
+    freed = rss_mb()
+    assert release_memory() is True
+    assert rss_mb() < freed - 1000, (freed, rss_mb())  # measured: 1,290 MB resident before, 40 MB after

@@ -49,6 +49,7 @@ from mvbench.evaluation.frozen import check_init_seed, check_input, identity_id,
 from mvbench.evaluation.policies import PROTOCOLS, policy_class
 from mvbench.evaluation.policies.base import EpisodeFeatures, Policy
 from mvbench.evaluation.results import cell_path, git_sha, provenance, read_row, wilson, write_row
+from mvbench.host import release_memory
 from mvbench.sim.cameras import MAX_IMAGE_SIZE
 from mvbench.sim.jitter import parse_jitter
 from mvbench.sim.render import get_quality
@@ -555,6 +556,8 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
                 _run_cell(p, cell, encoder, policies, steps, bar)
     finally:
         bar.close()
+        demos_cache.clear()
+        release_memory()  # a worker evaluates many configs in one process: see mvbench.host.release_memory
     return _collect_rows(out, planned)
 
 

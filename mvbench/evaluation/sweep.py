@@ -76,6 +76,7 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
     torch.set_num_threads(1)
     from mvbench import timing
     from mvbench.evaluation.evaluate import evaluate
+    from mvbench.host import release_memory
     from mvbench.train.quick import default_checkpoint
 
     timing.reset()  # a pool worker runs several units: each reports its own
@@ -92,6 +93,7 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
             c = unit.configs[0]
             checkpoint = str(default_checkpoint(unit.encoder, unit.pretrain_on, c.width, c.quality, progress=False,
                                                 seed=unit.pretrain_seed, steps=unit.pretrain_steps))  # fmt: skip
+        release_memory()  # after pretraining (evaluate releases after each config itself)
         cells = sum(len(evaluate(replace(cfg, checkpoint=checkpoint), progress=False)) for cfg in unit.configs)
     except Exception as exc:
         log.parent.mkdir(parents=True, exist_ok=True)
