@@ -46,6 +46,12 @@ tasks:
   - {env: MultiView-PickPlace-v0, demos: 300}
   - {env: MultiView-Push-v0, demos: 300}
   - {env: MultiView-Reach-v0, demos: 200}
+  # PickPlace's pixels went 0.12 (50 demos) -> 0.52 (300): one more step
+  - {env: MultiView-PickPlace-v0, demos: 600}
+  # refused for blind (ButtonPress from right 0.22, DrawerOpen 0.65: Meta-World draws them from a 20 cm strip, so
+  # an open-loop replay hits them): the wide variants draw them from a 50 cm box, trained from right
+  - {env: MultiView-ButtonPressWide-v0, demos: 100}
+  - {env: MultiView-DrawerOpenWide-v0, demos: 100}
   - {env: MultiView-Lift-v0, demos: 300}
   - {env: MultiView-Stack-v0, demos: 300}
   - {env: MultiView-FetchReach-v0, demos: 500}

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from mvbench.envs.contract import MultiViewEnv, get_sim_state, set_sim_state
-from mvbench.envs.metaworld.tasks import BY_METAWORLD_NAME
+from mvbench.envs.metaworld.tasks import BY_METAWORLD_NAME, TASKS
 from mvbench.errors import unknown
 from mvbench.sim._mujoco import mujoco
 from mvbench.sim.scenes import SceneParts, geoms_of
@@ -65,16 +65,26 @@ class MultiViewMetaWorldEnv(MultiViewEnv):
     STATE_DIM = 4
     SIM_MODEL_FIELDS = MODEL_FIELDS
 
-    def __init__(self, task: str = "pick-place-v3", **kwargs: Any) -> None:
+    def __init__(self, task: str = "pick-place-v3", env_id: str | None = None,
+                 object_low: tuple[float, ...] | None = None, object_high: tuple[float, ...] | None = None,
+                 **kwargs: Any) -> None:  # fmt: skip
         if task not in BY_METAWORLD_NAME:
             raise unknown("task", task, BY_METAWORLD_NAME)
-        self.task = task
+        if env_id is not None and (env_id not in TASKS or TASKS[env_id].task != task):
+            raise unknown(f"env id for task {task!r}", env_id, [k for k, t in TASKS.items() if t.task == task])
+        if (object_low is None) != (object_high is None):
+            raise ValueError("give both object_low and object_high, or neither")
+        self.task, self.env_id = task, env_id
+        self.object_box = None if object_low is None else (tuple(map(float, object_low)), tuple(map(float, object_high)))
         self._mw_obs: np.ndarray | None = None
-        super().__init__(BY_METAWORLD_NAME[task], **kwargs)
+        super().__init__(TASKS[env_id] if env_id else BY_METAWORLD_NAME[task], **kwargs)
 
     # ------------------------------------------------------------------ the contract's hooks
     def _make_sim(self):
         self._mw = _make_metaworld(self.task)
+        if self.object_box is not None:  # a wide variant (tasks.WIDE_ROWS): the object drawn from a wider box
+            self._mw._random_reset_space = spaces.Box(np.array(self.object_box[0]), np.array(self.object_box[1]),
+                                                      dtype=np.float64)  # fmt: skip
         self.action_space = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)
         return self._mw.model, self._mw.data
 
@@ -119,7 +129,9 @@ class MultiViewMetaWorldEnv(MultiViewEnv):
 
     # ------------------------------------------------------------------ pickling
     def _init_kwargs(self) -> dict[str, Any]:
-        return {"task": self.task, **super()._init_kwargs()}
+        wide = {} if self.object_box is None else {"env_id": self.env_id, "object_low": self.object_box[0],
+                                                   "object_high": self.object_box[1]}  # fmt: skip
+        return {"task": self.task, **wide, **super()._init_kwargs()}
 
     def _backend_state(self) -> dict[str, Any]:
         mw_attrs, mw_views = {}, {}

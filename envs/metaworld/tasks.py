@@ -5,6 +5,8 @@ Adding a task is one row of :data:`ROWS` (the expert is Meta-World's own scripte
 
 from __future__ import annotations
 
+import dataclasses
+
 from mvbench.envs.spec import TaskSpec
 from mvbench.sim.cameras import MountView, OrbitView, View
 
@@ -52,4 +54,20 @@ TASKS: dict[str, TaskSpec] = {
     for env_id, task, instruction, _ in ROWS
 }
 BY_METAWORLD_NAME: dict[str, TaskSpec] = {spec.task: spec for spec in TASKS.values()}
+
+#: Wider-layout variants (issue "Leaderboard v2"): Meta-World draws the button and the drawer from a 20 cm strip,
+#: so a policy that sees no image replays the demos open loop and presses the button or pulls the drawer in
+#: 22-65% of the episodes (leaderboard/tasks.md); these ids draw the object from a wider box (Meta-World's own
+#: ``_random_reset_space``, replaced), and are trained from ``right``, which sees the object (from ``front`` it is
+#: behind its box). (id, base id, object box low, high). The experts are Meta-World's own, which read the layout.
+WIDE_ROWS = [
+    ("MultiView-ButtonPressWide-v0", "MultiView-ButtonPress-v0", (-0.25, 0.75, 0.115), (0.25, 0.9, 0.115)),
+    ("MultiView-DrawerOpenWide-v0", "MultiView-DrawerOpen-v0", (-0.25, 0.85, 0.0), (0.25, 0.95, 0.0)),
+]  # fmt: skip
+for _id, _base, _low, _high in WIDE_ROWS:
+    _spec = TASKS[_base]
+    TASKS[_id] = dataclasses.replace(
+        _spec, env_id=_id, kwargs={**_spec.kwargs, "env_id": _id, "object_low": _low, "object_high": _high},
+        train_views="right", eval_views="right,right@-10,right@-20,right@-30,left",
+    )  # fmt: skip
 EXPERT_POLICIES: dict[str, str] = {task: policy for _, task, _, policy in ROWS}
