@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from mvbench.envs.contract import MultiViewEnv
-from mvbench.envs.robosuite.tasks import BY_TASK
+from mvbench.envs.robosuite.tasks import BY_TASK, TASKS
 from mvbench.errors import MvbenchError, unknown
 from mvbench.sim._mujoco import mujoco
 from mvbench.sim.scenes import SceneParts, geoms_of
@@ -84,12 +84,16 @@ class MultiViewRobosuiteEnv(MultiViewEnv):
     #: reflective plane is the floor, at reflectance 0.01, and its mirror pass costs a third of a render.
     FAST_QUALITY = {"mesh_fraction": 0.4, "reflection": False}
 
-    def __init__(self, task: str = "Lift", **kwargs: Any) -> None:
+    def __init__(self, task: str = "Lift", env_id: str | None = None,
+                 placement_range: tuple[float, float] | None = None, **kwargs: Any) -> None:  # fmt: skip
         if task not in BY_TASK:
             raise unknown("task", task, BY_TASK)
-        self.task = task
+        if env_id is not None and (env_id not in TASKS or TASKS[env_id].task != task):
+            raise unknown(f"env id for task {task!r}", env_id, [k for k, t in TASKS.items() if t.task == task])
+        self.task, self.env_id = task, env_id
+        self.placement_range = None if placement_range is None else tuple(map(float, placement_range))
         self._obs: dict[str, np.ndarray] | None = None
-        super().__init__(BY_TASK[task], **kwargs)
+        super().__init__(TASKS[env_id] if env_id else BY_TASK[task], **kwargs)
 
     # ------------------------------------------------------------------ the contract's hooks
     def _make_sim(self):
@@ -100,6 +104,9 @@ class MultiViewRobosuiteEnv(MultiViewEnv):
                 self.task, robots="Panda", has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False,
                 use_object_obs=True, hard_reset=False, ignore_done=True, reward_shaping=True, seed=0,
             )  # fmt: skip
+        if self.placement_range is not None:  # a wide variant (tasks.WIDE_ROWS): the cube placed over a wider square
+            self._rs.placement_initializer.x_range = list(self.placement_range)
+            self._rs.placement_initializer.y_range = list(self.placement_range)
         self.action_space = spaces.Box(-1.0, 1.0, (self._rs.action_dim,), dtype=np.float32)
         model, data = self._rs.sim.model._model, self._rs.sim.data._data
         # robosuite draws collision geoms (group 0) over the visual meshes unless a renderer hides them, and
@@ -148,7 +155,8 @@ class MultiViewRobosuiteEnv(MultiViewEnv):
 
     # ------------------------------------------------------------------ pickling
     def _init_kwargs(self) -> dict[str, Any]:
-        return {"task": self.task, **super()._init_kwargs()}
+        wide = {} if self.placement_range is None else {"env_id": self.env_id, "placement_range": self.placement_range}
+        return {"task": self.task, **wide, **super()._init_kwargs()}
 
     def _stateful(self) -> dict[str, Any]:
         """The Python objects whose attributes carry over from one step to the next: the controllers (goals,

@@ -6,6 +6,8 @@ arm + gripper). Adding a task is one row of :data:`ROWS` plus an expert in :mod:
 
 from __future__ import annotations
 
+import dataclasses
+
 from mvbench.envs.spec import TaskSpec
 from mvbench.sim.cameras import MountView, OrbitView, View
 
@@ -55,3 +57,12 @@ TASKS: dict[str, TaskSpec] = {
     for env_id, task, instruction, dim in ROWS
 }
 BY_TASK: dict[str, TaskSpec] = {spec.task: spec for spec in TASKS.values()}
+
+#: Wider-layout variants (issue "Leaderboard v2"): robosuite places Lift's cube within 3 cm of the table's centre,
+#: so a policy that sees no image lifts it in 35-45% of the episodes by replaying the demos open loop
+#: (leaderboard/tasks.md); this id places it within 12 cm (robosuite's own placement sampler, its ranges
+#: replaced). (id, base id, x and y range in metres around the table's centre.)
+WIDE_ROWS = [("MultiView-LiftWide-v0", "MultiView-Lift-v0", (-0.12, 0.12))]
+for _id, _base, _range in WIDE_ROWS:
+    _spec = TASKS[_base]
+    TASKS[_id] = dataclasses.replace(_spec, env_id=_id, kwargs={**_spec.kwargs, "env_id": _id, "placement_range": _range})
