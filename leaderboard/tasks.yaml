@@ -52,6 +52,9 @@ tasks:
   # an open-loop replay hits them): the wide variants draw them from a 50 cm box, trained from right
   - {env: MultiView-ButtonPressWide-v0, demos: 100}
   - {env: MultiView-DrawerOpenWide-v0, demos: 100}
+  # Push-v0's goal is hidden by the table's front wall in 14% of the episodes from front; v1's views look down
+  # from 40 deg instead of 30
+  - {env: MultiView-Push-v1, demos: 300}
   # Lift is refused for blind (0.40: robosuite places the cube within 3 cm); the wide variant within 12 cm
   - {env: MultiView-LiftWide-v0, demos: 600}
   - {env: MultiView-Lift-v0, demos: 300}

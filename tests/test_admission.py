@@ -39,6 +39,17 @@ def test_the_button_is_hidden_from_front_and_seen_from_right():
     assert visibility("MultiView-PickPlace-v0", "front", seeds) == {"object": 1.0, "goal": 1.0}
 
 
+def test_an_arm_in_the_way_at_reset_moves_aside_and_a_wall_does_not():
+    """Seen within the expert's first steps (VISIBILITY_VERSION 2): FetchPush's gripper hides the target at the reset
+    of validation episode 6 and moves aside; Push-v0's front retaining wall hides its goal throughout episode 14,
+    and Push-v1's higher orbit views see over it."""
+    fetch = [20_000_006]
+    assert visibility("MultiView-FetchPush-v0", "front", fetch, steps=0)["goal"] == 0.0
+    assert visibility("MultiView-FetchPush-v0", "front", fetch)["goal"] == 1.0
+    assert visibility("MultiView-Push-v0", "front", [20_000_014])["goal"] == 0.0
+    assert visibility("MultiView-Push-v1", "front", [20_000_014])["goal"] == 1.0
+
+
 def write(tmp_path, **changes):
     data = {"out": str(tmp_path / "out"), "tasks": [{"env": "MultiView-Reach-v0", "demos": 3}], **changes}
     path = tmp_path / "tasks.yaml"

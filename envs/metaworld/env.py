@@ -129,9 +129,10 @@ class MultiViewMetaWorldEnv(MultiViewEnv):
 
     # ------------------------------------------------------------------ pickling
     def _init_kwargs(self) -> dict[str, Any]:
-        wide = {} if self.object_box is None else {"env_id": self.env_id, "object_low": self.object_box[0],
-                                                   "object_high": self.object_box[1]}  # fmt: skip
-        return {"task": self.task, **wide, **super()._init_kwargs()}
+        variant = {} if self.env_id is None else {"env_id": self.env_id}
+        if self.object_box is not None:
+            variant.update(object_low=self.object_box[0], object_high=self.object_box[1])
+        return {"task": self.task, **variant, **super()._init_kwargs()}
 
     def _backend_state(self) -> dict[str, Any]:
         mw_attrs, mw_views = {}, {}

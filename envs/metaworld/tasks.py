@@ -64,6 +64,17 @@ WIDE_ROWS = [
     ("MultiView-ButtonPressWide-v0", "MultiView-ButtonPress-v0", (-0.25, 0.75, 0.115), (0.25, 0.9, 0.115)),
     ("MultiView-DrawerOpenWide-v0", "MultiView-DrawerOpen-v0", (-0.25, 0.85, 0.0), (0.25, 0.95, 0.0)),
 ]  # fmt: skip
+#: Version 1 of Push: its green goal lies on the table just inside the front retaining wall, and from v0's `front`
+#: (30 deg elevation) the wall hides the goal's centre in 14% of the episodes (leaderboard/tasks.md); v1's orbit
+#: views look down from 40 deg, which clears it in every episode measured, with the same task and expert.
+HIGH_VIEWS: dict[str, View] = {
+    name: dataclasses.replace(v, elevation=-40.0) if isinstance(v, OrbitView) and name != "top" else v
+    for name, v in METAWORLD_VIEWS.items()
+}
+TASKS["MultiView-Push-v1"] = dataclasses.replace(
+    TASKS["MultiView-Push-v0"], env_id="MultiView-Push-v1", views=HIGH_VIEWS,
+    kwargs={**TASKS["MultiView-Push-v0"].kwargs, "env_id": "MultiView-Push-v1"},
+)  # fmt: skip
 for _id, _base, _low, _high in WIDE_ROWS:
     _spec = TASKS[_base]
     TASKS[_id] = dataclasses.replace(

@@ -155,8 +155,10 @@ class MultiViewRobosuiteEnv(MultiViewEnv):
 
     # ------------------------------------------------------------------ pickling
     def _init_kwargs(self) -> dict[str, Any]:
-        wide = {} if self.placement_range is None else {"env_id": self.env_id, "placement_range": self.placement_range}
-        return {"task": self.task, **wide, **super()._init_kwargs()}
+        variant = {} if self.env_id is None else {"env_id": self.env_id}
+        if self.placement_range is not None:
+            variant["placement_range"] = self.placement_range
+        return {"task": self.task, **variant, **super()._init_kwargs()}
 
     def _stateful(self) -> dict[str, Any]:
         """The Python objects whose attributes carry over from one step to the next: the controllers (goals,

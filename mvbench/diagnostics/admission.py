@@ -41,7 +41,7 @@ from mvbench.storage import stable_hash, write_atomic
 
 STATE_MIN, PIXELS_MIN, BLIND_MAX, VISIBLE_MIN = 0.9, 0.7, 0.15, 0.9
 ENCODERS = ("state", "pixels", "blind")
-VISIBILITY_VERSION = 1
+VISIBILITY_VERSION = 2  # 2: seen within the expert's first steps, not at reset only
 """Bump when :mod:`mvbench.diagnostics.visibility` changes what it measures (its cached shares are keyed by it)."""
 TOP_KEYS = ("out", "split", "seeds", "episodes", "visibility_episodes", "tasks")
 TASK_KEYS = ("env", "demos", "train_views", "note")

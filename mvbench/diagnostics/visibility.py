@@ -5,7 +5,11 @@
 
 A task's *key points* are the privileged positions its expert acts on (:data:`KEY_POINTS`): the object
 moved, its target, the button or the handle, read from ``info["privileged_state"]`` at the start of an
-episode. A key point is *seen* from a view when it projects inside the image (a margin of
+episode. It counts as seen in an episode when it is seen in at least one of the frames of the expert's first
+:data:`EARLY_STEPS` steps (the start included): the robot's own arm stands between the camera and the target
+at the start of some episodes and moves aside within a few steps (FetchPush: the gripper hides the target in 16%
+of the episodes at reset), while a static occluder (a table's wall, the button's own box) hides it throughout.
+A key point is *seen* in a frame from a view when it projects inside the image (a margin of
 :data:`MARGIN_PX` pixels) and nothing stands in front of it: the depth rendered at its pixel (the farthest
 of a 3x3 window) is at most :data:`DEPTH_TOLERANCE_M` nearer than the point itself. The tolerance is a
 little more than the half-size of the small objects (a 2 cm puck or cube: the rendered surface of an
@@ -31,6 +35,8 @@ from mvbench.sim.render import _ViewGroup, get_quality
 
 MARGIN_PX = 1
 DEPTH_TOLERANCE_M = 0.03
+EARLY_STEPS = 10
+"""Expert steps after the reset within which a key point must be seen once (at 80 Hz Meta-World: 0.125 s)."""
 
 #: Key points by backend task name: name -> slice of ``info["privileged_state"]`` holding its world position.
 #: Meta-World's state is (hand 3, gripper 1, object 3 + 4, second object 7, the same of the previous step,
@@ -91,22 +97,38 @@ def seen(point: np.ndarray, camera: Mapping, depth: np.ndarray) -> bool:
     return bool(window.max() >= z - DEPTH_TOLERANCE_M)
 
 
-def visibility(env_id: str, view: str, seeds: Iterable[int], width: int = 64) -> dict[str, float]:
-    """Share of the episodes (one per seed, at reset) in which each key point is seen from ``view``."""
+def visibility(env_id: str, view: str, seeds: Iterable[int], width: int = 64,
+               steps: int = EARLY_STEPS) -> dict[str, float]:  # fmt: skip
+    """Share of the episodes (one per seed) in which each key point is seen from ``view`` in a frame of the
+    expert's first ``steps`` steps (0: at reset only)."""
+    from importlib import import_module
+
     spec = get_task(env_id)
+    module, fn = spec.expert.split(":")
+    make_expert = getattr(import_module(module), fn)
     env = gym.make(env_id, views=[view], jitter="none", width=width, height=width, render_threads=1)
     base = env.unwrapped
     group = None
     hits: dict[str, list[bool]] = {}
     try:
         for seed in seeds:
-            _, info = env.reset(seed=int(seed))
+            obs, info = env.reset(seed=int(seed))
             if group is None:  # the full model (no decimated meshes): depth of what the scene really holds
                 group = _DepthGroup(base.model, base.model, [(width, width)], get_quality("fast"))
-            poses = base.camera_poses()
-            (depth,) = group.depth(base.model, base.data, [poses[view]])
-            for name, point in key_points(spec.task, info["privileged_state"]).items():
-                hits.setdefault(name, []).append(seen(point, info["cameras"][view], depth))
+            points = key_points(spec.task, info["privileged_state"])  # where they are at the start
+            expert, found = make_expert(base), dict.fromkeys(points, False)
+            for t in range(steps + 1):
+                (depth,) = group.depth(base.model, base.data, [base.camera_poses()[view]])
+                now = key_points(spec.task, info["privileged_state"])
+                for name in points:
+                    found[name] |= seen(now[name], info["cameras"][view], depth)
+                if all(found.values()) or t == steps:
+                    break
+                obs, _, term, trunc, info = env.step(expert(obs, info))
+                if term or trunc:
+                    break
+            for name, ok in found.items():
+                hits.setdefault(name, []).append(ok)
     finally:
         if group is not None:
             group.close()
