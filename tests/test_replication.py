@@ -107,9 +107,15 @@ def test_older_rows_are_read_with_the_new_columns_unrecorded(tmp_path):
     assert main(["evaluate", "--encoder", "state", *TINY, "--eval-views", "front", "--out", str(tmp_path)]) == 0
     (path,) = (tmp_path / CELLS).glob("*.json")
     row = json.loads(path.read_text())
-    assert row["schema"] == 6 and row["cpu_model"] and row["cpu_capability"] and row["host"]["cpu_model"]
+    assert row["schema"] == 7 and row["cpu_model"] and row["cpu_capability"] and row["host"]["cpu_model"]
     assert (row["split"], row["conditioning"], row["train_scene"], row["eval_scene"], row["shift_range"]) == (
         "test", "none", "fixed", "fixed", "in view")  # fmt: skip
+    assert row["pretrain_envs"] is None  # state has no checkpoint
+    del row["pretrain_envs"]
+    path.write_text(json.dumps({**row, "schema": 6}))  # as the cells written before multi-task pretraining
+    assert read_row(path)["pretrain_envs"] is None
+    path.write_text(json.dumps({**row, "schema": 7}))  # a current row without it is incomplete
+    assert read_row(path) is None
     six = ("split", "conditioning", "train_scene", "eval_scene", "shift_range")
     for k in six:
         del row[k]

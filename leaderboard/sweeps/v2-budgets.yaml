@@ -14,8 +14,8 @@
 # The tasks and demo counts are leaderboard/tasks.md's admitted ones.
 out: runs/v2-budgets
 encoders: [tcn, vanp, mae, vipila, mv-mae]
-envs: [MultiView-PickPlace-v0, MultiView-Push-v0, MultiView-LiftWide-v0, MultiView-FetchReach-v0, MultiView-FetchPush-v0]
-demos: {MultiView-PickPlace-v0: 600, MultiView-Push-v0: 300, MultiView-LiftWide-v0: 600, MultiView-FetchReach-v0: 500,
+envs: [MultiView-PickPlace-v0, MultiView-Push-v1, MultiView-LiftWide-v0, MultiView-FetchReach-v0, MultiView-FetchPush-v0]
+demos: {MultiView-PickPlace-v0: 600, MultiView-Push-v1: 300, MultiView-LiftWide-v0: 600, MultiView-FetchReach-v0: 500,
         MultiView-FetchPush-v0: 500}
 pretrain_on: all
 pretrain_seeds: [100, 101]
