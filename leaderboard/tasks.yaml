@@ -62,5 +62,6 @@ tasks:
   - {env: MultiView-FetchReach-v0, demos: 500}
   - {env: MultiView-FetchPush-v0, demos: 500}
   - {env: MultiView-FetchPickAndPlace-v0, demos: 500}
-  # FetchPush's pixels reached 0.57 at 500 demos (state 0.97, blind 0.07): twice the demos, as PickPlace needed
+  # FetchPush's pixels reached 0.57 at 500 demos (state 0.97, blind 0.07): more demos, as PickPlace needed
   - {env: MultiView-FetchPush-v0, demos: 1000}
+  - {env: MultiView-FetchPush-v0, demos: 2000}
