@@ -18,7 +18,7 @@ out: runs/v2-remedies
 encoders: [pixels, random-cnn, imagenet-effnet-lite0, supervised-state, tcn, vanp, mae, vipila, mv-mae]
 envs: [MultiView-PickPlace-v0, MultiView-Push-v1, MultiView-LiftWide-v0, MultiView-FetchReach-v0, MultiView-FetchPush-v0]
 demos: {MultiView-PickPlace-v0: 600, MultiView-Push-v1: 300, MultiView-LiftWide-v0: 600, MultiView-FetchReach-v0: 500,
-        MultiView-FetchPush-v0: 500}
+        MultiView-FetchPush-v0: 2000}
 pretrain_on: all
 pretrain_seeds: [0, 1, 2, 3, 4]
 seeds: [0, 1, 2, 3, 4]

@@ -35,6 +35,7 @@ from tqdm import tqdm
 
 from mvbench import checks
 from mvbench.cli_args import option
+from mvbench.diagnostics.visibility import EARLY_STEPS
 from mvbench.errors import MvbenchError, unknown
 from mvbench.evaluation.results import wilson
 from mvbench.storage import stable_hash, write_atomic
@@ -275,8 +276,8 @@ def to_markdown(df, cfg: AdmissionConfig) -> str:
            if len(admitted) else "") + ".",
         "",
         f"The rule (mvbench/diagnostics/admission.py): `state` >= {STATE_MIN} and `pixels` >= {PIXELS_MIN} in view, "
-        f"`blind` <= {BLIND_MAX}, and every key point seen from the train view in >= {VISIBLE_MIN:.0%} of "
-        f"{cfg.visibility_episodes} episodes. Success is the mean over policy seeds {', '.join(map(str, cfg.seeds))}"
+        f"`blind` <= {BLIND_MAX}, and every key point seen from the train view (once within the expert's first "
+        f"{EARLY_STEPS} steps) in >= {VISIBLE_MIN:.0%} of {cfg.visibility_episodes} episodes. Success is the mean over policy seeds {', '.join(map(str, cfg.seeds))}"
         f" ({cfg.episodes} {cfg.split} episodes each; the interval is Wilson's over the pooled episodes), BC on "
         "frozen features, in view, demos rendered with `small` jitter.",
         "",
