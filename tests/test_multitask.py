@@ -36,6 +36,19 @@ def test_several_datasets_load_as_one_in_order(tiny_demos, pick_demos):
     assert DemoData.load([tiny_demos]).config["env"] == REACH  # one in a list is that one
 
 
+def test_actions_of_fewer_dimensions_are_padded_with_zeros(tiny_demos):
+    """robosuite's arm takes 7-d actions, Meta-World's and Fetch's 4-d: one multi-task set pads to the widest."""
+    import dataclasses
+
+    reach = DemoData.load(tiny_demos)
+    arm = DemoData(reach.root, [dataclasses.replace(ep, actions=np.ones((len(ep), 7), np.float32))
+                                for ep in reach.episodes], {**reach.config, "env": "MultiView-Lift-v0"})  # fmt: skip
+    both = DemoData._merge([reach, arm])
+    assert both.action_dim == 7 and both.config["action_dims"] == [4, 7]
+    np.testing.assert_array_equal(both.episodes[0].actions[:, :4], reach.episodes[0].actions)
+    assert not both.episodes[0].actions[:, 4:].any() and both.episodes[4].actions.all()
+
+
 def test_datasets_of_another_image_size_are_refused(tiny_demos, tmp_path):
     small = collect(CollectConfig(env=REACH, episodes=1, out=str(tmp_path / "s"), views=["front", "wrist"], width=32,
                                   height=32), progress=False)  # fmt: skip

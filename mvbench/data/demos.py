@@ -32,9 +32,10 @@ class DemoData:
     def load(cls, root: str | Path | Sequence[str | Path]) -> DemoData:
         """One dataset directory, or several (multi-task pretraining: every episode of each, in the order given).
 
-        Several datasets must agree on the image size and the action dimension (one encoder, one action space);
-        ``config`` is then the first's, with ``env`` None unless all share it, and ``envs`` and ``datasets``
-        naming each."""
+        Several datasets must agree on the image size (one encoder). Actions of fewer dimensions than the largest
+        are padded with zeros to it, as cross-embodiment pretraining does (robosuite's arm takes 7, Meta-World's
+        and Fetch's 4; of the pretrained encoders only VANP reads actions). ``config`` is then the first's, with
+        ``env`` None unless all share it, and ``envs``, ``datasets`` and ``action_dims`` naming each."""
         if not isinstance(root, str | Path):
             roots = [Path(r) for r in root]
             if len(roots) == 1:
@@ -51,17 +52,26 @@ class DemoData:
 
     @classmethod
     def _merge(cls, parts: list[DemoData]) -> DemoData:
+        import dataclasses
+
         first = parts[0]
         for d in parts[1:]:
-            for what, a, b in (("image size", first.image_size, d.image_size),
-                               ("action dimension", first.action_dim, d.action_dim)):  # fmt: skip
-                if a != b:
-                    raise MvbenchError(f"datasets {str(first.root)!r} and {str(d.root)!r} differ in {what} ({a} vs "
-                                       f"{b}): one encoder pretrains on one {what}")  # fmt: skip
+            if d.image_size != first.image_size:
+                raise MvbenchError(f"datasets {str(first.root)!r} and {str(d.root)!r} differ in image size "
+                                   f"({first.image_size} vs {d.image_size}): one encoder pretrains on one image size")  # fmt: skip
+        dims = [d.action_dim for d in parts]
+        width = max(dims)
+
+        def padded(ep: ds.Episode) -> ds.Episode:
+            if ep.actions.shape[1] == width:
+                return ep
+            pad = np.zeros((len(ep.actions), width - ep.actions.shape[1]), dtype=ep.actions.dtype)
+            return dataclasses.replace(ep, actions=np.concatenate([ep.actions, pad], axis=1))
+
         envs = [d.env for d in parts]
         config = {**first.config, "env": envs[0] if len(set(envs)) == 1 else None, "envs": envs,
-                  "datasets": [str(d.root) for d in parts]}  # fmt: skip
-        return cls(first.root, [ep for d in parts for ep in d.episodes], config)
+                  "datasets": [str(d.root) for d in parts], "action_dims": dims}  # fmt: skip
+        return cls(first.root, [padded(ep) for d in parts for ep in d.episodes], config)
 
     @property
     def env(self) -> str | None:
