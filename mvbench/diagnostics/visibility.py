@@ -28,6 +28,7 @@ import gymnasium as gym
 import numpy as np
 
 from mvbench.envs.registry import get_task
+from mvbench.envs.spec import expert_for
 from mvbench.errors import MvbenchError
 from mvbench.sim._mujoco import mujoco
 from mvbench.sim.cameras import project
@@ -101,11 +102,7 @@ def visibility(env_id: str, view: str, seeds: Iterable[int], width: int = 64,
                steps: int = EARLY_STEPS) -> dict[str, float]:  # fmt: skip
     """Share of the episodes (one per seed) in which each key point is seen from ``view`` in a frame of the
     expert's first ``steps`` steps (0: at reset only)."""
-    from importlib import import_module
-
     spec = get_task(env_id)
-    module, fn = spec.expert.split(":")
-    make_expert = getattr(import_module(module), fn)
     env = gym.make(env_id, views=[view], jitter="none", width=width, height=width, render_threads=1)
     base = env.unwrapped
     group = None
@@ -115,12 +112,11 @@ def visibility(env_id: str, view: str, seeds: Iterable[int], width: int = 64,
             obs, info = env.reset(seed=int(seed))
             if group is None:  # the full model (no decimated meshes): depth of what the scene really holds
                 group = _DepthGroup(base.model, base.model, [(width, width)], get_quality("fast"))
-            points = key_points(spec.task, info["privileged_state"])  # where they are at the start
-            expert, found = make_expert(base), dict.fromkeys(points, False)
+            expert, found = expert_for(env), dict.fromkeys(key_points(spec.task, info["privileged_state"]), False)
             for t in range(steps + 1):
                 (depth,) = group.depth(base.model, base.data, [base.camera_poses()[view]])
                 now = key_points(spec.task, info["privileged_state"])
-                for name in points:
+                for name in found:
                     found[name] |= seen(now[name], info["cameras"][view], depth)
                 if all(found.values()) or t == steps:
                     break
