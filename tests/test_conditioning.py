@@ -13,7 +13,7 @@ from mvbench.evaluation.conditioning import (
     plucker_map,
     policy_input,
 )
-from mvbench.evaluation.evaluate import EvalConfig, evaluate, plan
+from mvbench.evaluation.evaluate import EvalConfig, evaluate
 
 ENV = "MultiView-Reach-v0"
 pytestmark = pytest.mark.usefixtures("mvbench_cache")
@@ -89,9 +89,40 @@ def test_every_condition_is_a_cell_of_its_own_and_none_keeps_the_old_hash(tmp_pa
     assert sorted(m["dims"].get("plucker", [0, 0])[1] for m in metas) == [0, 0, 1]  # the Plücker policy's map
 
 
-def test_sb3_refuses_a_plucker_map_and_takes_extrinsics(tmp_path):
-    with pytest.raises(MvbenchError, match="cannot encode a Plücker map yet; use --condition extrinsics"):
-        plan(tiny(tmp_path, protocol="ppo", condition="plucker"))
+@pytest.mark.parametrize("protocol", ["ppo", "sac"])
+def test_sb3_encodes_a_plucker_map_with_a_features_extractor(protocol):
+    from mvbench.evaluation.policies import policy_class
+
+    dim_map = camera_dim("plucker", 1)
+    pol = policy_class(protocol)(obs_dim=4 + dim_map, proprio_dim=3, action_dim=2, plucker=[4, 1])
+    x = np.random.default_rng(0).normal(size=(64, 4 + dim_map + 3)).astype(np.float32)
+    pol._fit_norm(x)
+    assert torch.all(pol.norm.mean[4 : 4 + dim_map] == 0) and torch.all(pol.norm.std[4 : 4 + dim_map] == 1)
+    assert torch.allclose(pol.norm.mean[:4], torch.as_tensor(x[:, :4].mean(0)), atol=1e-6)  # the rest standardised
+    extractors = [m for m in pol.net.modules() if type(m).__name__ == "PluckerExtractor"]
+    assert extractors and all(e.features_dim == 4 + 3 + 32 for e in extractors)
+    a = pol.act(x[:5, : 4 + dim_map], x[:5, 4 + dim_map :])
+    assert a.shape == (5, 2) and np.all(np.abs(a) <= 1)
+    # the map reaches the action: change it alone and the action changes
+    moved = x[:5, : 4 + dim_map].copy()
+    moved[:, 4:] = np.random.default_rng(1).normal(size=(5, dim_map))
+    assert not np.allclose(pol.act(moved, x[:5, 4 + dim_map :]), a)
+    # and the state dict rebuilds the same policy, as the harness stores and reloads it
+    again = policy_class(protocol)(obs_dim=4 + dim_map, proprio_dim=3, action_dim=2, plucker=[4, 1])
+    again.load_state_dict(pol.state_dict())
+    assert np.array_equal(again.act(x[:5, : 4 + dim_map], x[:5, 4 + dim_map :]), a)
+
+
+def test_a_plucker_ppo_cell_trains_online_and_stores_its_map_encoder(tmp_path):
+    rows = evaluate(tiny(tmp_path, protocol="ppo", condition="plucker", budget=64, eval_views="front"), progress=False)
+    assert [r["conditioning"] for r in rows] == ["plucker"] and 0 <= rows[0]["success"] <= 1
+    import json
+
+    (meta,) = [json.loads(p.read_text()) for p in (tmp_path / "policies").glob("*.json")]
+    assert meta["dims"]["plucker"][1] == 1
+
+
+def test_sb3_takes_extrinsics_through_the_frozen_features_wrapper():
     from mvbench.evaluation.frozen import load_frozen
     from mvbench.evaluation.wrappers import FrozenFeatures
 

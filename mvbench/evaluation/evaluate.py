@@ -204,9 +204,6 @@ def plan(cfg: EvalConfig) -> Plan:
             raise unknown(name, scene, SCENES)
     if cfg.condition not in CONDITIONS:
         raise unknown("--condition", cfg.condition, CONDITIONS)
-    if cls.online and cfg.condition == "plucker":
-        raise MvbenchError(f"protocol {cfg.protocol!r} trains Stable-Baselines3's MLP, which cannot encode a Plücker "
-                           "map yet; use --condition extrinsics, or an offline protocol (bc, diffusion)")  # fmt: skip
     budget = cls.default_steps if cfg.budget is None else cfg.budget
     if not checks.is_int(budget) or not checks.is_int(cfg.curve) or budget <= 0 or not 0 <= cfg.curve <= budget:
         raise MvbenchError(f"--budget must be positive and --curve in [0, budget]; got {budget} and {cfg.curve}")
@@ -337,7 +334,9 @@ def trained_policy(p: Plan, encoder, seed: int, demos_fn, progress: bool) -> dic
             with timed("policy training"):
                 history = pol.fit(episodes, p.budget, seed, progress, on_checkpoint=snapshot, checkpoint_at=steps,
                                   **online)  # fmt: skip
-            state = {f"final.{k}": v.detach().contiguous() for k, v in pol.state_dict().items()} | snaps
+            # copies: SB3 names one module twice (a Plücker policy's features_extractor is its pi_features_extractor),
+            # and safetensors refuses tensors that share memory
+            state = {f"final.{k}": v.detach().clone() for k, v in pol.state_dict().items()} | snaps
             save_file({k: v.contiguous() for k, v in state.items()}, str(weights) + ".tmp")
             Path(str(weights) + ".tmp").replace(weights)
             dims = {"obs_dim": pol.obs_dim, "proprio_dim": pol.proprio_dim, "action_dim": pol.action_dim,

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -29,6 +29,7 @@ import torch
 from gymnasium import spaces
 from tqdm import tqdm
 
+from mvbench.evaluation.conditioning import camera_dim
 from mvbench.evaluation.policies.base import Normalizer, Policy, stack_episodes
 from mvbench.storage import write_atomic
 
@@ -63,9 +64,9 @@ class SB3Policy(Policy):
     """Env steps between two saves of a run in progress (how much a kill can lose; not a number-moving setting)."""
 
     def __init__(self, obs_dim: int, proprio_dim: int, action_dim: int, prompt_dim: int = 0,
-                 net_arch: tuple[int, ...] = (256, 256), learning_rate: float = 3e-4, gamma: float = 0.99,
-                 n_envs: int = 1, bc_steps: int = 0):  # fmt: skip
-        super().__init__(obs_dim, proprio_dim, action_dim, prompt_dim)
+                 plucker: Sequence[int] | None = None, net_arch: tuple[int, ...] = (256, 256),
+                 learning_rate: float = 3e-4, gamma: float = 0.99, n_envs: int = 1, bc_steps: int = 0):  # fmt: skip
+        super().__init__(obs_dim, proprio_dim, action_dim, prompt_dim, plucker)
         self.net_arch, self.learning_rate, self.gamma = tuple(int(h) for h in net_arch), float(learning_rate), float(gamma)
         self.n_envs, self.bc_steps = int(n_envs), int(bc_steps)
         d_in = obs_dim + proprio_dim
@@ -73,8 +74,31 @@ class SB3Policy(Policy):
         self.observation_space = spaces.Box(-CLIP, CLIP, (d_in,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (action_dim,), dtype=np.float32)
         self.net = self._algo().policy_aliases["MlpPolicy"](
-            self.observation_space, self.action_space, lambda _: self.learning_rate, net_arch=list(self.net_arch)
+            self.observation_space, self.action_space, lambda _: self.learning_rate, **self._policy_kwargs()
         )
+
+    def _policy_kwargs(self) -> dict[str, Any]:
+        """SB3's ``policy_kwargs``: the MLP's layers and, with a Plücker map in the input, the features extractor
+        that encodes it (:class:`~mvbench.evaluation.policies.sb3_plucker.PluckerExtractor`)."""
+        kwargs: dict[str, Any] = {"net_arch": list(self.net_arch)}
+        if self.plucker is not None:
+            from mvbench.evaluation.policies.sb3_plucker import PluckerExtractor
+
+            start, n_views = self.plucker
+            # actor and critic each get their own map encoder (SAC's default; PPO's default shares one, whose
+            # tensors would then be stored three times over under three names, which safetensors refuses)
+            kwargs.update(features_extractor_class=PluckerExtractor, share_features_extractor=False,
+                          features_extractor_kwargs={"start": start, "n_views": n_views})  # fmt: skip
+        return kwargs
+
+    def _fit_norm(self, x: np.ndarray) -> None:
+        """The demos' statistics; a Plücker map's columns pass unstandardised (its conv net takes rays and
+        moments as they are, as the offline protocols' :class:`~mvbench.evaluation.conditioning.PluckerInput` does)."""
+        self.norm.fit(x)
+        if self.plucker is not None:
+            a = self.plucker[0]
+            b = a + camera_dim("plucker", self.plucker[1])
+            self.norm.mean[a:b], self.norm.std[a:b] = 0.0, 1.0
 
     def config(self) -> dict[str, Any]:
         return {"net_arch": list(self.net_arch), "learning_rate": self.learning_rate, "gamma": self.gamma,
@@ -115,7 +139,7 @@ class SB3Policy(Policy):
         algo = self._algo()
         feats, proprio, actions = stack_episodes(episodes)
         x = np.concatenate([feats, proprio], axis=1)
-        self.norm.fit(x)
+        self._fit_norm(x)
         work = Path(workdir) if workdir is not None else None
         saved = work / "model.zip" if work is not None else None
         curve_file = work / "curve.json" if work is not None else None
@@ -129,7 +153,7 @@ class SB3Policy(Policy):
         else:
             model = algo("MlpPolicy", venv, learning_rate=self.learning_rate, gamma=self.gamma,
                          seed=TRAIN_SEED + 1000 * seed, device="cpu",
-                         policy_kwargs={"net_arch": list(self.net_arch)}, verbose=0, **self._algo_kwargs(steps))  # fmt: skip
+                         policy_kwargs=self._policy_kwargs(), verbose=0, **self._algo_kwargs(steps))  # fmt: skip
             if self.bc_steps:
                 self._bc_start(model.policy, x, actions, seed)
             curve = []
@@ -235,9 +259,10 @@ class PPOFromBCPolicy(PPOPolicy):
     code_version = 1
 
     def __init__(self, obs_dim: int, proprio_dim: int, action_dim: int, prompt_dim: int = 0,
-                 net_arch: tuple[int, ...] = (256, 256), learning_rate: float = 3e-4, gamma: float = 0.99,
-                 n_envs: int = 1, bc_steps: int = 1000):  # fmt: skip
-        super().__init__(obs_dim, proprio_dim, action_dim, prompt_dim, net_arch, learning_rate, gamma, n_envs, bc_steps)
+                 plucker: Sequence[int] | None = None, net_arch: tuple[int, ...] = (256, 256),
+                 learning_rate: float = 3e-4, gamma: float = 0.99, n_envs: int = 1, bc_steps: int = 1000):  # fmt: skip
+        super().__init__(obs_dim, proprio_dim, action_dim, prompt_dim, plucker, net_arch, learning_rate, gamma, n_envs,
+                         bc_steps)  # fmt: skip
 
 
 class SACPolicy(SB3Policy):
