@@ -293,6 +293,17 @@ def cmd_leaderboard(args) -> int:
     return 0
 
 
+def cmd_claims(args) -> int:
+    from mvbench.reports.claims import write_claims
+
+    table, paths = write_claims(args.config, args.out, name=args.name)
+    for r in table.to_dict("records"):
+        print(f"{r['id']}: {r['verdict']} ({r['reason']})")
+    for path in paths:
+        print(f"wrote {path}")
+    return 0
+
+
 def cmd_sweep(args) -> int:
     from mvbench.evaluation import sweep
 
@@ -383,6 +394,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("dirs", nargs="+", help="results directories written by mvbench evaluate")
     sp.add_argument("--out", default="leaderboard", help="where to write the tables (default leaderboard/)")
     sp.add_argument("--name", default="results", help="file name stem (default results)")
+
+    sp = command("claims", "each paper's headline claim against kept result files: claims.md and claims.csv",
+                 cmd_claims)  # fmt: skip
+    sp.add_argument("config", nargs="?", default="leaderboard/claims.yaml",
+                    help="the claims file (default leaderboard/claims.yaml; docs/claims.md)")  # fmt: skip
+    sp.add_argument("--out", default="leaderboard", help="where to write claims.md and claims.csv (default leaderboard/)")
+    sp.add_argument("--name", default="claims", help="file name stem (default claims)")
 
     command("sweep", "a config of encoders x envs x views x seeds, local or on Ray", cmd_sweep, SweepOptions)
     command("tasks", "which tasks need the image and can be solved from it: the admission table", cmd_tasks,
