@@ -123,6 +123,18 @@ def test_a_sweep_pretrained_on_all_tasks_has_one_unit_per_checkpoint(tmp_path, m
     assert not (tmp_path / "out").exists()
 
 
+def test_units_submitted_together_start_on_different_tasks(tmp_path, monkeypatch):
+    from mvbench.evaluation.sweep import staggered
+
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    tcn = [u for u in _sweep(tmp_path, pretrain_on="all").units if u.encoder == "tcn"][0]
+    assert [c.env for c in staggered(tcn, 0).configs] == [REACH, PICK]
+    assert [c.env for c in staggered(tcn, 1).configs] == [PICK, REACH]
+    assert sorted(map(repr, staggered(tcn, 3).configs)) == sorted(map(repr, tcn.configs))  # the same work
+    one_env = [u for u in _sweep(tmp_path).units if u.encoder == "tcn"][0]
+    assert staggered(one_env, 1) is one_env
+
+
 def test_each_env_may_have_its_own_demo_count(tmp_path, monkeypatch):
     """The admitted tasks need their own demo counts (leaderboard/tasks.md): ``demos`` may map env to count."""
     monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))

@@ -104,6 +104,19 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
     return UnitResult(unit.name, True, cells, time.perf_counter() - t0, timing=timing.snapshot())
 
 
+def staggered(unit: Unit, i: int) -> Unit:
+    """Unit ``i`` with its configs reordered to start at its ``i % n``-th env (of the ``n`` it evaluates on), the
+    rest in turn. Units submitted together then make different demo sets first, where otherwise every worker
+    would wait on the lock of the first env's while one of them collects it (a new machine's cache is empty);
+    only the order of a unit's work changes, never a cell."""
+    envs = list(dict.fromkeys(c.env for c in unit.configs))
+    if len(envs) < 2:
+        return unit
+    k = i % len(envs)
+    order = envs[k:] + envs[:k]
+    return replace(unit, configs=sorted(unit.configs, key=lambda c: order.index(c.env)))
+
+
 def _kept_cells(unit: Unit) -> int | None:
     """The number of the unit's cells when every one is already in its ``out`` although its checkpoint is not
     in the cache (a new machine given the kept cells of an earlier one); None when the unit has work to do.
@@ -292,7 +305,7 @@ def run_sweep(sweep: Sweep, backend: str = "local", workers: int | None = None, 
             while todo and len(running) < runner.workers:
                 i = todo.popleft()
                 attempts[i] += 1
-                running[runner.submit(units[i], cache)] = i
+                running[runner.submit(staggered(units[i], i), cache)] = i
             show()
             done, _ = wait(list(running), timeout=REFRESH_S, return_when=FIRST_COMPLETED)
             if any([settle(f) for f in done]):  # a dead local worker: the pool is gone, with all of its units
