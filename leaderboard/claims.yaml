@@ -89,26 +89,39 @@ claims:
     claim: pretraining on front + wrist beats pretraining on front + left + right for front-camera control
     paper_result: front + wrist ahead
     kind: cells
-    source: docs/evidence/claims-mvmae-views-sweep/cells.jsonl.gz
-    note: needs an mv-mae variant pretrained on front, left and right, not built yet
+    source: docs/evidence/claims-mvmae-sweep/cells.jsonl.gz
+    sweep: leaderboard/sweeps/claims-mvmae.yaml
     where: {protocol: bc, eval_view: front, eval_jitter: none}
     x: {encoder: mv-mae}
     y: {encoder: mv-mae-front-left-right}
     expect: better
     differences: as mvmae-vs-mae-bc.
-  - id: mvmae-mask95
+  - id: mvmae-mask95-vs-75
     paper: MV-MAE
     figure: Figure 7b
     claim: masking 95% of the tokens beats masking 75%
     paper_result: 95% best of 50 / 75 / 95%
     kind: cells
-    source: docs/evidence/claims-mvmae-mask-sweep/cells.jsonl.gz
-    note: needs mv-mae variants at mask ratios 0.5, 0.75 and 0.95, not built yet (the CPU default is 0.9)
+    source: docs/evidence/claims-mvmae-sweep/cells.jsonl.gz
+    sweep: leaderboard/sweeps/claims-mvmae.yaml
     where: {protocol: bc, eval_view: front, eval_jitter: none}
     x: {encoder: mv-mae-mask95}
     y: {encoder: mv-mae-mask75}
     expect: better
-    differences: as mvmae-vs-mae-bc.
+    differences: as mvmae-vs-mae-bc; the CPU default (mv-mae) masks 90%, chosen on reconstruction at 1,500 steps.
+  - id: mvmae-mask95-vs-50
+    paper: MV-MAE
+    figure: Figure 7b
+    claim: masking 95% of the tokens beats masking 50%
+    paper_result: 95% best of 50 / 75 / 95%
+    kind: cells
+    source: docs/evidence/claims-mvmae-sweep/cells.jsonl.gz
+    sweep: leaderboard/sweeps/claims-mvmae.yaml
+    where: {protocol: bc, eval_view: front, eval_jitter: none}
+    x: {encoder: mv-mae-mask95}
+    y: {encoder: mv-mae-mask50}
+    expect: better
+    differences: as mvmae-mask95-vs-75.
   - id: vanp-vs-imagenet
     paper: VANP
     figure: the abstract and Table 1

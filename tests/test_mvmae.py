@@ -287,3 +287,22 @@ def test_paired_interval_separates_a_real_gain_from_noise():
 def test_unknown_masking_is_refused():
     with pytest.raises(MvbenchError, match="unknown masking 'clips' \\(did you mean 'clip'\\?\\); valid choices: clip, frame"):
         held_out_hiding("clips", 0, 2, 1, 2, torch.Generator())
+
+
+def test_the_paper_ablations_each_change_one_setting(tiny_demos):
+    """mv-mae-mask50/75/95 (Figure 7b) mask that share of tokens, at the CPU budget and in the GPU preset alike;
+    mv-mae-front-left-right (Figure 6) pretrains on the three orbit cameras; neither changes mv-mae's own."""
+    from mvbench.encoders.registry import encoder_class
+    from mvbench.train.quick import pretrain_data
+
+    demos = DemoData.load(tiny_demos)
+    for ratio in (50, 75, 95):
+        cls = encoder_class(f"mv-mae-mask{ratio}")
+        enc = cls.from_demos(demos)
+        assert enc.mask_ratio == ratio / 100 and enc.config()["mask_ratio"] == ratio / 100
+        assert cls.gpu_settings["config"]["mask_ratio"] == ratio / 100 and cls.defaults == MVMAEEncoder.defaults
+        assert cls.from_demos(demos, mask_ratio=0.6).mask_ratio == 0.6  # an explicit setting still wins
+    assert MVMAEEncoder.from_demos(demos).mask_ratio == 0.9 and MVMAEEncoder.gpu_settings["config"]["mask_ratio"] == 0.95
+    env = "MultiView-PickPlace-v0"
+    assert pretrain_data("mv-mae-front-left-right", env) == (20, ["front", "left", "right"], "small")
+    assert pretrain_data("mv-mae", env) == (20, ["front", "wrist"], "small")
