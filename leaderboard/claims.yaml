@@ -46,14 +46,14 @@ claims:
     claim: the same, on a robosuite pick-and-place task (LIBERO runs on robosuite)
     paper_result: ViPILA above Self-View with ego prompts
     kind: cells
-    source: docs/evidence/claims-vipila-table3-robosuite-sweep/cells.jsonl.gz
-    note: needs a robosuite pick-and-place env (MultiView-PickPlaceCan-v0), not built yet
-    where: {protocol: latent-prompt, eval_view: "front[prompt:wrist]", eval_jitter: none}
+    source: docs/evidence/claims-vipila-table3-sweep/cells.jsonl.gz
+    sweep: leaderboard/sweeps/claims-vipila-table3.yaml
+    where: {env: MultiView-PickPlaceCan-v0, protocol: latent-prompt, eval_view: "front[prompt:wrist]", eval_jitter: none}
     x: {encoder: vipila}
     y: {encoder: vipila-self-view}
     score: last4
     expect: better
-    differences: as vipila-table3-metaworld, on robosuite.
+    differences: as vipila-table3-metaworld, on robosuite's PickPlaceCan (one object) instead of LIBERO's scenes.
   - id: mvmae-vs-mae-bc
     paper: MV-MAE
     figure: Figures 5 and 6

@@ -65,3 +65,6 @@ tasks:
   # FetchPush's pixels reached 0.57 at 500 demos (state 0.97, blind 0.07): more demos, as PickPlace needed
   - {env: MultiView-FetchPush-v0, demos: 1000}
   - {env: MultiView-FetchPush-v0, demos: 2000}
+  # robosuite's pick-and-place (one can, from one bin into its quarter of the other), added for ViPILA's Table 3
+  # (leaderboard/claims.yaml); not measured yet
+  - {env: MultiView-PickPlaceCan-v0, demos: 300}

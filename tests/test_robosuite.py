@@ -12,7 +12,7 @@ from mvbench.sim.cameras import project
 
 pytest.importorskip("robosuite", reason="the robosuite backend needs robosuite 1.5.2 (README install command)")
 
-LIFT, STACK = "MultiView-Lift-v0", "MultiView-Stack-v0"
+LIFT, STACK, CAN = "MultiView-Lift-v0", "MultiView-Stack-v0", "MultiView-PickPlaceCan-v0"
 
 
 @pytest.fixture(scope="module")
@@ -35,6 +35,23 @@ def test_stack_expert_stacks(run_expert):
     env = gym.make(STACK, views=["front"])
     try:
         assert run_expert(env, 0)[0]
+    finally:
+        env.close()
+
+
+def test_can_expert_puts_the_can_in_its_bin_and_every_orbit_view_sees_both_bins(run_expert):
+    import gymnasium as gym
+
+    env = gym.make(CAN, views=["front", "left", "right", "top"])
+    try:
+        obs, info = env.reset(seed=0)
+        target = env.unwrapped._rs.target_bin_placements[env.unwrapped._rs.object_id]
+        for view in ("front", "left", "right", "top"):  # the can's start and its goal, inside the image
+            cam = info["cameras"][view]
+            uv = project(np.stack([info["privileged_state"][16:19], target]), cam["intrinsics"], cam["extrinsics"])
+            assert np.all((uv > 2) & (uv < 62)), (view, uv)
+        ok, steps = run_expert(env, 0)
+        assert ok and steps < env.unwrapped.task_spec.max_episode_steps, steps  # it ends on success, before the horizon
     finally:
         env.close()
 

@@ -145,6 +145,9 @@ class MultiViewRobosuiteEnv(MultiViewEnv):
         8 cm around the centre; table top at z = 0.8)."""
         m = self.model
         walls = [m.geom(g).name for g in range(m.ngeom) if m.geom(g).name.startswith("wall_")]
+        if self.task == "PickPlaceCan":  # two bins and no table; no distractors (no free surface beside the bins)
+            return SceneParts(table=geoms_of(m, bodies=["bin1", "bin2"]), floor=geoms_of(m, names=["floor"]),
+                              walls=geoms_of(m, names=walls))  # fmt: skip
         return SceneParts(
             table=geoms_of(m, bodies=["table"]), floor=geoms_of(m, names=["floor"]), walls=geoms_of(m, names=walls),
             free_areas=((0.18, 0.34, 0.18, 0.34, 0.8), (0.18, 0.34, -0.34, -0.18, 0.8)),

@@ -123,6 +123,49 @@ class LiftExpert(GraspExpert):
         return self._act(eef, eef_rot, cube + [0.0, 0.0, 0.08], -1.0)
 
 
+CAN_CARRY_Z = 1.05  # how high PickPlaceCan's expert carries the can's centre over the bins' walls (floor z 0.8)
+CAN_RELEASE_Z = 0.90  # where it lets go: the can's centre 10 cm above the target bin's floor
+
+
+class CanExpert(GraspExpert):
+    """``expert(obs, info) -> action`` for MultiView-PickPlaceCan-v0: over the can, open; down to its centre;
+    close; lift it above the bins' walls; carry it over its target (``target``, the centre of the can's quarter of
+    the goal bin); lower it; open; rise clear of it (robosuite counts the can placed only once the hand has left
+    it). A can looks the same at every yaw, so the hand stays as it started, pointing down."""
+
+    def __init__(self, target: np.ndarray):
+        super().__init__(stack=False)
+        self.target = np.asarray(target, dtype=np.float64)
+
+    def __call__(self, obs: Any, info: dict[str, Any]) -> np.ndarray:
+        s = np.asarray(info["privileged_state"], dtype=np.float64)
+        eef, eef_rot = s[0:3], Rotation.from_quat(s[3:7]).as_matrix()
+        can = s[16:19]
+        if self.down is None:
+            self.down = eef_rot
+        self.t += 1
+        over = np.array([self.target[0], self.target[1], CAN_CARRY_Z])
+        steps = [
+            (lambda: can + [0.0, 0.0, 0.10], -1.0, lambda e: np.linalg.norm((can - e)[:2]) < 0.01 and self.t > 5),
+            (lambda: can + [0.0, 0.0, 0.0], -1.0, lambda e: abs(can[2] - e[2]) < 0.01 or self.t > 40),
+            (lambda: can, 1.0, lambda e: self.t > 10),
+            (lambda: np.array([eef[0], eef[1], CAN_CARRY_Z]), 1.0, lambda e: e[2] > CAN_CARRY_Z - 0.02 or self.t > 60),
+            (lambda: over, 1.0, lambda e: np.linalg.norm((over - e)[:2]) < 0.01 or self.t > 80),
+            (lambda: over - [0.0, 0.0, CAN_CARRY_Z - CAN_RELEASE_Z], 1.0, lambda e: e[2] < CAN_RELEASE_Z + 0.01 or self.t > 40),
+            (lambda: eef, -1.0, lambda e: self.t > 10),
+        ]  # fmt: skip
+        if self.phase < len(steps):
+            target, grip, done = steps[self.phase]
+            action = self._act(eef, eef_rot, target(), grip)
+            if done(eef):
+                self._next()
+            return action
+        return self._act(eef, eef_rot, eef + [0.0, 0.0, 0.05], -1.0)  # rise clear of the can
+
+
 def expert_for_env(env) -> GraspExpert:
     """The expert of an unwrapped MultiView robosuite env, for its current episode (the spec's ``expert``)."""
+    if env.task == "PickPlaceCan":
+        rs = env._rs
+        return CanExpert(rs.target_bin_placements[rs.object_id])
     return GraspExpert(stack=True) if env.task == "Stack" else LiftExpert()

@@ -13,7 +13,7 @@ from mvbench.sim.cameras import MountView, OrbitView, View
 
 BACKEND = "robosuite"
 
-#: Nominal views shared by every robosuite task. The table top is centred on the world origin at
+#: Nominal views of the table tasks (Lift, Stack and their variants). The table top is centred on the world origin at
 #: z = 0.8 (robosuite's ``table_offset``); the robot's base is at x = -0.56 and it reaches along +x.
 #: Azimuth 180 puts the camera across the table, facing the robot.
 _LOOKAT = (-0.05, 0.0, 0.9)
@@ -34,10 +34,24 @@ ROBOSUITE_VIEWS: dict[str, View] = {
     ),  # fmt: skip
 }
 
-#: (id, robosuite task, instruction, privileged_dim: eef pos 3 + eef quat 4 + finger qpos 2 + object-state)
+#: PickPlaceCan has no table but two bins, side by side across the robot's reach: the can starts in the bin at
+#: y = -0.25 and goes to one quarter of the bin at y = +0.28 (both at x = 0.1, floor z = 0.8). The orbit views
+#: look at the middle of the two from further back, so that both bins are in every one of them.
+_BINS = (0.1, 0.0, 0.85)
+PICK_PLACE_VIEWS: dict[str, View] = {
+    "front": OrbitView("front", lookat=_BINS, azimuth=180.0, elevation=-35.0, distance=1.45, fovy=45.0),
+    "left": OrbitView("left", lookat=_BINS, azimuth=120.0, elevation=-35.0, distance=1.45, fovy=45.0),
+    "right": OrbitView("right", lookat=_BINS, azimuth=-120.0, elevation=-35.0, distance=1.45, fovy=45.0),
+    "top": OrbitView("top", lookat=(0.1, 0.0, 0.8), azimuth=180.0, elevation=-85.0, distance=1.7, fovy=45.0),
+    "wrist": ROBOSUITE_VIEWS["wrist"],
+}
+
+#: (id, robosuite task, instruction, privileged_dim: eef pos 3 + eef quat 4 + finger qpos 2 + object-state, views)
 ROWS = [
-    ("MultiView-Lift-v0", "Lift", "lift the red cube off the table", 9 + 10),
-    ("MultiView-Stack-v0", "Stack", "stack the red cube on the green cube", 9 + 23),
+    ("MultiView-Lift-v0", "Lift", "lift the red cube off the table", 9 + 10, ROBOSUITE_VIEWS),
+    ("MultiView-Stack-v0", "Stack", "stack the red cube on the green cube", 9 + 23, ROBOSUITE_VIEWS),
+    # object-state: the can's position and quaternion relative to the hand (3 + 4), then in the world (3 + 4)
+    ("MultiView-PickPlaceCan-v0", "PickPlaceCan", "pick up the can and put it in its bin", 9 + 14, PICK_PLACE_VIEWS),
 ]
 
 TASKS: dict[str, TaskSpec] = {
@@ -45,7 +59,7 @@ TASKS: dict[str, TaskSpec] = {
         env_id=env_id,
         backend=BACKEND,
         instruction=instruction,
-        views=ROBOSUITE_VIEWS,
+        views=views,
         entry_point="mvbench.envs.robosuite.env:MultiViewRobosuiteEnv",
         kwargs={"task": task},
         expert="mvbench.envs.robosuite.experts:expert_for_env",
@@ -54,7 +68,7 @@ TASKS: dict[str, TaskSpec] = {
         task=task,
         bench_baseline="mvbench.envs.robosuite.bench:RobosuiteBaseline",
     )  # fmt: skip
-    for env_id, task, instruction, dim in ROWS
+    for env_id, task, instruction, dim, views in ROWS
 }
 BY_TASK: dict[str, TaskSpec] = {spec.task: spec for spec in TASKS.values()}
 

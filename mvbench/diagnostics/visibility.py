@@ -43,8 +43,8 @@ EARLY_STEPS = 10
 #: Meta-World's state is (hand 3, gripper 1, object 3 + 4, second object 7, the same of the previous step,
 #: goal 3): ``object`` is what the hand must reach or move (puck, button, handle), ``goal`` where it goes,
 #: kept only where the goal is a marker in the scene (reach, push, pick-place). robosuite's ``object-state``
-#: follows the robot's proprioception (cube at 9:12; Stack's second cube at 16:19), Fetch's observation
-#: starts with the grip point and the block, and the goal is appended last.
+#: follows the robot's proprioception (cube at 9:12; Stack's second cube at 16:19; PickPlaceCan's can at 16:19),
+#: Fetch's observation starts with the grip point and the block, and the goal is appended last.
 KEY_POINTS: dict[str, dict[str, slice]] = {
     "pick-place-v3": {"object": slice(4, 7), "goal": slice(36, 39)},
     "push-v3": {"object": slice(4, 7), "goal": slice(36, 39)},
@@ -54,6 +54,7 @@ KEY_POINTS: dict[str, dict[str, slice]] = {
     "door-open-v3": {"object": slice(4, 7)},
     "Lift": {"object": slice(9, 12)},
     "Stack": {"object": slice(9, 12), "target": slice(16, 19)},
+    "PickPlaceCan": {"object": slice(16, 19)},  # the can (after can-to-hand); its bin quarter is fixed, no marker
     "Reach": {"goal": slice(10, 13)},
     "Push": {"object": slice(3, 6), "goal": slice(25, 28)},
     "PickAndPlace": {"object": slice(3, 6), "goal": slice(25, 28)},
