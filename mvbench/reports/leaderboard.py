@@ -31,7 +31,7 @@ from mvbench.errors import MvbenchError
 
 #: The configuration a summary row pools seeds over: everything but the seed (and the episode count)
 from mvbench.evaluation.results import CELLS, ROW_FIELDS, read_rows, wilson
-from mvbench.reports import aggregate, archive, task_metrics, verdicts, verdicts_text
+from mvbench.reports import aggregate, archive, off_view, task_metrics, verdicts, verdicts_text
 from mvbench.reports.aggregate import shared as _shared
 from mvbench.reports.leaderboard_plots import _heatmap, _interval_plot, _profile_plot, _shift_plot
 from mvbench.reports.leaderboard_rows import (
@@ -400,7 +400,9 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
     then the aggregates over runs), the aggregates of :mod:`mvbench.reports.aggregate`: ``{name}-runs.csv``
     (:data:`~mvbench.reports.aggregate.RUN_FIELDS`), ``{name}-aggregate.csv``, ``{name}-improvement.csv``,
     ``{name}-profiles.csv``, and :mod:`mvbench.reports.verdicts`' ``{name}-verdicts.csv`` and
-    ``{name}-verdicts.md`` (which differences hold, Holm-corrected); then the plots:
+    ``{name}-verdicts.md`` (which differences hold, Holm-corrected); the page lists the cells whose off-view
+    success lies above their in-view one beyond the intervals (:mod:`mvbench.reports.off_view`), with the
+    explanations of ``{name}-explanations.yaml`` in ``out_dir`` where it exists; then the plots:
     ``{name}-heatmap-<encoder>.png`` per encoder,
     ``{name}-shift.png`` when a setting has two or more conditions, ``{name}-intervals.png`` when some
     aggregate has a value, and ``{name}-profiles.png`` when some encoder has a success profile. Every
@@ -436,6 +438,8 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
     profs = aggregate.profiles(matrices)
     judged = verdicts.verdicts(matrices, pd.concat([aggs, task_aggs], ignore_index=True))
     head = verdicts_text.summary(judged) + "\n" + verdicts_text.compact_table(aggs, task_aggs, judged, name)
+    explained = off_view.load_explanations(out / f"{name}-explanations.yaml")
+    head += "\n" + off_view.to_markdown(off_view.off_view_above(runs), explained, name)
     text(out / f"{name}.md", to_markdown(summary, len(cells), head) + "\n" + aggregate.to_markdown(aggs, name))
     improvement = aggregate.improvement(matrices)
     for suffix, frame in (("runs", runs), ("aggregate", aggs), ("improvement", improvement), ("profiles", profs),
