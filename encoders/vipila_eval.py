@@ -59,11 +59,25 @@ def cross_view_cosine(model, trans: dict[str, np.ndarray]) -> dict[str, float]:
     ce, cx = z["ego"] - me, z["exo"] - mx  # without each view's mean latent
     centred = torch.nn.functional.cosine_similarity(ce, cx, dim=1)
     centred_mis = torch.nn.functional.cosine_similarity(ce, cx.roll(1, dims=0), dim=1)
+    health = {f"{k}_{v}": x for v in ("ego", "exo") for k, x in latent_health(z[v]).items()}
     return {"cosine": float(cos.mean()), "cosine_std": float(cos.std()), "cosine_mismatched": float(shuffled.mean()),
             "cosine_centred": float(centred.mean()), "cosine_centred_mismatched": float(centred_mis.mean()),
             "view_mean_cosine": float(torch.nn.functional.cosine_similarity(me, mx, dim=0)),
             "offset_to_spread": float((me - mx).norm() / torch.cat([ce, cx]).norm(dim=1).pow(2).mean().sqrt()),
-            "n": len(cos)}  # fmt: skip
+            **health, "n": len(cos)}  # fmt: skip
+
+
+def latent_health(z: torch.Tensor) -> dict[str, float]:
+    """How many directions one view's latents ``(N, D)`` use: the participation ratio of their covariance's
+    eigenvalues, (sum l)^2 / sum l^2 (D for isotropic latents, 1 when they vary along one line; issue "Each
+    paper's headline claim": 1.1 of 32 after the multi-task BatchNorm bug), and the share of the variance on
+    the first principal component. A cosine between collapsed latents measures little."""
+    c = torch.cov(z.double().T)
+    lam = torch.linalg.eigvalsh(c).clamp(min=0.0)
+    total = float(lam.sum())
+    if total <= 0:
+        return {"participation_ratio": 0.0, "top_pc_share": 1.0}
+    return {"participation_ratio": total**2 / float((lam**2).sum()), "top_pc_share": float(lam.max()) / total}
 
 
 def _psnr_mse(pred: torch.Tensor, target: torch.Tensor) -> dict[str, float]:

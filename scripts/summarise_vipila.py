@@ -81,10 +81,23 @@ def summarise(runs: list[dict], pair: tuple[str, str] = PAIR) -> dict:
             m["p_ttest"] = float(stats.ttest_rel(a, b).pvalue)
             m["p_wilcoxon"] = float(stats.wilcoxon(a, b).pvalue)
         out["measures"][name] = m
+    for key in ("participation_ratio", "top_pc_share"):  # latent health beside every cosine (where measured)
+        for view in ("ego", "exo"):
+            k = f"{key}_{view}"
+            if all(k in r["encoders"][n] for r in runs for n in pair):
+                out.setdefault("latent_health", {})[k] = {n: [round(r["encoders"][n][k], 4) for r in runs] for n in pair}
     return out
 
 
 COLUMNS = ("Ego→Ego", "Exo→Ego", "Exo→Exo", "Ego→Exo")
+
+
+def health_cell(e: dict, key: str, fmt: str) -> str:
+    """``ego / exo`` of a latent-health measure (encoders/vipila_eval.py, latent_health); "not measured" in evidence
+    written before it was."""
+    if f"{key}_ego" not in e:
+        return "not measured"
+    return f"{format(e[f'{key}_ego'], fmt)} / {format(e[f'{key}_exo'], fmt)}"
 
 
 def markdown_tables(runs: list[dict], link_prefix: str, pair: tuple[str, str] = PAIR) -> str:
@@ -92,14 +105,16 @@ def markdown_tables(runs: list[dict], link_prefix: str, pair: tuple[str, str] = 
     def cell(run):
         return f"[{run['seed']}]({link_prefix}/{Path(run['paths'][0]).name})"
 
-    out = ["| seed | encoder | raw, matched | raw, mismatched | centred, matched | centred, mismatched | view-mean cos | offset |",
-           "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    out = ["| seed | encoder | raw, matched | raw, mismatched | centred, matched | centred, mismatched | view-mean cos | offset "
+           "| participation ratio ego / exo | top PC share ego / exo |",
+           "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for run in runs:
         for name in pair:
             e = run["encoders"][name]
+            health = " | ".join(health_cell(e, k, f) for k, f in (("participation_ratio", ".1f"), ("top_pc_share", ".2f")))
             out.append(f"| {cell(run)} | `{name}` | {e['cosine']:.3f} | {e['cosine_mismatched']:.3f} | "
                        f"{e['cosine_centred']:.3f} | {e['cosine_centred_mismatched']:.3f} | {e['view_mean_cosine']:.3f} | "
-                       f"{e['offset_to_spread']:.2f} |")  # fmt: skip
+                       f"{e['offset_to_spread']:.2f} | {health} |")  # fmt: skip
     with_t2 = [r for r in runs if all("table2" in r["encoders"][n] for n in pair)]
     if with_t2:
         out += ["", "| seed | encoder | " + " | ".join(COLUMNS) + " | z_gain (same order) |",

@@ -222,6 +222,20 @@ def test_cross_view_cosine_separates_the_transition_from_each_views_offset():
     assert r["cosine_centred"] > 0.95 and abs(r["cosine_centred_mismatched"]) < 0.3
     assert abs(r["cosine"]) < 0.1 and abs(r["view_mean_cosine"]) < 0.1  # orthogonal offsets hide the match
     assert r["offset_to_spread"] == pytest.approx(40.0 / 8**0.5, rel=0.15)  # |(0,0,0,0,20,20,20,20)| / |N(0, I_8)|
+    # isotropic latents use most of their 8 directions; the offsets move the mean, not the spread
+    assert 5 < r["participation_ratio_ego"] <= 8 and r["top_pc_share_ego"] < 0.35
+
+
+def test_latent_health_tells_collapsed_latents_from_spread_ones():
+    from mvbench.encoders.vipila_eval import latent_health
+
+    g = torch.Generator().manual_seed(0)
+    line = torch.randn(200, 1, generator=g) * torch.ones(1, 32) + 1e-3 * torch.randn(200, 32, generator=g)
+    spread = torch.randn(200, 32, generator=g)
+    assert latent_health(line)["participation_ratio"] == pytest.approx(1.0, abs=0.05)
+    assert latent_health(line)["top_pc_share"] > 0.99
+    assert latent_health(spread)["participation_ratio"] > 20
+    assert latent_health(torch.ones(10, 4)) == {"participation_ratio": 0.0, "top_pc_share": 1.0}
 
 
 def test_seed_summary_pairs_the_two_encoders_per_seed(tmp_path):
