@@ -14,7 +14,10 @@ difference in pooled success it detects at 80% power with a two-sided test at Ho
 (0.05 / m: the Bonferroni bound, where the most significant pair is judged) for three family sizes m. The test
 statistic is the pooled mean difference over T tasks of two encoders' run means; its variance is
 2 (s_run^2 + p(1-p)/n) / (R T) at p = 0.5, the worst case. A normal approximation: the exact permutation test
-is a little less powerful at small R.
+is a little less powerful at small R. With ``--components`` (the nested study of
+leaderboard/sweeps/v2-budgets.yaml, scripts/v2_budgets.py), designs of P checkpoints x S policy seeds are added:
+the variance is then s_pretrain^2 / P + (s_policy^2 + p(1-p)/n) / (P S), and a policy seed costs no pretraining.
+The cost per episode and per pretraining run stays v1's measured one until v2's own is measured.
 """
 
 from __future__ import annotations
@@ -80,6 +83,31 @@ def detectable(sd_run: float, n: int, runs: int, tasks: int, m: int) -> float:
     return (norm.isf(ALPHA / m / 2) + norm.isf(1 - POWER)) * math.sqrt(var)
 
 
+def detectable_nested(sd_pretrain: float, sd_policy: float, n: int, checkpoints: int, seeds: int, tasks: int,
+                      m: int) -> float:  # fmt: skip
+    """:func:`detectable` for ``checkpoints`` pretraining seeds, each with ``seeds`` policy seeds: an encoder's mean
+    over them has variance s_pretrain^2 / P + (s_policy^2 + p(1-p)/n) / (P S) per task, at p = 0.5."""
+    var = 2 * (sd_pretrain**2 / checkpoints + (sd_policy**2 + 0.25 / n) / (checkpoints * seeds)) / tasks
+    return (norm.isf(ALPHA / m / 2) + norm.isf(1 - POWER)) * math.sqrt(var)
+
+
+def nested_designs(nc: dict, cost: dict, encoders: int, pretrained: int, tasks: int, conditions: int) -> list[dict]:
+    """Designs of P checkpoints x S policy seeds x n episodes, from the nested components ``nc``
+    (:func:`mvbench.reports.variance.nested_components`): more policy seeds cost no pretraining."""
+    pairs = encoders * (encoders - 1) // 2
+    m = pairs * (1 + tasks)  # pooled and per task, per condition
+    out = []
+    for checkpoints in (3, 4, 5, 6, 8):
+        for seeds in (1, 2, 3):
+            for n in (10, 20, 30):
+                episode_s = encoders * tasks * conditions * checkpoints * seeds * n * cost["s_per_episode"]
+                wall = (episode_s + pretrained * checkpoints * cost["s_per_pretraining"]) / WORKERS
+                d = detectable_nested(nc["sd_pretrain"], nc["sd_policy"], n, checkpoints, seeds, tasks, m)
+                out.append({"checkpoints": checkpoints, "policy_seeds": seeds, "episodes": n,
+                            "wall_h": round(wall / 3600, 2), "fits": wall <= BUDGET_S, "detectable": round(d, 3)})  # fmt: skip
+    return out
+
+
 def designs(vc: dict, cost: dict, encoders: int, pretrained: int, tasks: int, conditions: int) -> list[dict]:
     pairs = encoders * (encoders - 1) // 2
     families = {"pooled, per condition": pairs, "pooled and per task, per condition": pairs * (1 + tasks),
@@ -104,6 +132,8 @@ def main() -> None:
     ap.add_argument("--conditions", type=int, default=6)
     ap.add_argument("--encoders", type=int, default=11, help="v1's 9, supervised-state and imagenet-effnet-lite0")
     ap.add_argument("--pretrained", type=int, default=6, help="tcn, vanp, mae, vipila, mv-mae, supervised-state")
+    ap.add_argument("--components", help="scripts/v2_budgets.py's JSON: its nested variance components (pretraining "
+                    "and policy seed apart) add designs with several policy seeds per checkpoint")  # fmt: skip
     args = ap.parse_args()
     from mvbench.evaluation.results import git_sha
     from mvbench.host import host_info
@@ -140,6 +170,25 @@ def main() -> None:
         md += ["", f"Best design within the budget (family: pooled and per task, per condition): {best['runs']} runs x "
                f"{best['episodes']} episodes, {best['wall_h']} h, detects "
                f"{best['detectable']['pooled and per task, per condition']:.2f}."]  # fmt: skip
+    if args.components:
+        nc = json.loads(Path(args.components).read_text())["variance"]
+        nested = nested_designs(nc, cost, args.encoders, args.pretrained, args.tasks, args.conditions)
+        fit = [d for d in nested if d["fits"]]
+        nbest = min(fit, key=lambda d: d["detectable"]) if fit else None
+        record.update(components=args.components, nested=nested, nested_best=nbest)
+        Path(args.json).write_text(json.dumps(record, indent=2) + "\n")
+        md += ["", f"With the pretraining and policy seeds apart (`{args.components}`, {nc['groups']} groups): SD "
+               f"pretraining {nc['sd_pretrain']:.3f}, policy {nc['sd_policy']:.3f}, binomial {nc['sd_binomial']:.3f}; "
+               f"the policy seed's share of the seeds' variance "
+               + ("n/a" if nc["policy_share"] is None else f"{nc['policy_share']:.2f}") + ". Smallest difference "
+               "detected (pooled and per task, per condition) by P checkpoints x S policy seeds x n episodes:", "",
+               "| checkpoints | policy seeds | episodes | wall h | fits | detects |", "|---:|---:|---:|---:|---|---:|"]  # fmt: skip
+        md += [f"| {d['checkpoints']} | {d['policy_seeds']} | {d['episodes']} | {d['wall_h']} | "
+               f"{'yes' if d['fits'] else 'no'} | {d['detectable']:.2f} |" for d in nested]  # fmt: skip
+        if nbest:
+            md += ["", f"Best nested design within the budget: {nbest['checkpoints']} checkpoints x "
+                   f"{nbest['policy_seeds']} policy seeds x {nbest['episodes']} episodes, {nbest['wall_h']} h, detects "
+                   f"{nbest['detectable']:.2f}."]  # fmt: skip
     Path(args.md).write_text("\n".join(md) + "\n")
     print("\n".join(md))
 

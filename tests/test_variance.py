@@ -39,3 +39,20 @@ def test_an_incomplete_cross_or_a_pinned_group_is_left_out():
     assert group_components([r for r in rows if r["seed"] == 0]) is None  # one policy seed: nothing nested
     pinned = [{**r, "successes": r["n"]} for r in rows]  # every episode succeeds: no information
     assert nested_components(pinned) == {"groups": 0, "skipped": 1}
+
+
+def test_the_power_analysis_counts_policy_seeds_apart_from_checkpoints():
+    """scripts/power_analysis.py: one policy seed per checkpoint is the one-level design with both SDs together;
+    more policy seeds shrink only the policy seed's and the episodes' part."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "scripts" / "power_analysis.py"
+    spec = importlib.util.spec_from_file_location("power_analysis", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    one = mod.detectable_nested(0.15, 0.08, 10, 5, 1, 5, 300)
+    assert one == pytest.approx(mod.detectable((0.15**2 + 0.08**2) ** 0.5, 10, 5, 5, 300))
+    more = mod.detectable_nested(0.15, 0.08, 10, 5, 3, 5, 300)
+    floor = mod.detectable_nested(0.15, 0.0, 10**9, 5, 10**9, 5, 300)  # only the checkpoints' spread left
+    assert floor < more < one
