@@ -113,6 +113,7 @@ def test_sb3_encodes_a_plucker_map_with_a_features_extractor(protocol):
     assert np.array_equal(again.act(x[:5, : 4 + dim_map], x[:5, 4 + dim_map :]), a)
 
 
+@pytest.mark.integration  # a whole ppo cell: demos, encoding, online training, evaluation (~25 s)
 def test_a_plucker_ppo_cell_trains_online_and_stores_its_map_encoder(tmp_path):
     rows = evaluate(tiny(tmp_path, protocol="ppo", condition="plucker", budget=64, eval_views="front"), progress=False)
     assert [r["conditioning"] for r in rows] == ["plucker"] and 0 <= rows[0]["success"] <= 1

@@ -39,6 +39,7 @@ def test_stack_expert_stacks(run_expert):
         env.close()
 
 
+@pytest.mark.integration  # robosuite builds the bins' model in ~8 s and the expert takes ~160 steps
 def test_can_expert_puts_the_can_in_its_bin_and_every_orbit_view_sees_both_bins(run_expert):
     import gymnasium as gym
 
