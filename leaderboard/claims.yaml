@@ -13,8 +13,8 @@ claims:
     paper_result: cosine 0.792 with pseudo-pairs vs 0.680 without
     kind: values
     source: docs/evidence/claims/vipila-fig4.json
-    command: bash scripts/run_vipila_multitask_evidence.sh ROOT && python scripts/summarise_vipila.py ROOT/vipila-s?/evidence.json --against vipila-pair-only --json docs/evidence/claims/vipila-fig4.json
-    note: to be run at ViPILA code version 2 (z BatchNorm recalibrated on true pairs), with the result's sign checked on 1 and 2 threads
+    command: bash scripts/run_vipila_multitask_evidence.sh ROOT 1 && python scripts/summarise_vipila.py ROOT/vipila-s?/evidence.json --against vipila-pair-only --json docs/evidence/claims/vipila-fig4.json
+    note: at ViPILA code version 2 (z BatchNorm recalibrated on true pairs), on one thread; vipila-fig4-threads2 repeats it on two
     x: measures.raw.vipila
     y: measures.raw.pair_only
     paired: true
@@ -24,6 +24,19 @@ claims:
       BridgeData's; 300 CPU steps at batch 8, one of the four loss terms drawn per sample; the forward model
       diffuses the frame change with FiLM instead of the frame with cross-attention; pseudo-pairs by a
       parameter-free motion profile instead of a pretrained video encoder (docs/encoders.md).
+  - id: vipila-fig4-threads2
+    paper: ViPILA
+    figure: Figure 4
+    claim: the same, every run pretrained on two threads (a sign that holds must not depend on the thread count)
+    paper_result: cosine 0.792 with pseudo-pairs vs 0.680 without
+    kind: values
+    source: docs/evidence/claims/vipila-fig4-threads2.json
+    command: bash scripts/run_vipila_multitask_evidence.sh ROOT 2 && python scripts/summarise_vipila.py ROOT/threads2/vipila-s?/evidence.json --against vipila-pair-only --json docs/evidence/claims/vipila-fig4-threads2.json
+    x: measures.raw.vipila
+    y: measures.raw.pair_only
+    paired: true
+    expect: better
+    differences: as vipila-fig4.
   - id: vipila-table3-metaworld
     paper: ViPILA
     figure: Table 3

@@ -6,12 +6,19 @@
 # PickPlace episodes (env seeds 1000-1003, shared with no training episode), for pretraining seeds 0-4.
 # Resumable across sessions: finished seeds are skipped, pretraining resumes from its last checkpoint.
 #
-#     bash scripts/run_vipila_multitask_evidence.sh [ROOT]    # ROOT defaults to ../mvbench-evidence-mt
+#     bash scripts/run_vipila_multitask_evidence.sh [ROOT [THREADS]]    # ROOT defaults to ../mvbench-evidence-mt
+#
+# THREADS (default 1) is each pretraining run's torch thread count: ViPILA's weights depend on it, and the
+# claim of Figure 4 (leaderboard/claims.yaml) must keep its sign on 1 and on 2 threads. With 2, the runs go under
+# ROOT/threads2/ (the demos are shared); summarise each thread count apart.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=${1:-../mvbench-evidence-mt}
+threads=${2:-1}
 mkdir -p "$root"
-export OMP_NUM_THREADS=1
+runs=$root
+if [ "$threads" != 1 ]; then runs=$root/threads$threads; mkdir -p "$runs"; fi
+export OMP_NUM_THREADS=$threads
 common=(--views front,wrist --jitter small)
 mvbench collect --env MultiView-PickPlace-v0 "${common[@]}" --episodes 16 --seed 0 --out "$root/vp"
 mvbench collect --env MultiView-PickPlace-v0 "${common[@]}" --episodes 4 --seed 1000 --out "$root/vp-heldout"
@@ -22,13 +29,13 @@ for task in PickPlace Reach Push DrawerOpen ButtonPress DoorOpen; do
 done
 unpaired_list=$(IFS=,; echo "${unpaired[*]}")
 for seed in 0 1 2 3 4; do
-  out="$root/vipila-s$seed"
+  out="$runs/vipila-s$seed"
   if python -c "import json,sys; e=json.load(open(sys.argv[1]))['encoders']; sys.exit(0 if {'vipila','vipila-pair-only','vipila-self-view'} <= set(e) else 1)" \
       "$out/evidence.json" 2>/dev/null; then
     echo "seed $seed: done ($out/evidence.json)"; continue
   fi
   python scripts/evidence_vipila.py --dataset "$root/vp" --unpaired "$unpaired_list" --heldout-dataset "$root/vp-heldout" \
-    --out "$out" --seed "$seed" --threads 1 --set z_norm=view --ddim-steps 0 \
+    --out "$out" --seed "$seed" --threads "$threads" --set z_norm=view --ddim-steps 0 \
     --encoders vipila,vipila-pair-only,vipila-self-view
 done
-python scripts/summarise_vipila.py "$root"/vipila-s?/evidence.json
+python scripts/summarise_vipila.py "$runs"/vipila-s?/evidence.json
