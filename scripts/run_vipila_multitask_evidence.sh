@@ -10,7 +10,8 @@
 #
 # THREADS (default 1) is each pretraining run's torch thread count: ViPILA's weights depend on it, and the
 # claim of Figure 4 (leaderboard/claims.yaml) must keep its sign on 1 and on 2 threads. With 2, the runs go under
-# ROOT/threads2/ (the demos are shared); summarise each thread count apart.
+# ROOT/threads2/ (the demos are shared); summarise each thread count apart. Seeds 0-7 by default (SEEDS="0 1 2"
+# for fewer): the claim's paired sign-flip test cannot pass Holm over ViPILA's claims with fewer than 8.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=${1:-../mvbench-evidence-mt}
@@ -28,7 +29,7 @@ for task in PickPlace Reach Push DrawerOpen ButtonPress DoorOpen; do
   unpaired+=("$root/vu-$task")
 done
 unpaired_list=$(IFS=,; echo "${unpaired[*]}")
-for seed in 0 1 2 3 4; do
+for seed in ${SEEDS:-0 1 2 3 4 5 6 7}; do
   out="$runs/vipila-s$seed"
   if python -c "import json,sys; e=json.load(open(sys.argv[1]))['encoders']; sys.exit(0 if {'vipila','vipila-pair-only','vipila-self-view'} <= set(e) else 1)" \
       "$out/evidence.json" 2>/dev/null; then

@@ -69,6 +69,7 @@ def test_values_claims_pair_their_seeds(tmp_path):
     (row,) = claims.evaluate_claims(claims.load_config(_write(tmp_path, c)), tmp_path).to_dict("records")
     assert row["p"] == pytest.approx(2 / 32)  # every difference positive: 2 of the 2^5 sign patterns are as extreme
     assert row["verdict"] == claims.INCONCLUSIVE  # p 0.0625: five seeds cannot pass 0.05 two-sided when paired
+    assert "no p can pass here: the smallest this test gives with these runs is 0.0625" in row["reason"]
     assert row["difference"] == pytest.approx(0.41)
 
 
@@ -109,3 +110,11 @@ def test_the_kept_claims_page_is_what_the_command_writes(tmp_path, monkeypatch):
     for path in paths:
         kept = Path("leaderboard") / path.name
         assert path.read_bytes() == kept.read_bytes(), f"regenerate {kept}: mvbench claims"
+
+
+def test_each_paper_is_a_family_of_its_own(tmp_path):
+    _cells(tmp_path / "eval", {"enc-a": [9, 9, 10, 8, 9], "enc-b": [3, 2, 4, 3, 2]})
+    path = _write(tmp_path, _claim(), _claim(id="other-paper", paper="B et al."))
+    table = claims.evaluate_claims(claims.load_config(path), tmp_path)
+    assert (table.p_adjusted == table.p).all() and (table.level == 0.95).all()  # one claim per family
+    assert (table.verdict == claims.HOLDS).all()

@@ -15,13 +15,14 @@ A claim (one entry of the YAML's ``claims``) compares two sides, ``x`` and ``y``
 The claim says what the paper found (``expect``): ``better`` (x above y) or ``not-worse`` (x no more than
 ``margin`` below y: "matches"). The verdict (:func:`verdict`):
 
-* ``better`` *holds* when the Holm-corrected p-value of the two-sided permutation test (every claim of the
-  table is one family) is below ``alpha`` and x is ahead; it *does not hold* when the difference's interval
+* ``better`` *holds* when the Holm-corrected p-value of the two-sided permutation test (the claims of one
+  paper are one family) is below ``alpha`` and x is ahead; it *does not hold* when the difference's interval
   lies at or below ``min_effect`` (default 0: x is not ahead) or x is significantly behind;
 * ``not-worse`` *holds* when the interval's lower end is above ``-margin``, and *does not hold* when its upper
   end is below ``-margin``;
 * otherwise *inconclusive*. The interval is the stratified bootstrap of the difference in mean over runs, at
-  the Bonferroni level 1 - alpha / (number of claims), so the intervals of the whole table hold together.
+  the Bonferroni level 1 - alpha / (the paper's number of claims), so the intervals of a paper's claims hold
+  together. An inconclusive ``better`` says so where no p-value could pass with its runs.
 
 A claim with fewer than ``min_runs`` runs on a side, or whose source is missing, gets no verdict and says what
 to run. Everything is deterministic: the same files give the same bytes.
@@ -41,7 +42,7 @@ import pandas as pd
 import yaml
 
 from mvbench.errors import MvbenchError, unknown
-from mvbench.reports.permutation import permutation_p
+from mvbench.reports.permutation import permutation_p, smallest_p
 from mvbench.reports.verdicts import holm
 from mvbench.storage import write_atomic
 
@@ -204,11 +205,13 @@ def _sides(c: Mapping[str, Any], root: Path) -> tuple[np.ndarray, np.ndarray, li
 
 
 def evaluate_claims(cfg: Mapping[str, Any], root: str | os.PathLike = ".") -> pd.DataFrame:
-    """One row per claim (:data:`FIELDS`), with its verdict."""
+    """One row per claim (:data:`FIELDS`), with its verdict. The claims of one paper are one family: Holm's
+    correction and the Bonferroni level of the intervals count that paper's claims."""
     alpha, min_runs, claims = float(cfg["alpha"]), int(cfg["min_runs"]), cfg["claims"]
-    level = 1 - alpha / len(claims)
+    family = {p: sum(c["paper"] == p for c in claims) for p in {c["paper"] for c in claims}}
     rows = []
     for c in claims:
+        level = 1 - alpha / family[c["paper"]]
         row = {k: c.get(k) for k in ("id", "paper", "figure", "claim", "paper_result", "expect", "differences")}
         default_score = "success" if c["kind"] == "cells" else "value"
         row.update(x=_side_text(c["x"]), y=_side_text(c["y"]), score=c.get("score", default_score),
@@ -228,15 +231,21 @@ def evaluate_claims(cfg: Mapping[str, Any], root: str | os.PathLike = ".") -> pd
         mx, my = float(x.mean(axis=0).mean()), float(y.mean(axis=0).mean())
         low, high = difference_interval(x, y, level, _rng(c["id"]), paired)
         p = sign_flip_p((x - y).mean(axis=1)) if paired else permutation_p(x, y)
+        floor = 2.0 ** (1 - len(x)) if paired else smallest_p(len(x), len(y), len(tasks))
         row.update(mean_x=mx, mean_y=my, difference=mx - my, difference_low=low, difference_high=high, p=p,
-                   margin=float(c.get("margin", 0.0)), min_effect=float(c.get("min_effect", 0.0)))  # fmt: skip
+                   margin=float(c.get("margin", 0.0)), min_effect=float(c.get("min_effect", 0.0)), floor=floor)  # fmt: skip
         rows.append(row)
-    tested = [i for i, r in enumerate(rows) if r.get("p") is not None]
-    for i, q in zip(tested, holm([rows[i]["p"] for i in tested])):
-        r = rows[i]
-        r["p_adjusted"] = float(q)
-        r["verdict"], r["reason"] = verdict(r["expect"], r["difference"], r["difference_low"], r["difference_high"],
-                                            r["p_adjusted"], alpha, r.pop("margin"), r.pop("min_effect"))  # fmt: skip
+    for paper in sorted(family):
+        tested = [i for i, r in enumerate(rows) if r["paper"] == paper and r.get("p") is not None]
+        for i, q in zip(tested, holm([rows[i]["p"] for i in tested])):
+            r = rows[i]
+            r["p_adjusted"] = float(q)
+            r["verdict"], r["reason"] = verdict(r["expect"], r["difference"], r["difference_low"], r["difference_high"],
+                                                r["p_adjusted"], alpha, r.pop("margin"), r.pop("min_effect"))  # fmt: skip
+            floor = r.pop("floor")
+            if r["expect"] == "better" and r["verdict"] == INCONCLUSIVE and floor * len(tested) >= alpha:
+                r["reason"] += (f"; no p can pass here: the smallest this test gives with these runs is {floor:.3g}, "
+                                f"and Holm's first threshold is {alpha}/{len(tested)}")  # fmt: skip
     return pd.DataFrame(rows).reindex(columns=list(FIELDS))
 
 
@@ -252,12 +261,12 @@ def to_markdown(table: pd.DataFrame, cfg: Mapping[str, Any], config_path: str) -
         "",
         f"Written by `mvbench claims {config_path}` from the result files each row names; do not edit by hand. "
         "The rule (`mvbench/reports/claims.py`): a claim that x is *better* than y holds when the Holm-corrected "
-        f"p-value of a two-sided permutation test (the claims below are one family) is below {alpha} with x ahead, "
+        f"p-value of a two-sided permutation test (the claims of one paper are one family) is below {alpha} with x ahead, "
         "and does not hold when x is significantly behind or the interval of the difference lies at or below the "
         "claim's smallest effect; a claim that x is *not worse* (matches) holds when the interval's lower end is "
         "above minus its margin, and does not hold when its upper end is below it. Intervals: stratified bootstrap "
-        f"of the difference in mean over runs, at the Bonferroni level {1 - alpha / len(table):.4f}. A row with "
-        f"fewer than {cfg['min_runs']} runs a side is not measured.",
+        "of the difference in mean over runs, at the Bonferroni level of the paper's family (1 − alpha / its claims; "
+        f"the `level` column of claims.csv). A row with fewer than {cfg['min_runs']} runs a side is not measured.",
         "",
         "| claim | paper | paper's result | x vs y (score) | runs | x | y | x − y [interval] | p (Holm) | verdict |",
         "|---|---|---|---|---:|---:|---:|---:|---:|---|",
