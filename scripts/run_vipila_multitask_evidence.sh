@@ -3,7 +3,7 @@
 # Meta-World tasks with their language instructions, so that the pseudo-pairing (video + language) and
 # its language weight have work to do. vipila, vipila-pair-only (the true pairs only) and vipila-self-view
 # are trained with the same budget and seed and compared on the cross-view latent cosine of held-out paired
-# PickPlace episodes (env seeds 1000-1003, shared with no training episode), for pretraining seeds 0-4.
+# PickPlace episodes (env seeds 1000-1003, shared with no training episode), for pretraining seeds 0-7.
 # Resumable across sessions: finished seeds are skipped, pretraining resumes from its last checkpoint.
 #
 #     bash scripts/run_vipila_multitask_evidence.sh [ROOT [THREADS]]    # ROOT defaults to ../mvbench-evidence-mt
