@@ -23,13 +23,7 @@ class MVMAEFrontLeftRightEncoder(MVMAEEncoder):
     id = "mv-mae-front-left-right"
     code_version = 1
     pretrain_views: ClassVar[tuple[str, ...]] = ("front", "left", "right")
-
-    @classmethod
-    def default_pretrain_data(cls, task) -> dict[str, Any]:
-        """The default checkpoint's demos: as every encoder's (:mod:`mvbench.train.quick`), from these views."""
-        from mvbench.train.quick import PRETRAIN_DEMOS, PRETRAIN_JITTER
-
-        return {"demos": PRETRAIN_DEMOS, "views": list(cls.pretrain_views), "jitter": PRETRAIN_JITTER}
+    """The views of its default checkpoint's demos (:func:`mvbench.train.quick.pretrain_data` reads it)."""
 
 
 class _MaskRatio(MVMAEEncoder):

@@ -220,7 +220,8 @@ def test_leaderboard_writes_the_verdicts_and_opens_with_the_summary(tmp_path):
     assert list(table.columns) == list(verdicts.VERDICT_FIELDS) and len(table) == 40
     md = (tmp_path / "lb" / "t.md").read_text()
     heads = [x for x in md.splitlines() if x.startswith("## ")]
-    assert heads == ["## Summary", "## Success by condition", "## Success per checkpoint", "## Aggregates over runs"]
+    assert heads == ["## Summary", "## Success by condition", "## Off-view above in view", "## Success per checkpoint",
+                     "## Aggregates over runs"]  # fmt: skip
     vmd = (tmp_path / "lb" / "t-verdicts.md").read_text()
     assert "12 pairs corrected together; 2 hold." in vmd
     line = next(x for x in vmd.splitlines() if x.startswith("- `front` (0°), pooled over 3 tasks:"))

@@ -60,13 +60,13 @@ def needs_checkpoint(encoder: str) -> bool:
 def pretrain_data(encoder: str, env: str) -> tuple[int, list[str], str]:
     """(demos, views, jitter) a default checkpoint of ``encoder`` for ``env`` is pretrained on.
 
-    :data:`PRETRAIN_DEMOS` paired demos from the task's ``pretrain_views`` under :data:`PRETRAIN_JITTER`,
-    unless the encoder class says otherwise with a classmethod ``default_pretrain_data(task)`` returning
+    :data:`PRETRAIN_DEMOS` paired demos from the task's ``pretrain_views`` (or the encoder class's own
+    ``pretrain_views``) under :data:`PRETRAIN_JITTER`, unless the encoder class says otherwise with a classmethod ``default_pretrain_data(task)`` returning
     ``{"demos": int, "views": [...], "jitter": str}`` (``supervised-state``: every orbit view, large jitter)."""
     cls, task = encoder_class(encoder), get_task(env)
     own = getattr(cls, "default_pretrain_data", None)
-    if own is None:
-        return PRETRAIN_DEMOS, list(task.pretrain_views), PRETRAIN_JITTER
+    if own is None:  # an encoder may name its views alone (``pretrain_views``: mv-mae-front-left-right)
+        return PRETRAIN_DEMOS, list(getattr(cls, "pretrain_views", None) or task.pretrain_views), PRETRAIN_JITTER
     spec = own(task)
     return int(spec["demos"]), list(spec["views"]), str(spec["jitter"])
 
