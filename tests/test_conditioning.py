@@ -73,7 +73,8 @@ def tiny(out, **kw) -> EvalConfig:
     return EvalConfig(**{**base, **kw})
 
 
-@pytest.mark.parametrize("protocol", ["bc", pytest.param("diffusion", marks=pytest.mark.integration)])
+@pytest.mark.integration  # three whole cells per protocol (~40 s); the default lane has the blocks' unit tests
+@pytest.mark.parametrize("protocol", ["bc", "diffusion"])
 def test_every_condition_is_a_cell_of_its_own_and_none_keeps_the_old_hash(tmp_path, protocol):
     rows = {c: evaluate(tiny(tmp_path, condition=c, protocol=protocol), progress=False) for c in
             ("none", "extrinsics", "plucker")}  # fmt: skip

@@ -73,6 +73,7 @@ def test_same_seed_same_rows_and_rerun_skips_finished_cells(tmp_path, monkeypatc
     assert {f: f.stat().st_mtime_ns for f in files} == before and again == a
 
 
+@pytest.mark.integration  # a whole evaluate or pretraining run (6-20 s): out of the 5-minute default lane
 def test_seeds_are_separate_cells_with_separate_policies(tmp_path):
     rows = evaluate(tiny(tmp_path, seeds=[0, 1], eval_views="front"), progress=False)
     assert [r["seed"] for r in rows] == [0, 1]
@@ -81,6 +82,7 @@ def test_seeds_are_separate_cells_with_separate_policies(tmp_path):
     assert rows[0]["outcomes"][0]["seed"] != rows[1]["outcomes"][0]["seed"]  # different eval episodes
 
 
+@pytest.mark.integration  # a whole evaluate or pretraining run (6-20 s): out of the 5-minute default lane
 def test_the_validation_split_is_other_episodes_and_another_cell(tmp_path):
     """A validation cell runs on episodes no test cell has and has a hash of its own; the test split's hash is
     what it was before splits existed (the identity has no ``split`` key)."""
@@ -93,6 +95,7 @@ def test_the_validation_split_is_other_episodes_and_another_cell(tmp_path):
     assert len(list((tmp_path / "policies").glob("*.safetensors"))) == 1  # one policy, evaluated twice
 
 
+@pytest.mark.integration  # a whole evaluate or pretraining run (6-20 s): out of the 5-minute default lane
 def test_init_seed_seeds_random_cnn_and_is_its_pretraining_seed(tmp_path):
     rows = {s: evaluate(tiny(tmp_path, encoder="random-cnn", eval_views="front", init_seed=s), progress=False)[0]
             for s in (None, 0, 3)}  # fmt: skip
@@ -121,6 +124,7 @@ def test_shift_range_says_interpolation_inside_the_training_range(tmp_path, trai
     assert shift_range(p, vs, view_shift(ENV, p.train_sets, vs)) == expected
 
 
+@pytest.mark.integration  # a whole evaluate or pretraining run (6-20 s): out of the 5-minute default lane
 def test_curve_reports_auc_max_last4(tmp_path):
     (row,) = evaluate(tiny(tmp_path, eval_views="front", curve=4, episodes=1), progress=False)
     assert [c["step"] for c in row["curve"]] == [50, 100, 150, 200]
@@ -251,6 +255,7 @@ def tiny_vipila(tiny_demos, tmp_path_factory):
                     progress=False)  # fmt: skip
 
 
+@pytest.mark.integration  # a whole evaluate or pretraining run (6-20 s): out of the 5-minute default lane
 def test_latent_prompt_cells_per_prompt_view(tmp_path, tiny_vipila):
     rows = evaluate(tiny(tmp_path, encoder="vipila", checkpoint=str(tiny_vipila), protocol="latent-prompt",
                          eval_views="front", prompt_views="front,wrist", episodes=1, budget=50), progress=False)  # fmt: skip

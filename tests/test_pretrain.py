@@ -64,6 +64,7 @@ def test_pinned_threads_train_on_that_many_whatever_the_caller_has(tiny_demos, t
     assert "threads" not in unpinned.identity()  # an unpinned run may resume on a machine with other cores
 
 
+@pytest.mark.integration  # a whole evaluate or pretraining run (6-20 s): out of the 5-minute default lane
 def test_a_snapshot_is_the_checkpoint_a_shorter_run_ends_with(tiny_demos, tmp_path):
     """ViPILA: an EMA and a finish_training that draws batches, the two places a snapshot could leak into."""
     kw = dict(batch_size=4, threads=1, checkpoint_every=3)

@@ -35,6 +35,7 @@ def two_seeds(tiny_demos, tmp_path_factory):
                                     threads=1), progress=False) for s in (0, 1)]  # fmt: skip
 
 
+@pytest.mark.integration  # a whole evaluate or pretraining run (6-20 s): out of the 5-minute default lane
 def test_each_given_checkpoint_is_evaluated_and_its_cells_carry_its_seed(two_seeds, tmp_path, capsys):
     out = tmp_path / "runs"
     assert main(["evaluate", "--encoder", "mae", "--checkpoint", *map(str, two_seeds), *TINY, "--out", str(out)]) == 0
@@ -47,6 +48,7 @@ def test_each_given_checkpoint_is_evaluated_and_its_cells_carry_its_seed(two_see
     assert "one draw" not in capsys.readouterr().out  # two pretraining seeds
 
 
+@pytest.mark.integration  # a whole evaluate or pretraining run (6-20 s): out of the 5-minute default lane
 def test_pretrain_seeds_pretrain_one_default_checkpoint_each(two_seeds, tmp_path, monkeypatch):
     asked = []
 

@@ -157,6 +157,7 @@ def test_kill_9_mid_training_then_rerun_resumes_from_the_save(tmp_path, mvbench_
     assert steps == sorted(steps) and steps[-1] <= 7000 and any(s > 5000 for s in steps)
 
 
+@pytest.mark.integration  # a whole evaluate or pretraining run (6-20 s): out of the 5-minute default lane
 def test_the_docs_example_runs():
     """docs/rl.md's first example, as written (SB3 on FlattenViews and on FrozenFeatures)."""
     import re

@@ -305,6 +305,7 @@ def test_ray_writes_the_cells_that_local_writes(local_sweep, tmp_path, mvbench_c
     assert all(len(row["outcomes"]) == 1 for row in ray_cells.values())
 
 
+@pytest.mark.integration  # a whole evaluate or pretraining run (6-20 s): out of the 5-minute default lane
 def test_a_resumed_sweep_redoes_only_the_missing_cell(local_sweep, tmp_path, mvbench_cache):
     _, _, local_out = local_sweep
     out = tmp_path / "out"
@@ -407,6 +408,7 @@ def test_a_pretrainable_unit_evaluates_the_default_checkpoint_of_its_seed(tmp_pa
     assert row["pretrain_steps"] == 2  # the budget the unit asked for, as the checkpoint records it
 
 
+@pytest.mark.integration  # a whole evaluate or pretraining run (6-20 s): out of the 5-minute default lane
 def test_a_new_machine_given_the_kept_cells_does_not_pretrain_again(tmp_path, mvbench_cache, tiny_demos,
                                                                    monkeypatch):  # fmt: skip
     """The published sweep runs over sessions on machines that keep only the repository: its cells, not its
