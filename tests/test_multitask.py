@@ -135,6 +135,26 @@ def test_units_submitted_together_start_on_different_tasks(tmp_path, monkeypatch
     assert staggered(one_env, 1) is one_env
 
 
+def test_a_unit_does_its_other_envs_first_while_another_worker_makes_a_demo_set(tmp_path, monkeypatch):
+    from mvbench.data.demo_sets import demo_set_busy, demo_set_paths
+    from mvbench.evaluation import evaluate as evaluate_mod
+    from mvbench.evaluation import sweep
+    from mvbench.storage import file_lock
+    from mvbench.train import quick
+
+    monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))
+    base, _ = demo_set_paths(REACH, 2, ["front"], "small")
+    assert not demo_set_busy(REACH, 2, ["front"], "small")
+    with file_lock(base.with_suffix(".lock")):  # as another process collecting Reach's demos would
+        assert demo_set_busy(REACH, 2, ["front"], "small") and not demo_set_busy(PICK, 2, ["front"], "small")
+        tcn = [u for u in _sweep(tmp_path, pretrain_on="all").units if u.encoder == "tcn"][0]
+        done = []
+        monkeypatch.setattr(quick, "default_checkpoint", lambda *a, **k: tmp_path / "ckpt")
+        monkeypatch.setattr(evaluate_mod, "evaluate", lambda cfg, progress: done.append(cfg.env) or [{}])
+        result = sweep.run_unit(tcn, str(tmp_path / "cache"))
+    assert result.ok and result.cells == 2 and done == [PICK, REACH]  # Reach's, busy, after Pick's
+
+
 def test_each_env_may_have_its_own_demo_count(tmp_path, monkeypatch):
     """The admitted tasks need their own demo counts (leaderboard/tasks.md): ``demos`` may map env to count."""
     monkeypatch.setenv("MVBENCH_CACHE", str(tmp_path / "cache"))

@@ -43,6 +43,17 @@ def demo_set_paths(env: str, demos: int, views: Sequence[str], jitter: str = "no
     return base, cache_dir("demos") / f"{name}-{stable_hash(key, 10)}"
 
 
+def demo_set_busy(env: str, demos: int, views: Sequence[str], jitter: str = "none", width: int = 64,
+                  quality: str = "fast", scene: str = "fixed") -> bool:  # fmt: skip
+    """True when another process is making this demo set (it holds the lock of its states or of its rendering),
+    so that a caller with other work may do that first (``mvbench sweep``'s units); nothing is made."""
+    for path in demo_set_paths(env, demos, views, jitter, width, quality, scene):
+        with file_lock(path.with_suffix(".lock"), blocking=False) as free:
+            if not free:
+                return True
+    return False
+
+
 def demo_set(env: str, demos: int, views: Sequence[str], jitter: str = "none", width: int = 64,
              quality: str = "fast", progress: bool = True, scene: str = "fixed") -> Path:  # fmt: skip
     """A dataset of ``demos`` expert episodes of ``env`` rendered from ``views`` with ``jitter`` in ``scene``

@@ -94,7 +94,14 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
             checkpoint = str(default_checkpoint(unit.encoder, unit.pretrain_on, c.width, c.quality, progress=False,
                                                 seed=unit.pretrain_seed, steps=unit.pretrain_steps))  # fmt: skip
         release_memory()  # after pretraining (evaluate releases after each config itself)
-        cells = sum(len(evaluate(replace(cfg, checkpoint=checkpoint), progress=False)) for cfg in unit.configs)
+        cells, todo, deferred = 0, deque(unit.configs), set()
+        while todo:
+            cfg = todo.popleft()
+            if todo and id(cfg) not in deferred and _demos_busy(cfg):  # another worker is making its demos:
+                deferred.add(id(cfg))  # do the rest first, once, rather than wait on its lock
+                todo.append(cfg)
+                continue
+            cells += len(evaluate(replace(cfg, checkpoint=checkpoint), progress=False))
     except Exception as exc:
         log.parent.mkdir(parents=True, exist_ok=True)
         log.write_text(traceback.format_exc())
@@ -104,11 +111,23 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
     return UnitResult(unit.name, True, cells, time.perf_counter() - t0, timing=timing.snapshot())
 
 
+def _demos_busy(cfg) -> bool:
+    """Whether another process holds the lock of the demo set ``cfg`` trains on (:func:`~mvbench.data.demo_sets.demo_set_busy`)."""
+    from mvbench.data.demo_sets import demo_set_busy
+    from mvbench.envs.registry import get_task
+    from mvbench.evaluation.closed_loop import parse_view_sets
+
+    sets = parse_view_sets(cfg.train_views or get_task(cfg.env).train_views)
+    views = list(dict.fromkeys(v for vs in sets for v in vs.views))
+    return demo_set_busy(cfg.env, cfg.demos, views, cfg.train_jitter, cfg.width, cfg.quality, cfg.train_scene)
+
+
 def staggered(unit: Unit, i: int) -> Unit:
     """Unit ``i`` with its configs reordered to start at its ``i % n``-th env (of the ``n`` it evaluates on), the
     rest in turn. Units submitted together then make different demo sets first, where otherwise every worker
     would wait on the lock of the first env's while one of them collects it (a new machine's cache is empty);
-    only the order of a unit's work changes, never a cell."""
+    only the order of a unit's work changes, never a cell. Later, a unit whose next env's demos another worker
+    is still making does its other envs first (:func:`run_unit`), once per env, then waits."""
     envs = list(dict.fromkeys(c.env for c in unit.configs))
     if len(envs) < 2:
         return unit
