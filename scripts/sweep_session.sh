@@ -10,7 +10,8 @@
 # which the sweep records as interrupted and resumes from), and writes them back into KEEP: the cells as one
 # archive (python -m mvbench.reports.archive), the cost lines of every session so far as sweep-cost.jsonl, so
 # that `mvbench sweep CONFIG --cost` and the breakdown add up over sessions. Commit KEEP afterwards. Pass a KEEP
-# outside this checkout to keep it clean for a second run in the same session.
+# outside this checkout to keep it clean for a second run in the same session. ENCODERS=a,b runs only those
+# encoders' units (mvbench sweep --encoders).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 config=$1
@@ -27,9 +28,9 @@ if [ -f "$keep/sweep-cost.jsonl" ] && [ ! -s "$out/sweep-cost.jsonl" ]; then
 fi
 status=0
 if [ "$limit" -gt 0 ]; then
-  timeout --signal=TERM --kill-after=120 "$limit" mvbench sweep "$config" --workers 2 || status=$?
+  timeout --signal=TERM --kill-after=120 "$limit" mvbench sweep "$config" --workers 2 ${ENCODERS:+--encoders "$ENCODERS"} || status=$?
 else
-  mvbench sweep "$config" --workers 2 || status=$?
+  mvbench sweep "$config" --workers 2 ${ENCODERS:+--encoders "$ENCODERS"} || status=$?
 fi
 python -m mvbench.reports.archive pack "$out" --out "$keep/cells.jsonl.gz"
 if [ -f "$out/sweep-cost.jsonl" ]; then

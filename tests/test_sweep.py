@@ -38,7 +38,7 @@ def write_config(path: Path, **changes) -> Path:
 
 def sweep_args(config, **kw) -> argparse.Namespace:
     return argparse.Namespace(**{"config": str(config), "backend": "local", "address": None, "workers": None,
-                                 "dry_run": False, "cost": False, **kw})  # fmt: skip
+                                 "dry_run": False, "cost": False, "encoders": None, **kw})  # fmt: skip
 
 
 def cells(out: Path) -> dict[str, dict]:
@@ -156,6 +156,12 @@ def test_units_are_encoder_pretrain_seed_env_and_the_dry_run_writes_nothing(tmp_
     printed = capsys.readouterr().out
     assert "6 units, 72 cells" in printed and f"tcn (pretrain seed 2) on {ENV}: 12 cells" in printed
     assert not (tmp_path / "out").exists() and not (tmp_path / "cache").exists()
+    # --encoders: part of the config, the same units and cells
+    assert cmd_sweep(sweep_args(config, dry_run=True, encoders="tcn")) == 0
+    printed = capsys.readouterr().out
+    assert "4 units, 48 cells" in printed and "state on" not in printed
+    with pytest.raises(MvbenchError, match=r"unknown encoder of .*'tnc' \(did you mean 'tcn'\?\); valid choices: state, tcn"):
+        cmd_sweep(sweep_args(config, dry_run=True, encoders="tnc"))
 
 
 def test_paired_seeds_give_run_i_pretraining_seed_i_and_policy_seed_i(tmp_path, monkeypatch):

@@ -31,7 +31,7 @@ from pathlib import Path
 
 from mvbench import checks
 from mvbench.cli_args import option
-from mvbench.errors import MvbenchError
+from mvbench.errors import MvbenchError, unknown
 from mvbench.evaluation.sweep_config import Sweep, Unit, load_sweep
 
 BACKENDS = ("local", "ray")
@@ -355,6 +355,21 @@ class SweepOptions:
     dry_run: bool = field(default=False, metadata=option("print the units and cells, run nothing"))
     cost: bool = field(default=False, metadata=option(
         "print what every run logged in OUT/sweep-cost.jsonl cost, and their sum; run nothing"))  # fmt: skip
+    encoders: str | None = field(default=None, metadata=option(
+        "only these encoders' units of the config, comma-separated (default: all): the same cells in the same OUT, "
+        "e.g. the encoders a budget study does not hold up"))  # fmt: skip
+
+
+def only_encoders(sweep: Sweep, encoders: str | None) -> Sweep:
+    """The sweep with only the units of ``encoders`` (comma-separated; None or empty: all of them)."""
+    if not encoders:
+        return sweep
+    names = [e.strip() for e in encoders.split(",") if e.strip()]
+    known = list(dict.fromkeys(u.encoder for u in sweep.units))
+    for name in names:
+        if name not in known:
+            raise unknown(f"encoder of {sweep.path}", name, known)
+    return replace(sweep, units=[u for u in sweep.units if u.encoder in names])
 
 
 def format_plan(sweep: Sweep) -> str:
@@ -378,7 +393,8 @@ def record_cost(sweep: Sweep, results: list[UnitResult], wall: float, backend: s
     from mvbench import timing
     from mvbench.evaluation.results import provenance
 
-    entry = {**provenance(), "config": str(sweep.path), "backend": backend, "workers": workers, "wall_s": wall,
+    entry = {**provenance(), "config": str(sweep.path), "encoders": sorted({u.encoder for u in sweep.units}),
+             "backend": backend, "workers": workers, "wall_s": wall,
              "units": len(results), "failed": sum(not r.ok for r in results), "interrupted": interrupted,
              "stages": timing.merge(r.timing or {} for r in results)}  # fmt: skip
     path = Path(sweep.out) / COST_LOG
@@ -442,7 +458,7 @@ def cmd_sweep(args: SweepOptions) -> int:
     from mvbench import timing
 
     check_backend(args.backend, args.workers, args.address)
-    sweep = load_sweep(args.config)
+    sweep = only_encoders(load_sweep(args.config), args.encoders)
     if args.cost:
         print(format_costs(read_costs(sweep.out)))
         return 0
