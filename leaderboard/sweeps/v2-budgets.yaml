@@ -11,9 +11,9 @@
 #   mvbench sweep leaderboard/sweeps/v2-budgets.yaml --workers 2          # resumable
 #   python scripts/v2_budgets.py runs/v2-budgets --json docs/evidence/v2-budgets.json --md docs/evidence/v2-budgets.md
 #
-# Across sessions, from a clean checkout: the finished cells are kept in docs/evidence/v2-budgets-sweep/cells.jsonl.gz;
-# restore them first (python -m mvbench.reports.archive unpack docs/evidence/v2-budgets-sweep/cells.jsonl.gz
-# --out runs/v2-budgets), resume, then pack them again. Started 2026-12-24 at d4a21a1.
+# Across sessions, from a clean checkout: the finished cells and the cost lines are kept in
+# docs/evidence/v2-budgets-sweep/; `bash scripts/sweep_session.sh leaderboard/sweeps/v2-budgets.yaml SECONDS` restores
+# them, resumes, and keeps them again (docs/sweeps.md). Started 2026-12-24 at d4a21a1.
 #
 # The tasks and demo counts are leaderboard/tasks.md's admitted ones.
 out: runs/v2-budgets
