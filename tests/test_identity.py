@@ -96,6 +96,7 @@ def test_numbers_do_not_depend_on_the_version_bookkeeping():
     assert torch.equal(torch.rand(3), before)
 
 
+@pytest.mark.integration  # a whole run (7-13 s): out of the 5-minute default lane
 def test_the_policy_trained_is_the_one_in_the_identity(tmp_path, monkeypatch):
     from mvbench.evaluation.evaluate import evaluate
     from mvbench.evaluation.policies.bc import BCPolicy

@@ -71,6 +71,7 @@ def test_a_bad_second_checkpoint_is_refused_before_the_first_is_evaluated(two_se
     assert not (out / CELLS).exists()
 
 
+@pytest.mark.integration  # a whole run (7-13 s): out of the 5-minute default lane
 def test_an_encoder_without_pretraining_has_no_pretrain_seed(tmp_path, capsys):
     out = tmp_path / "runs"
     assert main(["evaluate", "--encoder", "state", *TINY, "--eval-views", "front", "--out", str(out)]) == 0

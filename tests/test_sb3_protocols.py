@@ -25,7 +25,8 @@ def tiny(out, protocol, **kw) -> EvalConfig:
     return EvalConfig(**{**base, **kw})
 
 
-@pytest.mark.parametrize("protocol", ["ppo", pytest.param("sac", marks=pytest.mark.integration)])
+@pytest.mark.integration  # a whole online cell (~13 s): out of the 5-minute default lane
+@pytest.mark.parametrize("protocol", ["ppo", "sac"])
 def test_a_tiny_cell_end_to_end_with_its_learning_curve(tmp_path, protocol):
     rows = evaluate(tiny(tmp_path / "a", protocol), progress=False)
     assert [r["eval_view"] for r in rows] == ["front", "front@+30"]
