@@ -20,6 +20,12 @@ head to the state, used only in training (and by :meth:`SupervisedStateEncoder.p
 Dimensions that are constant in the training data (Meta-World pads its 39-d state with zeros) are
 left out of the loss. Training images get a random shift of up to ``shift`` pixels (as ``tcn``).
 
+Multi-task (``mvbench pretrain --dataset A,B,...``, a sweep's ``pretrain_on: all``): one network for several
+tasks, whose privileged states differ in size and meaning, so each task has its own slot of the regression head
+(``task_dims``), standardised on that task's frames alone; a batch draws its task uniformly (each task an equal
+share of every batch, whatever its episode lengths), then a frame of it as above, and a sample's loss is over its
+own task's varying dimensions. One dataset gives the single-task network as before.
+
 Frozen features (``encode_view``): the 256-d penultimate layer, for any view.
 """
 
@@ -49,13 +55,16 @@ class SupervisedStateEncoder(Pretrainable, FrozenEncoder):
     id = "supervised-state"
     code_version = 1
     defaults = {"steps": 1500, "batch_size": 64, "lr": 1e-3, "weight_decay": 1e-4}
-    multi_task = False
-    multi_task_note = "target is one task's privileged state, whose dimensions and meaning differ between tasks"
+    multi_task = True  # a head slot per task (task_dims)
 
     def __init__(self, state_dim: int = 39, dim: int = 256, channels: tuple[int, ...] = (32, 64, 128, 128),
-                 shift: int = 4, image_size: int = 64):  # fmt: skip
+                 shift: int = 4, image_size: int = 64, task_dims: tuple[int, ...] | None = None):  # fmt: skip
         super().__init__()
         self.state_dim, self.dim, self.shift = int(state_dim), int(dim), int(shift)
+        # several tasks: the head's outputs are their states one after the other, task k's in slot k
+        self.task_dims = None if task_dims is None else tuple(int(d) for d in task_dims)
+        if self.task_dims is not None and sum(self.task_dims) != self.state_dim:
+            raise ValueError(f"task_dims {list(self.task_dims)} must sum to state_dim {self.state_dim}")
         self.channels, self.image_size = tuple(int(c) for c in channels), int(image_size)
         down = 2 ** len(self.channels)
         if self.image_size % down:
@@ -74,10 +83,21 @@ class SupervisedStateEncoder(Pretrainable, FrozenEncoder):
         self.register_buffer("state_mean", torch.zeros(self.state_dim))
         self.register_buffer("state_scale", torch.ones(self.state_dim))
         self.register_buffer("target_mask", torch.ones(self.state_dim))
+        # (tasks, state_dim): 1 on each task's slot (not saved: task_dims, in the config, fixes it)
+        dims = self.task_dims or (self.state_dim,)
+        ends = np.cumsum(dims)
+        self.slot_ranges = [(int(end - d), int(end)) for d, end in zip(dims, ends, strict=True)]
+        slots = torch.zeros(len(dims), self.state_dim)
+        for k, (start, end) in enumerate(self.slot_ranges):
+            slots[k, start:end] = 1.0
+        self.register_buffer("slots", slots, persistent=False)
 
     def config(self) -> dict[str, Any]:
-        return {"state_dim": self.state_dim, "dim": self.dim, "channels": list(self.channels), "shift": self.shift,
-                "image_size": self.image_size}  # fmt: skip
+        config = {"state_dim": self.state_dim, "dim": self.dim, "channels": list(self.channels), "shift": self.shift,
+                  "image_size": self.image_size}  # fmt: skip
+        if self.task_dims is not None:  # a single-task checkpoint's config stays as it was
+            config["task_dims"] = list(self.task_dims)
+        return config
 
     @classmethod
     def default_pretrain_data(cls, task) -> dict[str, Any]:
@@ -92,17 +112,16 @@ class SupervisedStateEncoder(Pretrainable, FrozenEncoder):
         if missing:
             raise MvbenchError(f"supervised-state regresses obs/privileged_state, which episode {missing[0]} of "
                                f"{str(demos.root)!r} lacks; collect the dataset with mvbench collect")  # fmt: skip
-        states = np.concatenate([ep.privileged for ep in demos.episodes])
-        enc = cls(**{"image_size": demos.image_size, **config, "state_dim": states.shape[1]})
-        mean, std = states.mean(axis=0), states.std(axis=0)
-        varying = std > CONSTANT
-        if not varying.any():
-            raise MvbenchError(
-                f"the privileged state of {str(demos.root)!r} is the same in every frame: nothing to regress"
-            )
+        tasks = demos.task_episodes()
+        names = demos.config.get("datasets") or [str(demos.root)]
+        parts = [_standardisation(np.concatenate([demos.episodes[i].privileged for i in idx]), name)
+                 for idx, name in zip(tasks, names, strict=True)]  # fmt: skip
+        mean, scale, varying = (np.concatenate(p) for p in zip(*parts, strict=True))
+        dims = {} if len(tasks) == 1 else {"task_dims": [len(p[0]) for p in parts]}
+        enc = cls(**{"image_size": demos.image_size, **config, "state_dim": len(mean), **dims})
         with torch.no_grad():
             enc.state_mean.copy_(torch.as_tensor(mean))
-            enc.state_scale.copy_(torch.as_tensor(np.where(varying, std, 1.0)))
+            enc.state_scale.copy_(torch.as_tensor(scale))
             enc.target_mask.copy_(torch.as_tensor(varying.astype(np.float64)))
         return enc
 
@@ -110,23 +129,43 @@ class SupervisedStateEncoder(Pretrainable, FrozenEncoder):
     def encode_view(self, x: torch.Tensor, view: str) -> torch.Tensor:
         return self.fc(self.convs(x - 0.5).flatten(1))
 
-    def predict_state(self, x: torch.Tensor) -> torch.Tensor:
-        """Preprocessed images ``(B, 3, H, W)`` -> the regression head's privileged state ``(B, state_dim)``,
-        in the env's units (a diagnostic: the harness uses the features only)."""
-        return self.head(self.encode_view(x, "")) * self.state_scale + self.state_mean
+    def predict_state(self, x: torch.Tensor, task: int = 0) -> torch.Tensor:
+        """Preprocessed images ``(B, 3, H, W)`` -> the regression head's privileged state of ``task`` (the k-th
+        dataset pretrained on; one task: ``(B, state_dim)``), in the env's units (a diagnostic: the harness uses
+        the features only)."""
+        state = self.head(self.encode_view(x, "")) * self.state_scale + self.state_mean
+        start, end = self.slot_ranges[task]
+        return state if self.task_dims is None else state[:, start:end]
 
     # ------------------------------------------------------------------ pretraining
     def sample_batch(self, demos, rng: np.random.Generator, batch_size: int) -> dict[str, torch.Tensor]:
-        """Frames drawn uniformly over every (episode, step), each from one of its episode's views at random."""
+        """Frames drawn uniformly over every (episode, step), each from one of its episode's views at random;
+        several tasks: each frame's task uniformly first, then one of its frames as above, its state in
+        the task's slot (zeros elsewhere) and the task in ``batch["task"]``."""
         idx = demos.frames()
-        images, states = [], []
-        for e, t in idx[rng.integers(len(idx), size=batch_size)]:
+        if self.task_dims is None:
+            images, states = [], []
+            for e, t in idx[rng.integers(len(idx), size=batch_size)]:
+                ep = demos.episodes[e]
+                views = ep.views
+                images.append(ep.images[views[rng.integers(len(views))]][t])
+                states.append(ep.privileged[t])
+            return {"images": torch.as_tensor(np.stack(images)),
+                    "state": torch.as_tensor(np.stack(states), dtype=torch.float32)}  # fmt: skip
+        per_task = [idx[np.isin(idx[:, 0], episodes)] for episodes in demos.task_episodes()]
+        if len(per_task) != len(self.task_dims):
+            raise MvbenchError(f"this supervised-state network has {len(self.task_dims)} task slots; the data has "
+                               f"{len(per_task)} datasets")  # fmt: skip
+        tasks = rng.integers(len(per_task), size=batch_size)
+        images, states = [], np.zeros((batch_size, self.state_dim), np.float32)
+        for i, k in enumerate(tasks):
+            e, t = per_task[k][rng.integers(len(per_task[k]))]
             ep = demos.episodes[e]
-            views = ep.views
-            images.append(ep.images[views[rng.integers(len(views))]][t])
-            states.append(ep.privileged[t])
-        return {"images": torch.as_tensor(np.stack(images)),
-                "state": torch.as_tensor(np.stack(states), dtype=torch.float32)}  # fmt: skip
+            images.append(ep.images[ep.views[rng.integers(len(ep.views))]][t])
+            start, end = self.slot_ranges[k]
+            states[i, start:end] = ep.privileged[t]
+        return {"images": torch.as_tensor(np.stack(images)), "state": torch.as_tensor(states),
+                "task": torch.as_tensor(tasks)}  # fmt: skip
 
     def standardised_error(self, batch: dict[str, torch.Tensor], shift: int = 0) -> torch.Tensor:
         """Squared errors of the standardised state predicted from ``batch["images"]``, ``(B, state_dim)``
@@ -135,10 +174,23 @@ class SupervisedStateEncoder(Pretrainable, FrozenEncoder):
         if shift:
             x = random_shift(x, shift)
         target = (batch["state"] - self.state_mean) / self.state_scale
-        return (self.head(self.encode_view(x, "")) - target).pow(2) * self.target_mask
+        err = (self.head(self.encode_view(x, "")) - target).pow(2) * self.target_mask
+        return err if "task" not in batch else err * self.slots[batch["task"]]
 
     def training_loss(self, batch):
         err = self.standardised_error(batch, self.shift)
         # mean over the varying dimensions: 1 for predicting the mean state, 0 for a perfect prediction
-        loss = err.sum(dim=1).mean() / self.target_mask.sum()
-        return loss, {}
+        if "task" not in batch:
+            return err.sum(dim=1).mean() / self.target_mask.sum(), {}
+        varying = (self.slots * self.target_mask).sum(dim=1)  # each task's varying dimensions
+        return (err.sum(dim=1) / varying[batch["task"]]).mean(), {}
+
+
+def _standardisation(states: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mean, scale, varying) of one task's privileged states ``(frames, dims)``: the scale is the standard
+    deviation, 1 on the dimensions constant in the data, which are not targets."""
+    mean, std = states.mean(axis=0), states.std(axis=0)
+    varying = std > CONSTANT
+    if not varying.any():
+        raise MvbenchError(f"the privileged state of {name!r} is the same in every frame: nothing to regress")
+    return mean, np.where(varying, std, 1.0), varying

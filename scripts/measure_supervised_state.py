@@ -4,6 +4,9 @@ a view it never saw), against ``random-cnn`` on the same frames::
 
     MUJOCO_GL=egl python scripts/measure_supervised_state.py --env MultiView-PickPlace-v0 \\
         --out docs/evidence/supervised-state-probe.json
+    # the multi-task checkpoint (one network, a head slot per task) of v2's five tasks, read on one of them
+    MUJOCO_GL=egl python scripts/measure_supervised_state.py --env MultiView-PickPlace-v0 \\
+        --pretrain-envs MultiView-PickPlace-v0,MultiView-Push-v1,MultiView-LiftWide-v0,MultiView-FetchReach-v0,MultiView-FetchPush-v0
 
 The frames, split and ridge probe are ``mvbench probe``'s (:mod:`mvbench.diagnostics.probe`, its cached
 probe episodes, none of them a demo); ``front@+30`` is each probe episode re-rendered from its stored
@@ -29,6 +32,7 @@ from mvbench.data.collect import rerender_episode
 from mvbench.data.demo_sets import demo_set
 from mvbench.diagnostics import probe as P
 from mvbench.encoders.base import to_unit_float
+from mvbench.encoders.weights import read_config
 from mvbench.evaluation.frozen import load_frozen
 from mvbench.evaluation.results import provenance
 from mvbench.sim.cameras import ViewOffset
@@ -46,18 +50,27 @@ def main(argv=None) -> None:
     p.add_argument("--out", default=None)
     p.add_argument("--checkpoint", default=None,
                    help="a supervised-state checkpoint (default: pretrain the default one)")  # fmt: skip
+    p.add_argument("--pretrain-envs", default=None,
+                   help="comma-separated envs whose default demos the default checkpoint pretrains on (multi-task: "
+                        "one head slot each; default: --env alone)")  # fmt: skip
     args = p.parse_args(argv)
     timings = {}
+    envs = args.pretrain_envs.split(",") if args.pretrain_envs else [args.env]
+    if args.env not in envs:
+        raise SystemExit(f"--env {args.env} is not among --pretrain-envs {','.join(envs)}")
 
     demos, views, jitter = pretrain_data("supervised-state", args.env)
     ckpt = args.checkpoint
     if ckpt is None:
         t = time.perf_counter()
-        demo_set(args.env, demos, views, jitter, progress=False)
+        for env_id in envs:
+            demo_set(env_id, demos, views, jitter, progress=False)
         timings["demos_s"] = round(time.perf_counter() - t, 1)
         t = time.perf_counter()
-        ckpt = default_checkpoint("supervised-state", args.env, progress=False)
+        ckpt = default_checkpoint("supervised-state", envs if len(envs) > 1 else args.env, progress=False)
         timings["pretrain_s"] = round(time.perf_counter() - t, 1)
+    trained_on = read_config(ckpt)["training"].get("envs") or [args.env]
+    task = trained_on.index(args.env) if args.env in trained_on else 0  # its head slot
 
     probed = ["front", "left", "wrist"]
     cfg = P.ProbeConfig(encoder="supervised-state", checkpoint=str(ckpt), env=args.env, views=probed,
@@ -84,7 +97,7 @@ def main(argv=None) -> None:
     dims = np.flatnonzero(y_all.std(axis=0) > 1e-9)
     views_all = ["front", TURNED, "left", "wrist"]
 
-    result = {"env": args.env, "checkpoint": str(ckpt),
+    result = {"env": args.env, "checkpoint": str(ckpt), "pretrain_envs": trained_on,
               "pretrain_data": {"demos": demos, "views": views, "jitter": jitter},
               "n_frames": len(idx), "n_test_frames": int(is_test.sum()), "target_dims": dims.tolist(),
               "provenance": provenance(), "timings": timings, "encoders": {}}  # fmt: skip
@@ -102,7 +115,7 @@ def main(argv=None) -> None:
                 rows = idx[is_test]
                 x = to_unit_float(torch.as_tensor(np.stack([episodes[e].images[v][t] for e, t in rows])))
                 with torch.no_grad():
-                    pred = enc.predict_state(x).numpy().astype(np.float64)[:, dims]
+                    pred = enc.predict_state(x, task).numpy().astype(np.float64)[:, dims]
                 head[v] = P.r2_score(y, pred)
                 per_dim[v] = (1 - ((y - pred) ** 2).sum(axis=0) / np.maximum(ss_tot, 1e-300)).round(3).tolist()
             row["head"] = head

@@ -76,12 +76,27 @@ def test_bad_dataset_lists_are_one_line(tiny_demos, tmp_path, dataset, match):
     assert not (tmp_path / "x").exists()
 
 
-def test_an_encoder_that_cannot_pretrain_on_several_tasks_says_why(tiny_demos, pick_demos, tmp_path):
-    with pytest.raises(MvbenchError, match="one task's demos.*privileged state"):
-        pretrain(PretrainConfig("supervised-state", f"{tiny_demos},{pick_demos}", str(tmp_path / "x"), steps=1),
-                 progress=False)  # fmt: skip
+def test_an_encoder_that_cannot_pretrain_on_several_tasks_says_why(tiny_demos, pick_demos, tmp_path, monkeypatch):
+    from mvbench.encoders.mae import MAEEncoder
+
+    monkeypatch.setattr(MAEEncoder, "multi_task", False)  # a method whose target is one task's
+    monkeypatch.setattr(MAEEncoder, "multi_task_note", "target is one task's thing")
+    with pytest.raises(MvbenchError, match="one task's demos.*one task's thing"):
+        pretrain(PretrainConfig("mae", f"{tiny_demos},{pick_demos}", str(tmp_path / "x"), steps=1), progress=False)
     with pytest.raises(MvbenchError, match="one task's demos"):
-        checkpoint_path("supervised-state", [REACH, PICK])
+        checkpoint_path("mae", [REACH, PICK])
+    assert not (tmp_path / "x").exists()
+
+
+def test_supervised_state_pretrains_on_several_tasks_with_a_head_slot_each(tiny_demos, pick_demos, tmp_path):
+    from mvbench.encoders.weights import load_encoder, read_config
+
+    out = pretrain(PretrainConfig("supervised-state", f"{tiny_demos},{pick_demos}", str(tmp_path / "sup"), steps=2,
+                                  batch_size=4), progress=False)  # fmt: skip
+    assert read_config(out)["config"]["task_dims"] == [39, 39] and read_config(out)["config"]["state_dim"] == 78
+    enc = load_encoder(out).freeze()
+    assert enc.task_dims == (39, 39) and checkpoint_path("supervised-state", [REACH, PICK]).name.startswith(
+        "supervised-state-multitask2-")
 
 
 def test_default_checkpoint_names(tmp_path, monkeypatch):
@@ -115,8 +130,8 @@ def test_a_sweep_pretrained_on_all_tasks_has_one_unit_per_checkpoint(tmp_path, m
                                                                          (1, "all", (REACH, PICK))]
     assert [c.env for c in tcn[0].configs] == [REACH, PICK] and tcn[0].configs[0].seeds == [0]
     assert tcn[1].name == "tcn (pretrain seed 1) on 2 tasks (pretrained on all), policy seed 1"
-    sup = [u for u in multi.units if u.encoder == "supervised-state"]  # its target is per task: it stays so
-    assert [(u.env, u.pretrain_envs) for u in sup] == [(REACH, None), (PICK, None), (REACH, None), (PICK, None)]
+    sup = [u for u in multi.units if u.encoder == "supervised-state"]  # a head slot per task: one unit per seed
+    assert [(u.env, u.pretrain_envs) for u in sup] == [("all", (REACH, PICK)), ("all", (REACH, PICK))]
     assert [u.pretrain_on for u in per_task.units if u.encoder == "tcn"] == [REACH, PICK, REACH, PICK]
     with pytest.raises(MvbenchError, match="pretrain_on 'both'.*all, per-task"):
         _sweep(tmp_path, pretrain_on="both")

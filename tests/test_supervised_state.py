@@ -134,3 +134,66 @@ def test_its_default_checkpoint_is_pretrained_on_every_orbit_view_under_large_ji
 
     nav = SupervisedStateEncoder.default_pretrain_data(get_task("MultiView-SocialNav-v0"))
     assert nav["views"] == ["top"]  # navigation's one orbit view (ego and chase are mounted)
+
+
+def _other_task(n: int, seed: int) -> DemoData:
+    """A second toy task whose state has other dimensions: the square's (y, x) scaled by 10 and a constant."""
+    import dataclasses
+
+    toy = _toy(n, seed)
+    episodes = [dataclasses.replace(ep, privileged=np.stack([10 * ep.privileged[:, 1], 10 * ep.privileged[:, 0],
+                                                             np.ones(len(ep))], axis=1)) for ep in toy.episodes]
+    return DemoData(Path("other"), episodes, {})
+
+
+def test_several_tasks_get_a_head_slot_each_standardised_on_their_own_frames():
+    one, two = _toy(3, seed=0), _other_task(2, seed=5)
+    both = DemoData._merge([one, two])
+    assert [list(i) for i in both.task_episodes()] == [[0, 1, 2], [3, 4]]
+    enc = SupervisedStateEncoder.from_demos(both)
+    assert enc.task_dims == (4, 3) and enc.state_dim == 7 and enc.config()["task_dims"] == [4, 3]
+    assert "task_dims" not in SupervisedStateEncoder.from_demos(one).config()  # one task: the config as before
+    second = np.concatenate([ep.privileged for ep in two.episodes])
+    np.testing.assert_allclose(enc.state_mean.numpy()[4:], second.mean(0), rtol=1e-6)
+    np.testing.assert_allclose(enc.state_scale.numpy()[4:6], second.std(0)[:2], rtol=1e-6)
+    assert enc.target_mask.tolist() == [1.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0]
+    batch = enc.sample_batch(both, np.random.default_rng(0), 2000)
+    tasks = batch["task"].numpy()
+    assert abs(tasks.mean() - 0.5) < 0.05  # equal shares although the first task has more frames
+    assert not batch["state"][tasks == 0, 4:].any() and not batch["state"][tasks == 1, :4].any()
+    # predicting each task's mean state costs 1, whatever the task: each sample is over its own varying dims
+    with torch.no_grad():
+        enc.head.weight.zero_()
+        enc.head.bias.zero_()
+        target = (batch["state"] - enc.state_mean) / enc.state_scale
+        err = enc.standardised_error(batch)
+    assert not err[tasks == 0, 4:].any() and not err[tasks == 1, :4].any()
+    expected = np.mean([target[i, 0:2].pow(2).mean().item() if k == 0 else target[i, 4:6].pow(2).mean().item()
+                        for i, k in enumerate(tasks)])  # fmt: skip
+    np.testing.assert_allclose(enc.training_loss(batch)[0].item(), expected, rtol=1e-5)
+    with pytest.raises(MvbenchError, match="2 task slots; the data has 1"):
+        enc.sample_batch(one, np.random.default_rng(0), 4)
+
+
+def test_a_multi_task_network_learns_each_tasks_state_and_round_trips(one_torch_thread, tmp_path):
+    train = DemoData._merge([_toy(8, seed=0), _other_task(8, seed=2)])
+    tests = [_toy(3, seed=1), _other_task(3, seed=3)]
+    torch.manual_seed(0)
+    enc = SupervisedStateEncoder.from_demos(train, **SMALL)
+    opt = torch.optim.AdamW(enc.parameters(), lr=2e-3)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        loss, _ = enc.training_loss(enc.sample_batch(train, rng, 32))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    enc.freeze()
+    again = load_encoder(save_encoder(enc, tmp_path / "multi")).freeze()
+    for task, test in enumerate(tests):
+        truth = np.concatenate([ep.privileged for ep in test.episodes])[:, :2]
+        x = to_unit_float(torch.as_tensor(np.concatenate([ep.images["a"] for ep in test.episodes])))
+        with torch.no_grad():
+            pred = enc.predict_state(x, task).numpy()
+            assert pred.shape[1] == (4, 3)[task] and torch.equal(again.predict_state(x, task), enc.predict_state(x, task))
+        r2 = 1 - ((pred[:, :2] - truth) ** 2).sum(0) / ((truth - truth.mean(0)) ** 2).sum(0)
+        assert (r2 > 0.5).all(), (task, r2)

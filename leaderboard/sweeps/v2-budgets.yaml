@@ -1,8 +1,8 @@
 # v2's pretraining budgets and the policy seed's share of the variance (issue "Leaderboard v2", points 2 and 4),
 # on VALIDATION episodes only (env seeds 20,000,000 + 1000 s + i: no test episode of any table).
 #
-# Every pretrained encoder of v2 except supervised-state (the positive control keeps its default; its target is
-# per task) pretrains once per seed on the default demos of all of v2's tasks (pretrain_on: all, as v2 does), at
+# Every pretrained encoder of v2 except supervised-state (the positive control keeps its default budget)
+# pretrains once per seed on the default demos of all of v2's tasks (pretrain_on: all, as v2 does), at
 # its CPU default and at one other budget (2x; mv-mae 0.5x, which v1's study preferred), with pretraining seeds
 # 100 and 101 (none of v2's), each CROSSED with policy seeds 100 and 101: the nested design that separates the
 # pretraining seed's variance from the policy seed's (mvbench/reports/variance.py). In view only, 10 episodes.

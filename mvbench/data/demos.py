@@ -35,7 +35,8 @@ class DemoData:
         Several datasets must agree on the image size (one encoder). Actions of fewer dimensions than the largest
         are padded with zeros to it, as cross-embodiment pretraining does (robosuite's arm takes 7, Meta-World's
         and Fetch's 4; of the pretrained encoders only VANP reads actions). ``config`` is then the first's, with
-        ``env`` None unless all share it, and ``envs``, ``datasets`` and ``action_dims`` naming each."""
+        ``env`` None unless all share it, and ``envs``, ``datasets``, ``action_dims`` and ``episode_counts`` naming
+        each (the episodes of dataset k follow those of datasets 0..k-1: :meth:`task_episodes`)."""
         if not isinstance(root, str | Path):
             roots = [Path(r) for r in root]
             if len(roots) == 1:
@@ -70,7 +71,8 @@ class DemoData:
 
         envs = [d.env for d in parts]
         config = {**first.config, "env": envs[0] if len(set(envs)) == 1 else None, "envs": envs,
-                  "datasets": [str(d.root) for d in parts], "action_dims": dims}  # fmt: skip
+                  "datasets": [str(d.root) for d in parts], "action_dims": dims,
+                  "episode_counts": [len(d.episodes) for d in parts]}  # fmt: skip
         return cls(first.root, [padded(ep) for d in parts for ep in d.episodes], config)
 
     @property
@@ -81,6 +83,14 @@ class DemoData:
         while config.get("env") is None and isinstance(config.get("source_config"), dict) and "envs" not in config:
             config = config["source_config"]
         return config.get("env")
+
+    def task_episodes(self) -> list[np.ndarray]:
+        """The indices of each loaded dataset's episodes, in the order loaded: one array for one dataset, one
+        per dataset for several (multi-task pretraining; a method with a per-task target, ``supervised-state``,
+        reads which task an episode came from here)."""
+        counts = self.config.get("episode_counts") or [len(self.episodes)]
+        bounds = np.cumsum([0, *counts])
+        return [np.arange(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
     @property
     def views(self) -> list[str]:

@@ -32,7 +32,7 @@ TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", "pair_seeds", "pretrain_on", *S
 #: ``pretrain_on``: ``per-task`` (each env's checkpoint pretrained on its own demos) or ``all`` (one checkpoint per
 #: encoder, seed and budget, pretrained on the demos of every env of the sweep and evaluated on each: R3M's and
 #: VC-1's setting, and the sweep's cost lever); an encoder that cannot pretrain on several tasks
-#: (``multi_task = False``: supervised-state) stays per task.
+#: (``multi_task = False``; none of mvbench's own) stays per task.
 PRETRAIN_ON = ("per-task", "all")
 REQUIRED_KEYS = ("out", "encoders", "envs")
 #: Keys of one entry of ``evaluations``: what the policy is trained on and what it is evaluated on (views,
