@@ -6,7 +6,8 @@ a view it never saw), against ``random-cnn`` on the same frames::
         --out docs/evidence/supervised-state-probe.json
     # the multi-task checkpoint (one network, a head slot per task) of v2's five tasks, read on one of them
     MUJOCO_GL=egl python scripts/measure_supervised_state.py --env MultiView-PickPlace-v0 \\
-        --pretrain-envs MultiView-PickPlace-v0,MultiView-Push-v1,MultiView-LiftWide-v0,MultiView-FetchReach-v0,MultiView-FetchPush-v0
+        --pretrain-envs MultiView-PickPlace-v0,MultiView-Push-v1,MultiView-LiftWide-v0,MultiView-FetchReach-v0,MultiView-FetchPush-v0 \\
+        --seed 100 --out docs/evidence/supervised-state-probe-multitask.json   # seed 100: none of v2's checkpoints
 
 The frames, split and ridge probe are ``mvbench probe``'s (:mod:`mvbench.diagnostics.probe`, its cached
 probe episodes, none of them a demo); ``front@+30`` is each probe episode re-rendered from its stored
@@ -50,6 +51,7 @@ def main(argv=None) -> None:
     p.add_argument("--out", default=None)
     p.add_argument("--checkpoint", default=None,
                    help="a supervised-state checkpoint (default: pretrain the default one)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0, help="the default checkpoint's pretraining seed (default 0)")
     p.add_argument("--pretrain-envs", default=None,
                    help="comma-separated envs whose default demos the default checkpoint pretrains on (multi-task: "
                         "one head slot each; default: --env alone)")  # fmt: skip
@@ -67,7 +69,8 @@ def main(argv=None) -> None:
             demo_set(env_id, demos, views, jitter, progress=False)
         timings["demos_s"] = round(time.perf_counter() - t, 1)
         t = time.perf_counter()
-        ckpt = default_checkpoint("supervised-state", envs if len(envs) > 1 else args.env, progress=False)
+        ckpt = default_checkpoint("supervised-state", envs if len(envs) > 1 else args.env, progress=False,
+                                  seed=args.seed)  # fmt: skip
         timings["pretrain_s"] = round(time.perf_counter() - t, 1)
     trained_on = read_config(ckpt)["training"].get("envs") or [args.env]
     task = trained_on.index(args.env) if args.env in trained_on else 0  # its head slot
@@ -97,7 +100,7 @@ def main(argv=None) -> None:
     dims = np.flatnonzero(y_all.std(axis=0) > 1e-9)
     views_all = ["front", TURNED, "left", "wrist"]
 
-    result = {"env": args.env, "checkpoint": str(ckpt), "pretrain_envs": trained_on,
+    result = {"env": args.env, "checkpoint": str(ckpt), "pretrain_envs": trained_on, "seed": args.seed,
               "pretrain_data": {"demos": demos, "views": views, "jitter": jitter},
               "n_frames": len(idx), "n_test_frames": int(is_test.sum()), "target_dims": dims.tolist(),
               "provenance": provenance(), "timings": timings, "encoders": {}}  # fmt: skip
