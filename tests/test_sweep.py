@@ -293,6 +293,10 @@ def test_the_sweep_records_where_its_time_went(local_sweep):
                   "episodes/encode", "episodes/act"):  # fmt: skip
         assert cost["stages"][stage]["calls"] > 0, stage  # summed from the worker processes
     assert "where the time went" in printed and "episodes" in printed
+    # each ended unit's own stages and encoder, which sum to the line's stages
+    assert len(cost["per_unit"]) == 3 and all(u["encoder"] and u["seconds"] > 0 for u in cost["per_unit"])
+    assert sum(u["stages"]["episodes"]["s"] for u in cost["per_unit"] if "episodes" in u["stages"]) == pytest.approx(
+        cost["stages"]["episodes"]["s"])
 
 
 @pytest.mark.integration  # a local Ray: seconds to start
@@ -499,4 +503,18 @@ def test_sweep_cost_sums_the_runs_of_a_resumed_sweep(tmp_path, capsys):
     assert "2 runs, 5400 s (1.50 h) of wall time in all" in out
     assert re.search(r"^episodes\s+7000\.0\s+88%\s+5$", out, re.M)  # 7000 of 8000 timed seconds
     assert re.search(r"^  render\s+3000\.0", out, re.M) and re.search(r"^pretraining\s+1000\.0", out, re.M)
+    assert "per encoder" not in out  # lines written before per_unit existed: no per-encoder table
     assert not (tmp_path / "out" / "cells").exists()  # nothing ran
+    units = [{"unit": "tcn (pretrain seed 0) on a", "encoder": "tcn", "ok": True, "seconds": 900.0,
+              "stages": {"pretraining": {"s": 600.0, "calls": 1}, "episodes": {"s": 250.0, "calls": 2},
+                         "episodes/render": {"s": 100.0, "calls": 50}}},
+             {"unit": "tcn (pretrain seed 1) on a", "encoder": "tcn", "ok": True, "seconds": 800.0,
+              "stages": {"pretraining": {"s": 500.0, "calls": 1}}},
+             {"unit": "state on a", "encoder": "state", "ok": True, "seconds": 60.0,
+              "stages": {"episodes": {"s": 50.0, "calls": 1}}}]  # fmt: skip
+    with open(tmp_path / "out" / COST_LOG, "a") as f:
+        f.write(json.dumps({**runs[1], "units": 3, "per_unit": units}) + "\n")
+    assert cmd_sweep(sweep_args(config, cost=True)) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"^tcn\s+2\s+1700\s+1100\s+250$", out, re.M)  # pretraining first: the larger column
+    assert re.search(r"^state\s+1\s+60\s+0\s+50$", out, re.M)

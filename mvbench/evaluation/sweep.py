@@ -387,16 +387,20 @@ def record_cost(sweep: Sweep, results: list[UnitResult], wall: float, backend: s
     """Append this run's cost to ``OUT/sweep-cost.jsonl`` (a resumed sweep adds a line: nothing is lost).
 
     An ``interrupted`` run (Ctrl-C, SIGTERM) records its wall time so far and the units that ended in it;
-    the time of the units it was running is in ``wall_s`` but in no stage."""
+    the time of the units it was running is in ``wall_s`` but in no stage. ``per_unit`` has each ended unit's
+    encoder, seconds and stages, so that a cost can be read per encoder (:func:`encoder_costs`)."""
     import json
 
     from mvbench import timing
     from mvbench.evaluation.results import provenance
 
+    encoder_of = {u.name: u.encoder for u in sweep.units}
     entry = {**provenance(), "config": str(sweep.path), "encoders": sorted({u.encoder for u in sweep.units}),
              "backend": backend, "workers": workers, "wall_s": wall,
              "units": len(results), "failed": sum(not r.ok for r in results), "interrupted": interrupted,
-             "stages": timing.merge(r.timing or {} for r in results)}  # fmt: skip
+             "stages": timing.merge(r.timing or {} for r in results),
+             "per_unit": [{"unit": r.unit, "encoder": encoder_of.get(r.unit), "ok": r.ok, "seconds": r.seconds,
+                           "stages": r.timing or {}} for r in results]}  # fmt: skip
     path = Path(sweep.out) / COST_LOG
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a") as f:
@@ -429,7 +433,31 @@ def format_costs(costs: list[dict]) -> str:
     lines.append(f"{len(costs)} runs, {wall:.0f} s ({wall / 3600:.2f} h) of wall time in all; where the time of the "
                  f"units that ended went (summed over workers):")  # fmt: skip
     lines.append(timing.format_report(timing.merge(c["stages"] for c in costs), wall=wall))
+    per_encoder = encoder_costs(costs)
+    if per_encoder:
+        stages = sorted({k for e in per_encoder.values() for k in e["stages"]},
+                        key=lambda k: -sum(e["stages"].get(k, 0.0) for e in per_encoder.values()))  # fmt: skip
+        lines += ["", "per encoder (the units that ended in runs that logged them; seconds summed over workers):",
+                  f"{'encoder':<24}{'units':>6}{'seconds':>10}" + "".join(f"{k:>17}" for k in stages)]  # fmt: skip
+        for enc, e in sorted(per_encoder.items(), key=lambda kv: -kv[1]["seconds"]):
+            lines.append(f"{enc:<24}{e['units']:>6}{e['seconds']:>10.0f}"
+                         + "".join(f"{e['stages'].get(k, 0.0):>17.0f}" for k in stages))  # fmt: skip
     return "\n".join(lines)
+
+
+def encoder_costs(costs: list[dict]) -> dict[str, dict]:
+    """encoder -> {units, seconds, stages: {top stage: seconds}} over the ended units of every cost line that has
+    ``per_unit`` (lines written before it existed have none and are left out)."""
+    out: dict[str, dict] = {}
+    for c in costs:
+        for u in c.get("per_unit") or []:
+            e = out.setdefault(u["encoder"] or "?", {"units": 0, "seconds": 0.0, "stages": {}})
+            e["units"] += 1
+            e["seconds"] += float(u["seconds"])
+            for k, v in u["stages"].items():
+                if "/" not in k:
+                    e["stages"][k] = e["stages"].get(k, 0.0) + float(v["s"])
+    return out
 
 
 @contextmanager
