@@ -470,7 +470,15 @@ def test_an_interrupted_sweep_records_its_cost_so_far(tmp_path, monkeypatch):
         time.sleep(5)
         raise AssertionError("SIGTERM did not interrupt the sweep")
 
+    real_record = sweep_module.record_cost
+
+    def record_while_signalled_again(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)  # timeout(1) signals the command, then its process group: twice
+        time.sleep(0.5)  # the second signal's handler runs here, before the line is written
+        return real_record(*args, **kwargs)
+
     monkeypatch.setattr(sweep_module, "run_sweep", stopped_after_one_unit)
+    monkeypatch.setattr(sweep_module, "record_cost", record_while_signalled_again)
     before = signal.getsignal(signal.SIGTERM)
     with pytest.raises(KeyboardInterrupt), contextlib.redirect_stdout(io.StringIO()):
         cmd_sweep(sweep_args(config))

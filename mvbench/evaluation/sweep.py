@@ -463,7 +463,10 @@ def encoder_costs(costs: list[dict]) -> dict[str, dict]:
 @contextmanager
 def _sigterm_interrupts():
     """Within the block, SIGTERM (a session or job scheduler ending the process) raises KeyboardInterrupt, as
-    Ctrl-C does, so that the run's cost is recorded before it stops (on the main thread only)."""
+    Ctrl-C does, so that the run's cost is recorded before it stops (on the main thread only). Only the first:
+    ``timeout`` sends its signal to the command and then to the command's whole process group, so the sweep
+    gets it twice, and a second KeyboardInterrupt raised while the first is being handled lost the run's cost
+    line; later ones are ignored until the block ends."""
     import signal
     import threading
 
@@ -472,6 +475,7 @@ def _sigterm_interrupts():
         return
 
     def interrupt(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one interruption: the cost line is written undisturbed
         raise KeyboardInterrupt
 
     previous = signal.signal(signal.SIGTERM, interrupt)
