@@ -228,6 +228,17 @@ class MultiViewEnv(gym.Env):
         self._t = 0
         return self._observe(False, {})
 
+    def set_jitter(self, jitter: str | Mapping[str, Any] | None) -> None:
+        """Replace the views' jitter: ``jitter`` as the constructor takes it (a preset, a ``"param=lo:hi"`` string,
+        ranges, or ``{view: spec}``), checked the same way; it applies from the next :meth:`reset` on.
+
+        A reset leaves nothing of earlier episodes behind (every backend's episode from a reused env equals a
+        fresh env's, tests/test_env_reuse.py), so the closed loop keeps its envs across a config's cells and
+        changes only their jitter (a turned camera, ``front@+20``, is a shifted jitter) instead of making new
+        ones, which cost more than a short episode (robosuite: about 2 s each)."""
+        self.jitters = _resolve_jitter(jitter, self.task_spec.views, self.views)
+        self._common_kwargs["jitter"] = jitter
+
     def step(self, action):
         """One control step. Actions outside the action space are clipped by the backend; an action of
         another shape, or with NaN or inf in it, is refused (it would make the simulation unstable)."""

@@ -13,6 +13,7 @@ An episode succeeds when ``info["success"]`` is set before the env's horizon.
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -95,7 +96,13 @@ def make_eval_env(env_id: str, vs: ViewSet, jitter: str, width: int = 64, qualit
 
 def view_shift(env_id: str, train: Sequence[ViewSet], evaluated: ViewSet, width: int = 64) -> float:
     """Angular distance (degrees) between the eval view set and the nearest train set's cameras,
-    mean over matching slots, at the nominal pose (the start of seed 0's episode, no jitter)."""
+    mean over matching slots, at the nominal pose (the start of seed 0's episode, no jitter). Remembered
+    per process: it makes an env per view set, which costs more than it computes."""
+    return _view_shift(env_id, tuple(train), evaluated, width)
+
+
+@functools.lru_cache(maxsize=256)
+def _view_shift(env_id: str, train: tuple[ViewSet, ...], evaluated: ViewSet, width: int) -> float:
     poses = {}
     for vs in [*train, evaluated]:
         env = gym.make(env_id, views=list(vs.views), width=width, height=width,

@@ -37,13 +37,12 @@ from mvbench.evaluation.closed_loop import (
     SPLITS,
     ViewSet,
     eval_seeds,
-    make_eval_env,
     parse_view_sets,
     run_episodes,
     view_shift,
 )
 from mvbench.evaluation.conditioning import CONDITIONS, camera_dim, episode_camera_input
-from mvbench.evaluation.env_threads import EnvThreads
+from mvbench.evaluation.env_pool import EnvPool
 from mvbench.evaluation.features import episode_features, episode_latents, prompt_latents
 from mvbench.evaluation.frozen import check_init_seed, check_input, identity_id, load_frozen
 from mvbench.evaluation.policies import PROTOCOLS, policy_class
@@ -545,6 +544,7 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
     steps = cell_steps(p)
     bar = tqdm(total=len(todo) * cfg.episodes * len(steps), desc=f"evaluate {cfg.encoder}", unit="ep",
                disable=not progress)  # fmt: skip
+    pool = EnvPool(cfg.env, cfg.eval_jitter, cfg.width, cfg.quality, cfg.eval_scene, min(EPISODE_BATCH, cfg.episodes))
     try:
         for seed in cfg.seeds:
             mine = [c for c in todo if c.seed == seed]
@@ -552,15 +552,17 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
                 continue
             policies = trained_policy(p, encoder, seed, demos_fn, progress)
             for cell in mine:
-                _run_cell(p, cell, encoder, policies, steps, bar)
+                _run_cell(p, cell, encoder, policies, steps, bar, pool)
     finally:
+        pool.close()
         bar.close()
         demos_cache.clear()
         release_memory()  # a worker evaluates many configs in one process: see mvbench.host.release_memory
     return _collect_rows(out, planned)
 
 
-def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: list[int], bar) -> None:
+def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: list[int], bar,
+              pool: EnvPool) -> None:  # fmt: skip
     cfg, out = p.cfg, Path(p.cfg.out)
     path = cell_path(out, cell.hash)
     with file_lock(out / "locks" / f"{cell.hash}.lock", blocking=False) as mine:
@@ -568,8 +570,7 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
             bar.update(cfg.episodes * len(steps))
             return
         t0 = time.perf_counter()
-        envs = EnvThreads(lambda: make_eval_env(cfg.env, cell.vs, cfg.eval_jitter, cfg.width, cfg.quality, cfg.eval_scene),
-                          min(EPISODE_BATCH, cfg.episodes))  # fmt: skip
+        envs = pool.envs(cell.vs)  # the config's envs for these views, their jitter set to this cell's
         prompt_env = None
         prompts = None
         if cell.prompt_view:
@@ -589,7 +590,6 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
                                                  eval_seeds(cell.seed, cfg.episodes, cfg.split), prompts, on_episode=tick,
                                                  condition=cfg.condition)  # fmt: skip
         finally:
-            envs.close()
             if prompt_env is not None:
                 prompt_env.close()
         shift = view_shift(cfg.env, p.train_sets, cell.vs, cfg.width)

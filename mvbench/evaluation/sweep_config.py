@@ -28,11 +28,12 @@ from mvbench.sim.render import get_quality
 LIST_KEYS = ("encoders", "envs", "pretrain_seeds", "seeds", "protocols", "evaluations")
 SETTING_KEYS = ("demos", "episodes", "budget", "curve", "width", "quality", "prompt_views", "prompt_k", "split",
                 "device")  # fmt: skip
-TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", "pair_seeds", "pretrain_on", *SETTING_KEYS)
+TOP_KEYS = ("out", *LIST_KEYS, "pretrain_steps", "pair_seeds", "pretrain_on", "pretrain_per_task", *SETTING_KEYS)
 #: ``pretrain_on``: ``per-task`` (each env's checkpoint pretrained on its own demos) or ``all`` (one checkpoint per
 #: encoder, seed and budget, pretrained on the demos of every env of the sweep and evaluated on each: R3M's and
 #: VC-1's setting, and the sweep's cost lever); an encoder that cannot pretrain on several tasks
-#: (``multi_task = False``; none of mvbench's own) stays per task.
+#: (``multi_task = False``; none of mvbench's own) stays per task, as do the pretrained encoders listed in
+#: ``pretrain_per_task`` (v2: ``supervised-state``, whose target is one task's privileged state).
 PRETRAIN_ON = ("per-task", "all")
 REQUIRED_KEYS = ("out", "encoders", "envs")
 #: Keys of one entry of ``evaluations``: what the policy is trained on and what it is evaluated on (views,
@@ -364,7 +365,14 @@ def _parse(path: str, data: dict) -> Sweep:
     pretrain_on = data.get("pretrain_on", "per-task")
     if pretrain_on not in PRETRAIN_ON:
         raise unknown("pretrain_on", pretrain_on, PRETRAIN_ON)
-    multi = [e for e in pretrained if pretrain_on == "all" and getattr(encoder_class(e), "multi_task", True)]
+    per_task = data.get("pretrain_per_task", [])
+    if not isinstance(per_task, list) or not all(isinstance(e, str) for e in per_task):
+        raise MvbenchError(f"pretrain_per_task must be a list of encoder ids; got {per_task!r}")
+    for e in per_task:
+        if e not in pretrained:
+            raise unknown("encoder in pretrain_per_task (the sweep's pretrained encoders)", e, pretrained)
+    multi = [e for e in pretrained if pretrain_on == "all" and e not in per_task
+             and getattr(encoder_class(e), "multi_task", True)]  # fmt: skip
     evaluations, settings = _evaluations(data["evaluations"], data["encoders"], data["envs"]), _settings(data)
     # Seed-major order: the encoders with nothing to pretrain first, then every pretrained encoder's units of
     # the first pretraining seed, then of the next, so that a sweep stopped part-way (it runs over days) has
