@@ -13,6 +13,11 @@ camera from (a turned view is a shifted jitter), so one group per set of view na
 set before each cell (:meth:`~mvbench.envs.contract.MultiViewEnv.set_jitter`). The episodes are unchanged: a
 reset leaves nothing of earlier episodes behind, and episode i of a cell still runs in env i of its group
 (tests/test_env_reuse.py).
+
+One group is alive at a time (asking for another closes it), so no more envs are held than when each cell made
+its own: ten robosuite envs hold about 4 GB here (LiftWide; Meta-World's about 1.6 GB), and two groups of them per
+worker ran a 2-worker sweep's machine out of memory. A config's cells come view by view (``front``, its turned
+and jittered conditions, then ``left``), so this keeps nearly all of the saving.
 """
 
 from __future__ import annotations
@@ -28,7 +33,8 @@ def _set_jitter(env, jitter) -> None:
 
 
 class EnvPool:
-    """One :class:`EnvThreads` group of ``n`` envs per set of view names, made when first asked for."""
+    """An :class:`EnvThreads` group of ``n`` envs for one set of view names at a time, made when first asked for
+    and kept until another set is asked for."""
 
     def __init__(self, env_id: str, jitter: str, width: int, quality: str, scene: str, n: int):
         self.env_id, self.jitter, self.width, self.quality, self.scene, self.n = env_id, jitter, width, quality, scene, n
@@ -42,6 +48,7 @@ class EnvPool:
         key = tuple(vs.views)
         group = self._groups.get(key)
         if group is None:
+            self.close()  # one group alive at a time: envs are large (robosuite's about 400 MB each)
             with timed("envs"):
                 group = EnvThreads(lambda: make_eval_env(self.env_id, vs, self.jitter, self.width, self.quality,
                                                          self.scene), self.n)  # fmt: skip
