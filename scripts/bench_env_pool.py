@@ -8,13 +8,17 @@ Each arm runs ``mvbench evaluate`` on one config (v2's five view conditions of `
 validation episodes each, one policy seed) into its own results directory; the demos, features and policy are
 cached by the first arm, so both arms time the same work: the cells. Reported per arm: the sum of the cells'
 ``wall_s`` (env making, episodes, the view shift) and the envs made; the arms alternate ``--repeats`` times, and
-the rows of both arms must be identical but for their times.
+the rows of both arms must be identical but for their times. As in a sweep unit, the envs are stepped on the
+calling thread (``MVBENCH_EPISODE_THREADS=1``) and torch has one thread. The per-cell arm returns freed memory to
+the system after each cell's envs are closed (:func:`mvbench.host.release_memory`): without it, ten LiftWide envs
+made and closed per cell grew this process past 10 GB.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -22,6 +26,7 @@ from pathlib import Path
 from mvbench.evaluation import env_pool
 from mvbench.evaluation.evaluate import EvalConfig, evaluate
 from mvbench.evaluation.results import provenance
+from mvbench.host import release_memory
 from mvbench.storage import write_atomic
 
 VOLATILE = ("date", "wall_s", "git_sha")
@@ -37,6 +42,7 @@ def run(cfg: EvalConfig, per_cell: bool) -> dict:
 
     def fresh(self, vs):  # the closed loop before the pool: a new group of envs for every cell
         self.close()
+        release_memory()
         return real_envs(self, vs)
 
     env_pool.EnvPool.__init__ = init
@@ -62,6 +68,10 @@ def main(argv=None) -> None:
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
+    os.environ.setdefault("MVBENCH_EPISODE_THREADS", "1")  # a sweep unit's setting (mvbench.evaluation.sweep)
+    import torch
+
+    torch.set_num_threads(1)
     arms: dict[str, list[dict]] = {"per cell": [], "pooled": []}
     with tempfile.TemporaryDirectory() as tmp:
         base = dict(encoder=args.encoder, env=args.env, train_views="front", eval_views=args.eval_views,
