@@ -149,3 +149,26 @@ def test_one_env_thread_is_the_calling_thread():
     assert group.call(lambda env, a: env.step(a), [(2, "a"), (0, "b")]) == ["a", "b"]
     group.close()
     assert set(where) == {threading.get_ident()} and len(where) == 5
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_closing_a_group_frees_envs_held_by_reference_cycles(threads):
+    """robosuite's envs hold themselves in cycles, which reference counting never frees: closing the group
+    collects them, or a closed loop that makes envs per cell grows by gigabytes."""
+    import gc
+    import weakref
+
+    from mvbench.evaluation.env_threads import EnvThreads
+
+    class Env(gym.Env):
+        def __init__(self):
+            self.me = self  # a cycle, as robosuite's objects make
+
+    gc.disable()  # no automatic collection may free them meanwhile
+    try:
+        group = EnvThreads(Env, 3, threads=threads)
+        refs = [weakref.ref(env) for env in group.envs]
+        group.close()
+        assert all(r() is None for r in refs)
+    finally:
+        gc.enable()

@@ -116,7 +116,13 @@ class EnvThreads(EnvGroup):
         return [f.result() for f in futures]
 
     def close(self) -> None:
-        """Close every env on its own thread, then end the threads."""
+        """Close every env on its own thread, end the threads, and collect the envs' reference cycles.
+
+        A closed robosuite env is held by cycles among its own objects, which reference counting never frees:
+        ten LiftWide envs made and closed three times grew a process from 1.7 to 3.6 GB until ``gc.collect``
+        ran (0.6 GB after it), and a closed loop that made ten per cell grew past 12 GB over five cells."""
+        import gc
+
         try:
             for f in [self._submit(i, env.close) for i, env in enumerate(self.envs)]:
                 f.exception()
@@ -124,3 +130,4 @@ class EnvThreads(EnvGroup):
             self.envs = []
             for pool in self._pools:
                 pool.shutdown(wait=True)
+            gc.collect()
