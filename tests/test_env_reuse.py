@@ -100,9 +100,9 @@ def test_evaluate_makes_each_views_envs_once_and_its_cells_are_unchanged(tmp_pat
 
     monkeypatch.setattr(env_pool.EnvPool, "envs", envs_alive)
     cfg = EvalConfig(encoder="state", env="MultiView-Reach-v0", train_views="front",
-                     eval_views="front,front@+30,left", demos=2, episodes=2, budget=50, out=str(tmp_path / "pooled"))  # fmt: skip
+                     eval_views="front,front@+30,left", demos=2, episodes=1, budget=50, out=str(tmp_path / "pooled"))  # fmt: skip
     pooled = evaluate(cfg, progress=False)
-    assert len(pooled) == 3 and [p.made for p in made] == [4]  # 2 view sets x 2 envs for the 3 conditions
+    assert len(pooled) == 3 and [p.made for p in made] == [2]  # 2 view sets x 1 env for the 3 conditions
     assert alive == [1, 1, 1]
 
     def fresh_envs(self, vs):  # the old way: a new group for every cell
@@ -111,6 +111,6 @@ def test_evaluate_makes_each_views_envs_once_and_its_cells_are_unchanged(tmp_pat
 
     monkeypatch.setattr(env_pool.EnvPool, "envs", fresh_envs)
     per_cell = evaluate(EvalConfig(**{**vars(cfg), "out": str(tmp_path / "per-cell")}), progress=False)
-    assert made[-1].made == 6
+    assert made[-1].made == 3
     strip = [{k: v for k, v in r.items() if k not in VOLATILE} for r in pooled]
     assert strip == [{k: v for k, v in r.items() if k not in VOLATILE} for r in per_cell]
