@@ -71,7 +71,10 @@ def to_markdown(result: dict) -> str:
                   "or incomplete), method of moments on the nested cross (mvbench/reports/variance.py):", "",
                   f"- pretraining seed SD {v['sd_pretrain']:.3f}, policy seed SD {v['sd_policy']:.3f}, binomial SD "
                   f"{v['sd_binomial']:.3f};",
-                  f"- the policy seed's share of the seeds' variance: {v['policy_share']:.2f}."]  # fmt: skip
+                  "- the policy seed's share of the seeds' variance: " + (
+                      f"{v['policy_share']:.2f}." if v["policy_share"] is not None else
+                      "undefined: both seed components are estimated at or below 0 (the episodes' binomial noise "
+                      "is all the spread these cells resolve).")]  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

@@ -56,3 +56,23 @@ def test_the_power_analysis_counts_policy_seeds_apart_from_checkpoints():
     more = mod.detectable_nested(0.15, 0.08, 10, 5, 3, 5, 300)
     floor = mod.detectable_nested(0.15, 0.0, 10**9, 5, 10**9, 5, 300)  # only the checkpoints' spread left
     assert floor < more < one
+
+
+def test_the_budget_page_says_when_no_seed_variance_is_resolved():
+    """scripts/v2_budgets.py: when both seed components are estimated at or below 0 the policy seed's share is
+    undefined, and the page says so instead of failing (the budget sweep's cells at 10 episodes did this)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "scripts" / "v2_budgets.py"
+    spec = importlib.util.spec_from_file_location("v2_budgets", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    result = {"git_sha": "0" * 40, "source": "runs/x", "cells": 4,
+              "budgets": {"tcn": {"budgets": {300: {"mean": 0.4, "sd_runs": None, "runs": 1, "cells": 2}}, "chosen": 300}},
+              "variance": {"groups": 3, "skipped": 1, "sd_pretrain": 0.0, "sd_policy": 0.0, "sd_binomial": 0.13,
+                           "policy_share": None}}  # fmt: skip
+    page = mod.to_markdown(result)
+    assert "share of the seeds' variance: undefined" in page and "| tcn | 300 | 1 | 0.400 |  | **yes** |" in page
+    result["variance"]["policy_share"] = 0.25
+    assert "share of the seeds' variance: 0.25." in mod.to_markdown(result)
