@@ -13,7 +13,9 @@
 #
 # Across sessions, from a clean checkout: the finished cells and the cost lines are kept in
 # docs/evidence/v2-budgets-sweep/; `bash scripts/sweep_session.sh leaderboard/sweeps/v2-budgets.yaml SECONDS` restores
-# them, resumes, and keeps them again (docs/sweeps.md). Started 2026-12-24 at d4a21a1.
+# them, resumes, and keeps them again (docs/sweeps.md). Started 2026-12-24 at d4a21a1. One run's cost line is
+# missing: the run at b92781e (2026-12-25, about 1300 s of wall time, one unit ended) was stopped by a SIGTERM
+# that timeout(1) delivered twice, and the second interrupted the writing of its line (fixed at 7b1a9a3).
 #
 # The tasks and demo counts are leaderboard/tasks.md's admitted ones.
 out: runs/v2-budgets
