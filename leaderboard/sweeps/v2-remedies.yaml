@@ -22,6 +22,8 @@ demos: {MultiView-PickPlace-v0: 600, MultiView-Push-v1: 300, MultiView-LiftWide-
 pretrain_on: all
 pretrain_per_task: [supervised-state]   # as v2.yaml: the same checkpoints
 pretrain_seeds: [0, 1, 2, 3, 4]
+# chosen on validation episodes by scripts/v2_budgets.py (docs/evidence/v2-budgets.md): the higher budget for each
+pretrain_steps: {tcn: 600, vanp: 800, mae: 3000, vipila: 600, mv-mae: 1500}
 seeds: [0, 1, 2, 3, 4]
 pair_seeds: true
 split: test

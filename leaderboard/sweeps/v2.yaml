@@ -1,5 +1,7 @@
-# Leaderboard v2 (issue "Leaderboard v2"): the core sweep. NOT YET RUN; the budgets below are placeholders until
-# scripts/v2_budgets.py has chosen them on validation episodes (leaderboard/sweeps/v2-budgets.yaml).
+# Leaderboard v2 (issue "Leaderboard v2"): the core sweep. Started 2026-12-25 with the encoders that need no
+# budget (state, blind, pixels, random-cnn, imagenet-effnet-lite0, supervised-state), whose cost lines plan the
+# rest; the pretraining budgets were chosen on validation episodes (leaderboard/sweeps/v2-budgets.yaml,
+# docs/evidence/v2-budgets.md). Kept across sessions in docs/evidence/v2-sweep/ (scripts/sweep_session.sh).
 #
 # The tasks are leaderboard/tasks.md's admitted ones, each with the demo count it was admitted at. Every encoder
 # of v1, the positive control (supervised-state) and the ImageNet encoder, over paired runs: run i is pretraining
@@ -23,6 +25,8 @@ demos: {MultiView-PickPlace-v0: 600, MultiView-Push-v1: 300, MultiView-LiftWide-
 pretrain_on: all
 pretrain_per_task: [supervised-state]
 pretrain_seeds: [0, 1, 2, 3, 4]
+# chosen on validation episodes by scripts/v2_budgets.py (docs/evidence/v2-budgets.md): the higher budget for each
+pretrain_steps: {tcn: 600, vanp: 800, mae: 3000, vipila: 600, mv-mae: 1500}
 seeds: [0, 1, 2, 3, 4]
 pair_seeds: true
 split: test
