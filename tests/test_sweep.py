@@ -295,6 +295,7 @@ def test_the_sweep_records_where_its_time_went(local_sweep):
     assert "where the time went" in printed and "episodes" in printed
     # each ended unit's own stages and encoder, which sum to the line's stages
     assert len(cost["per_unit"]) == 3 and all(u["encoder"] and u["seconds"] > 0 for u in cost["per_unit"])
+    assert sorted(u["cells_run"] for u in cost["per_unit"]) == [0, 1, 1]  # the failed unit wrote none
     assert sum(u["stages"]["episodes"]["s"] for u in cost["per_unit"] if "episodes" in u["stages"]) == pytest.approx(
         cost["stages"]["episodes"]["s"])
 
@@ -328,6 +329,7 @@ def test_a_resumed_sweep_redoes_only_the_missing_cell(local_sweep, tmp_path, mvb
     kept = mtimes(out)
     results = run_sweep(sweep, workers=1, progress=False)
     assert all(r.ok for r in results) and [r.cells for r in results] == [1, 1]
+    assert [r.cells_run for r in results] == [1, 0]  # what each unit computed: state's lost cell, nothing else
     assert cells(out) == before  # recomputed identically, nothing missing, nothing extra
     now = mtimes(out)
     assert {k: v for k, v in now.items() if k != lost} == kept  # the finished cell was not recomputed
@@ -526,3 +528,25 @@ def test_sweep_cost_sums_the_runs_of_a_resumed_sweep(tmp_path, capsys):
     out = capsys.readouterr().out
     assert re.search(r"^tcn\s+2\s+1700\s+1100\s+250$", out, re.M)  # pretraining first: the larger column
     assert re.search(r"^state\s+1\s+60\s+0\s+50$", out, re.M)
+
+
+def test_sweep_cost_projects_the_rest_at_the_cost_per_cell_measured(tmp_path):
+    """The projection prices each encoder's cells left at the worker-seconds per cell its ended units took,
+    leaves out the units that computed nothing (all kept), and names the encoders it cannot price yet."""
+    from mvbench.evaluation.sweep import cost_projection, format_projection
+
+    config = write_config(tmp_path / "sweep.yaml", encoders=["state", "random-cnn", "pixels"], seeds=[0, 1, 2, 3])
+    sweep = load_sweep(config)
+    assert [u.cells for u in sweep.units] == [4, 4, 4]
+    units = [{"encoder": "state", "seconds": 300.0, "cells": 4, "cells_run": 3},
+             {"encoder": "random-cnn", "seconds": 100.0, "cells": 1, "cells_run": 1},
+             {"encoder": "random-cnn", "seconds": 5.0, "cells": 1, "cells_run": 0}]  # fmt: skip
+    costs = [{"wall_s": 1800.0, "per_unit": units}, {"wall_s": 3600.0}]  # an older line without per_unit
+    proj = cost_projection(sweep, costs, {"state": 4, "random-cnn": 2}, workers=2)
+    by = {r["encoder"]: r for r in proj["rows"]}
+    assert by["state"]["left"] == 0 and by["state"]["s_per_cell"] == 100.0
+    assert by["random-cnn"]["left"] == 2 and by["random-cnn"]["s_per_cell"] == 100.0
+    assert by["pixels"]["s_per_cell"] is None and proj["unpriced"] == ["pixels"]
+    assert proj["left_wall_s"] == 100.0 and proj["wall_so_far_s"] == 5400.0  # 2 cells x 100 s over 2 workers
+    text = format_projection(proj)
+    assert "1.50 h logged; the priced rest about 0.03 h more, 1.53 h in all; not yet priced: pixels (4 cells left)" in text

@@ -561,6 +561,10 @@ def evaluate(cfg: EvalConfig, progress: bool = True) -> list[dict]:
     return _collect_rows(out, planned)
 
 
+CELLS_WRITTEN = [0]
+"""Cells this process has computed and written, in all (a sweep unit's cost line counts its own from it)."""
+
+
 def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: list[int], bar,
               pool: EnvPool) -> None:  # fmt: skip
     cfg, out = p.cfg, Path(p.cfg.out)
@@ -595,6 +599,7 @@ def _run_cell(p: Plan, cell: Cell, encoder, policies: dict[int, Policy], steps: 
         shift = view_shift(cfg.env, p.train_sets, cell.vs, cfg.width)
         history = getattr(policies[p.budget], "history", None)
         write_row(out, _row(p, cell, encoder, results, shift, time.perf_counter() - t0, history))
+        CELLS_WRITTEN[0] += 1
 
 
 class MissingCellsError(MvbenchError):

@@ -18,6 +18,7 @@ failed with its error line, and the others go on.
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 import time
@@ -52,6 +53,8 @@ class UnitResult:
     """The unit's error, one line (the traceback is in ``OUT/failures/``)."""
     timing: dict | None = None
     """Where the unit's time went (:func:`mvbench.timing.snapshot` of its worker)."""
+    cells_run: int = 0
+    """Of ``cells``, those this run computed (the rest were finished before it started)."""
 
 
 def _error_line(exc: BaseException) -> str:
@@ -75,13 +78,14 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
 
     torch.set_num_threads(1)
     from mvbench import timing
-    from mvbench.evaluation.evaluate import evaluate
+    ev = importlib.import_module("mvbench.evaluation.evaluate")  # the module (the package exports its function)
     from mvbench.host import release_memory
     from mvbench.train.quick import default_checkpoint
 
     timing.reset()  # a pool worker runs several units: each reports its own
 
     t0 = time.perf_counter()
+    written = ev.CELLS_WRITTEN[0]  # this process's count: what the unit adds to it, it computed
     log = _failure_log(unit.configs[0].out, unit)
     try:
         kept = _kept_cells(unit)
@@ -101,14 +105,15 @@ def run_unit(unit: Unit, cache: str) -> UnitResult:
                 deferred.add(id(cfg))  # do the rest first, once, rather than wait on its lock
                 todo.append(cfg)
                 continue
-            cells += len(evaluate(replace(cfg, checkpoint=checkpoint), progress=False))
+            cells += len(ev.evaluate(replace(cfg, checkpoint=checkpoint), progress=False))
     except Exception as exc:
         log.parent.mkdir(parents=True, exist_ok=True)
         log.write_text(traceback.format_exc())
         return UnitResult(unit.name, False, seconds=time.perf_counter() - t0, error=_error_line(exc),
                           timing=timing.snapshot())  # fmt: skip
     log.unlink(missing_ok=True)
-    return UnitResult(unit.name, True, cells, time.perf_counter() - t0, timing=timing.snapshot())
+    return UnitResult(unit.name, True, cells, time.perf_counter() - t0, timing=timing.snapshot(),
+                      cells_run=ev.CELLS_WRITTEN[0] - written)  # fmt: skip
 
 
 def _demos_busy(cfg) -> bool:
@@ -400,7 +405,8 @@ def record_cost(sweep: Sweep, results: list[UnitResult], wall: float, backend: s
              "units": len(results), "failed": sum(not r.ok for r in results), "interrupted": interrupted,
              "stages": timing.merge(r.timing or {} for r in results),
              "per_unit": [{"unit": r.unit, "encoder": encoder_of.get(r.unit), "ok": r.ok, "seconds": r.seconds,
-                           "stages": r.timing or {}} for r in results]}  # fmt: skip
+                           "cells": r.cells, "cells_run": r.cells_run, "stages": r.timing or {}}
+                          for r in results]}  # fmt: skip
     path = Path(sweep.out) / COST_LOG
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "a") as f:
@@ -460,6 +466,50 @@ def encoder_costs(costs: list[dict]) -> dict[str, dict]:
     return out
 
 
+def cost_projection(sweep: Sweep, costs: list[dict], kept: dict[str, int], workers: int) -> dict:
+    """What the rest of ``sweep`` will take at the cost per cell its ended units measured.
+
+    Per encoder, the worker-seconds per computed cell are the seconds of the ended units that computed cells
+    (``cells_run`` of their cost lines; lines written before it was recorded are left out) over those cells;
+    the cells left (planned minus ``kept``, the encoder's result files in ``OUT``) cost that much each, and the
+    sum over encoders divided by ``workers`` is the wall time left. A unit resumed from a part-trained
+    checkpoint costs less than a whole one, so the projection leans low while such units dominate; an encoder
+    none of whose units has ended is not priced (named in ``unpriced``)."""
+    measured: dict[str, list[float]] = {}
+    for c in costs:
+        for u in c.get("per_unit") or []:
+            if u.get("cells_run"):
+                m = measured.setdefault(u["encoder"], [0.0, 0])
+                m[0] += float(u["seconds"])
+                m[1] += int(u["cells_run"])
+    rows = []
+    for enc in dict.fromkeys(u.encoder for u in sweep.units):
+        planned = sum(u.cells for u in sweep.units if u.encoder == enc)
+        left = max(planned - kept.get(enc, 0), 0)
+        seconds, n = measured.get(enc, (0.0, 0))
+        per_cell = seconds / n if n else None
+        rows.append({"encoder": enc, "planned": planned, "left": left, "s_per_cell": per_cell,
+                     "left_s": None if per_cell is None else left * per_cell})  # fmt: skip
+    return {"workers": workers, "rows": rows, "wall_so_far_s": sum(c["wall_s"] for c in costs),
+            "left_wall_s": sum(r["left_s"] for r in rows if r["left_s"] is not None) / workers,
+            "unpriced": [r["encoder"] for r in rows if r["left"] and r["s_per_cell"] is None]}  # fmt: skip
+
+
+def format_projection(proj: dict) -> str:
+    lines = [f"projection (the worker-seconds per cell measured so far, {proj['workers']} workers):",
+             f"{'encoder':<24}{'planned':>8}{'left':>7}{'s/cell':>9}{'left h':>9}"]  # fmt: skip
+    for r in proj["rows"]:
+        per, left = r["s_per_cell"], r["left_s"]
+        lines.append(f"{r['encoder']:<24}{r['planned']:>8}{r['left']:>7}" + (f"{per:>9.0f}" if per is not None else
+                     f"{'-':>9}") + (f"{left / 3600 / proj['workers']:>9.2f}" if left is not None else f"{'-':>9}"))  # fmt: skip
+    so_far, more = proj["wall_so_far_s"] / 3600, proj["left_wall_s"] / 3600
+    tail = f"{so_far:.2f} h logged; the priced rest about {more:.2f} h more, {so_far + more:.2f} h in all"
+    if proj["unpriced"]:
+        cells = sum(r["left"] for r in proj["rows"] if r["encoder"] in proj["unpriced"])
+        tail += f"; not yet priced: {', '.join(proj['unpriced'])} ({cells} cells left)"
+    return "\n".join(lines + [tail])
+
+
 @contextmanager
 def _sigterm_interrupts():
     """Within the block, SIGTERM (a session or job scheduler ending the process) raises KeyboardInterrupt, as
@@ -492,7 +542,15 @@ def cmd_sweep(args: SweepOptions) -> int:
     check_backend(args.backend, args.workers, args.address)
     sweep = only_encoders(load_sweep(args.config), args.encoders)
     if args.cost:
-        print(format_costs(read_costs(sweep.out)))
+        costs = read_costs(sweep.out)
+        print(format_costs(costs))
+        if costs:
+            from mvbench.evaluation.results import read_rows
+
+            kept: dict[str, int] = {}
+            for r in read_rows([sweep.out]):
+                kept[r["encoder"]] = kept.get(r["encoder"], 0) + 1
+            print("\n" + format_projection(cost_projection(sweep, costs, kept, costs[-1].get("workers") or 1)))
         return 0
     print(format_plan(sweep))
     if args.dry_run:
