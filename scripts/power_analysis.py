@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -32,6 +33,7 @@ import numpy as np
 from scipy.stats import norm
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # scripts/v2_cost_model.py
 ARCHIVE = REPO / "docs" / "evidence" / "published-sweep"
 BUDGET_S = 12 * 3600
 WORKERS = 2
@@ -91,7 +93,17 @@ def detectable_nested(sd_pretrain: float, sd_policy: float, n: int, checkpoints:
     return (norm.isf(ALPHA / m / 2) + norm.isf(1 - POWER)) * math.sqrt(var)
 
 
-def nested_designs(nc: dict, cost: dict, encoders: int, pretrained: int, tasks: int, conditions: int) -> list[dict]:
+def v1_wall(cost: dict, encoders: int, pretrained: int, tasks: int, conditions: int):
+    """Wall seconds of a design at v1's cost per episode and per pretraining (every encoder alike)."""
+
+    def wall(checkpoints: int, seeds: int, n: int) -> float:
+        episode_s = encoders * tasks * conditions * checkpoints * seeds * n * cost["s_per_episode"]
+        return (episode_s + pretrained * checkpoints * cost["s_per_pretraining"]) / WORKERS
+
+    return wall
+
+
+def nested_designs(nc: dict, wall_of, encoders: int, tasks: int) -> list[dict]:
     """Designs of P checkpoints x S policy seeds x n episodes, from the nested components ``nc``
     (:func:`mvbench.reports.variance.nested_components`): more policy seeds cost no pretraining."""
     pairs = encoders * (encoders - 1) // 2
@@ -100,28 +112,47 @@ def nested_designs(nc: dict, cost: dict, encoders: int, pretrained: int, tasks: 
     for checkpoints in (3, 4, 5, 6, 8):
         for seeds in (1, 2, 3):
             for n in (10, 20, 30):
-                episode_s = encoders * tasks * conditions * checkpoints * seeds * n * cost["s_per_episode"]
-                wall = (episode_s + pretrained * checkpoints * cost["s_per_pretraining"]) / WORKERS
+                wall = wall_of(checkpoints, seeds, n)
                 d = detectable_nested(nc["sd_pretrain"], nc["sd_policy"], n, checkpoints, seeds, tasks, m)
                 out.append({"checkpoints": checkpoints, "policy_seeds": seeds, "episodes": n,
                             "wall_h": round(wall / 3600, 2), "fits": wall <= BUDGET_S, "detectable": round(d, 3)})  # fmt: skip
     return out
 
 
-def designs(vc: dict, cost: dict, encoders: int, pretrained: int, tasks: int, conditions: int) -> list[dict]:
+def designs(vc: dict, wall_of, encoders: int, tasks: int, conditions: int) -> list[dict]:
     pairs = encoders * (encoders - 1) // 2
     families = {"pooled, per condition": pairs, "pooled and per task, per condition": pairs * (1 + tasks),
                 "every condition, pooled and per task": pairs * (1 + tasks) * conditions}  # fmt: skip
     out = []
     for runs in (5, 6, 8, 10, 12, 16):
         for n in (10, 15, 20, 30, 50):
-            episode_s = encoders * tasks * conditions * runs * n * cost["s_per_episode"]
-            pretrain_s = pretrained * runs * cost["s_per_pretraining"]  # once per (encoder, seed): multi-task
-            wall = (episode_s + pretrain_s) / WORKERS
+            wall = wall_of(runs, 1, n)  # pretrained once per (encoder, seed): multi-task
             out.append({"runs": runs, "episodes": n, "wall_h": round(wall / 3600, 2), "fits": wall <= BUDGET_S,
                         "detectable": {k: round(detectable(vc["sd_run"], n, runs, tasks, m), 3)
                                        for k, m in families.items()}})  # fmt: skip
     return out
+
+
+def _fits(fits: bool | None) -> str:
+    return "?" if fits is None else "yes" if fits else "no"
+
+
+def _v2_cost_lines(model: dict) -> str:
+    """The md lines of v2's cost model: per encoder, where its figures come from."""
+    rows = [f"v2's cost per encoder (`scripts/v2_cost_model.py`, from `{model['sources']['v2']}` and "
+            f"`{model['sources']['budget']}`; worker-seconds):", "",
+            "| encoder | from | per episode | per task and run | pretraining per run |", "|---|---|---:|---:|---:|"]  # fmt: skip
+    for enc, m in model["per_encoder"].items():
+        rows.append(f"| {enc} | {m['source']} ({m['units']} units) | {m['episode_s']:.2f} | {m['fixed_s']:.0f} | "
+                    f"{m['pretrain_s']:.0f} |")  # fmt: skip
+    if model["missing"]:
+        rows += ["", f"Not yet measured, so left out of every wall time below: {', '.join(model['missing'])}. Each "
+                 "wall time is a lower bound, and whether a design fits is not known yet (`fits`: ?)."]  # fmt: skip
+    ratio = model["length_ratio"]
+    rows += ["", "The budget sweep's episodes were in view only; they are scaled by "
+             + (f"{ratio:.2f}, v2's mean episode length over its in-view one." if ratio else
+                "nothing yet (v2 has no image encoder's cells).")]  # fmt: skip
+    return "\n".join(rows)
 
 
 def main() -> None:
@@ -132,6 +163,8 @@ def main() -> None:
     ap.add_argument("--conditions", type=int, default=6)
     ap.add_argument("--encoders", type=int, default=11, help="v1's 9, supervised-state and imagenet-effnet-lite0")
     ap.add_argument("--pretrained", type=int, default=6, help="tcn, vanp, mae, vipila, mv-mae, supervised-state")
+    ap.add_argument("--v2-costs", action="store_true", help="price the designs with v2's own measured costs per "
+                    "encoder (scripts/v2_cost_model.py: v2's cost lines and the budget sweep's) instead of v1's")
     ap.add_argument("--components", help="scripts/v2_budgets.py's JSON: its nested variance components (pretraining "
                     "and policy seed apart) add designs with several policy seeds per checkpoint")  # fmt: skip
     args = ap.parse_args()
@@ -142,13 +175,23 @@ def main() -> None:
     cells = list(iter_cells(ARCHIVE / "cells.jsonl.gz"))
     lines = [json.loads(x) for x in (ARCHIVE / "sweep-cost.jsonl").read_text().splitlines() if x.strip()]
     vc, cost = variance_components(cells), costs(lines, cells)
-    table = designs(vc, cost, args.encoders, args.pretrained, args.tasks, args.conditions)
+    wall_of = v1_wall(cost, args.encoders, args.pretrained, args.tasks, args.conditions)
+    model = None
+    if args.v2_costs:
+        import v2_cost_model
+
+        model = v2_cost_model.load_model()
+        wall_of = lambda p, s, n: v2_cost_model.wall_s(model, p, s, n)  # noqa: E731
+    table = designs(vc, wall_of, args.encoders, args.tasks, args.conditions)
+    if model and model["missing"]:  # a lower bound: fitting is not known
+        for d in table:
+            d["fits"] = None if d["fits"] else False
     fitting = [d for d in table if d["fits"]]
     best = min(fitting, key=lambda d: d["detectable"]["pooled and per task, per condition"]) if fitting else None
     record = {"git_sha": git_sha(), "host": host_info(), "source": str(ARCHIVE.relative_to(REPO)),
               "variance": vc, "cost": cost, "encoders": args.encoders, "pretrained": args.pretrained,
               "tasks": args.tasks, "conditions": args.conditions, "budget_h": BUDGET_S / 3600, "workers": WORKERS,
-              "power": POWER, "alpha": ALPHA, "designs": table, "best": best}  # fmt: skip
+              "power": POWER, "alpha": ALPHA, "designs": table, "best": best, "v2_cost_model": model}  # fmt: skip
     Path(args.json).write_text(json.dumps(record, indent=2) + "\n")
     fams = list(table[0]["detectable"])
     md = ["# Power analysis for v2", "",
@@ -156,15 +199,17 @@ def main() -> None:
           f"`{record['source']}` ({len(cells)} cells); do not edit by hand.", "",
           f"- Variance of a run's success (median over {vc['groups']} groups of >= 3 runs, mean in [0.1, 0.9]): "
           f"between runs SD {vc['sd_run']:.3f}, binomial SD {vc['sd_binomial']:.3f} (total {vc['sd_total']:.3f}).",
-          f"- Cost: {cost['s_per_episode']:.2f} worker-s per evaluation episode (demos, encoding and policy training "
-          f"included), {cost['s_per_pretraining']:.0f} worker-s per pretraining run.",
+          (f"- Cost: {cost['s_per_episode']:.2f} worker-s per evaluation episode (demos, encoding and policy training "
+           f"included), {cost['s_per_pretraining']:.0f} worker-s per pretraining run (v1's, on its Meta-World tasks)."
+           if model is None else "- Cost: v2's own, per encoder (below)."),
           f"- Design: {args.encoders} encoders ({args.pretrained} pretrained once per seed on all tasks), {args.tasks}"
           f" tasks, {args.conditions} conditions, {WORKERS} workers, {BUDGET_S // 3600} h.", "",
+          *([] if model is None else [_v2_cost_lines(model), ""]),
           "Smallest difference in pooled success detected at 80% power (two-sided, Holm's first threshold):", "",
           "| runs | episodes | wall h | fits | " + " | ".join(fams) + " |",
           "|---:|---:|---:|---|" + "---:|" * len(fams)]  # fmt: skip
     for d in table:
-        md.append(f"| {d['runs']} | {d['episodes']} | {d['wall_h']} | {'yes' if d['fits'] else 'no'} | "
+        md.append(f"| {d['runs']} | {d['episodes']} | {d['wall_h']} | {_fits(d['fits'])} | "
                   + " | ".join(f"{d['detectable'][f]:.2f}" for f in fams) + " |")  # fmt: skip
     if best:
         md += ["", f"Best design within the budget (family: pooled and per task, per condition): {best['runs']} runs x "
@@ -172,7 +217,10 @@ def main() -> None:
                f"{best['detectable']['pooled and per task, per condition']:.2f}."]  # fmt: skip
     if args.components:
         nc = json.loads(Path(args.components).read_text())["variance"]
-        nested = nested_designs(nc, cost, args.encoders, args.pretrained, args.tasks, args.conditions)
+        nested = nested_designs(nc, wall_of, args.encoders, args.tasks)
+        if model and model["missing"]:
+            for d in nested:
+                d["fits"] = None if d["fits"] else False
         fit = [d for d in nested if d["fits"]]
         nbest = min(fit, key=lambda d: d["detectable"]) if fit else None
         record.update(components=args.components, nested=nested, nested_best=nbest)
@@ -184,7 +232,7 @@ def main() -> None:
                "detected (pooled and per task, per condition) by P checkpoints x S policy seeds x n episodes:", "",
                "| checkpoints | policy seeds | episodes | wall h | fits | detects |", "|---:|---:|---:|---:|---|---:|"]  # fmt: skip
         md += [f"| {d['checkpoints']} | {d['policy_seeds']} | {d['episodes']} | {d['wall_h']} | "
-               f"{'yes' if d['fits'] else 'no'} | {d['detectable']:.2f} |" for d in nested]  # fmt: skip
+               f"{_fits(d['fits'])} | {d['detectable']:.2f} |" for d in nested]  # fmt: skip
         if nbest:
             md += ["", f"Best nested design within the budget: {nbest['checkpoints']} checkpoints x "
                    f"{nbest['policy_seeds']} policy seeds x {nbest['episodes']} episodes, {nbest['wall_h']} h, detects "

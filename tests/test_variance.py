@@ -76,3 +76,55 @@ def test_the_budget_page_says_when_no_seed_variance_is_resolved():
     assert "share of the seeds' variance: undefined" in page and "| tcn | 300 | 1 | 0.400 |  | **yes** |" in page
     result["variance"]["policy_share"] = 0.25
     assert "share of the seeds' variance: 0.25." in mod.to_markdown(result)
+
+
+def _script(name: str):
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_v2s_cost_model_prices_each_encoder_from_its_own_units(tmp_path):
+    """scripts/v2_cost_model.py: a v2 unit is priced as it ran (per episode, per task and run, its multi-task
+    pretraining per run); a budget-sweep unit only at the chosen budget, its pretraining at its slowest pace."""
+    import json
+
+    mod = _script("v2_cost_model")
+
+    def unit(name, encoder, stages, **extra):
+        return {"unit": name, "encoder": encoder, "ok": True, "seconds": 1.0, "cells": 30,
+                "stages": {k: {"s": s, "calls": c} for k, (s, c) in stages.items()}, **extra}  # fmt: skip
+
+    v2, budget = tmp_path / "v2", tmp_path / "budget"
+    v2.mkdir(), budget.mkdir()
+    v2_units = [unit("pixels on A", "pixels", {"episodes": (600.0, 30), "episodes/render": (400.0, 900),
+                                                "encoding": (50.0, 1), "policy training": (100.0, 5)}, cells_run=30),
+                unit("tcn (pretrain seed 0, 600 steps) on 5 tasks", "tcn",
+                     {"episodes": (300.0, 30), "pretraining": (500.0, 1), "policy training": (50.0, 5)}, cells_run=30),
+                unit("state on A", "state", {"episodes": (1.0, 1)}, cells_run=0)]  # kept: computed nothing
+    (v2 / "sweep-cost.jsonl").write_text(json.dumps({"wall_s": 1.0, "per_unit": v2_units}) + "\n")
+    b_units = [unit("vanp (pretrain seed 100, 800 steps) on 5 tasks", "vanp",
+                    {"episodes": (200.0, 10), "pretraining": (1600.0, 1), "encoding": (40.0, 5),
+                     "policy training": (60.0, 10), "envs": (10.0, 5)}),
+               unit("vanp (pretrain seed 101, 800 steps) on 5 tasks", "vanp", {"pretraining": (30.0, 1)}),  # resumed
+               unit("vanp (pretrain seed 100, 400 steps) on 5 tasks", "vanp",
+                    {"episodes": (900.0, 10), "pretraining": (1000.0, 1)})]  # the other budget: its pace alone
+    (budget / "sweep-cost.jsonl").write_text(json.dumps({"wall_s": 1.0, "per_unit": b_units}) + "\n")
+    model = mod.load_model(v2, budget)
+    px, tcn, vanp = (model["per_encoder"][e] for e in ("pixels", "tcn", "vanp"))
+    assert (px["source"], px["episode_s"], px["fixed_s"], px["pretrain_s"]) == ("v2", 2.0, 30.0, 0.0)  # 300 episodes
+    assert (tcn["episode_s"], tcn["fixed_s"], tcn["pretrain_s"]) == (1.0, 10.0, 500.0)  # pretraining once per run
+    assert vanp["source"] == "budget sweep" and vanp["episode_s"] == 2.0  # 100 in-view episodes, no v2 ratio yet
+    assert vanp["fixed_s"] == 40.0 / 5 + 60.0 / 10 + 10.0 / 5  # each stage once per v2 policy
+    assert vanp["pretrain_s"] == pytest.approx(1000.0 / 400 * 800)  # the slower pace: 2.5 s a step
+    assert "state" in model["missing"] and "pixels" not in model["missing"]
+    wall = mod.wall_s(model, runs=5, seeds_per_checkpoint=1, episodes=10, workers=1)
+    per_task = {e: 5 * (m["fixed_s"] + 6 * 10 * m["episode_s"]) for e, m in model["per_encoder"].items()}
+    assert wall == pytest.approx(sum(5 * v for v in per_task.values()) + 5 * (500.0 + vanp["pretrain_s"]))
