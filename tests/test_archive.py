@@ -67,8 +67,8 @@ def test_load_rows_and_the_tables_of_an_archive_equal_the_directory(tmp_path, re
     archive = tmp_path / "cells.jsonl.gz"
     pack_cells(results, archive)
     pd.testing.assert_frame_equal(load_rows([archive]), load_rows([results]))
-    from_dir = write_leaderboard([results], tmp_path / "lb-dir", name="t")
-    from_archive = write_leaderboard([archive], tmp_path / "lb-archive", name="t")
+    from_dir = write_leaderboard([results], tmp_path / "lb-dir", name="t", plots=False)
+    from_archive = write_leaderboard([archive], tmp_path / "lb-archive", name="t", plots=False)
     assert [p.name for p in from_dir] == [p.name for p in from_archive]
     for d, a in zip(from_dir, from_archive, strict=True):
         if d.suffix != ".png":  # plots: byte equality is matplotlib's, not ours

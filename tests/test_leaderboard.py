@@ -130,8 +130,9 @@ def test_same_output_whatever_the_order_rows_were_written(tmp_path):
         write_row(first, row)
     for row in reversed(all_rows()):
         write_row(second, row)
-    a = write_leaderboard(first, tmp_path / "a")
-    b = write_leaderboard(second, tmp_path / "b")
+    a = write_leaderboard(first, tmp_path / "a", plots=False)
+    b = write_leaderboard(second, tmp_path / "b", plots=False)
+    assert not any(p.suffix == ".png" for p in a) and len(a) == 9
     assert [p.read_bytes() for p in a[:7]] == [p.read_bytes() for p in b[:7]]  # the tables, aggregates included
 
 
@@ -239,7 +240,8 @@ def test_the_kept_cells_regenerate_the_published_tables_byte_for_byte(tmp_path, 
     from pathlib import Path
 
     repo = Path(__file__).resolve().parents[1]
-    written = write_leaderboard([repo / "docs" / "evidence" / f"{name}-sweep" / "cells.jsonl.gz"], tmp_path, name=name)
+    written = write_leaderboard([repo / "docs" / "evidence" / f"{name}-sweep" / "cells.jsonl.gz"], tmp_path, name=name,
+                                plots=False)  # the tables are what is compared: the plots took 10 of its 17 s
     tables = [p for p in written if p.suffix in (".csv", ".md")]
     assert len(tables) == 9
     differ = [p.name for p in tables if p.read_bytes() != (repo / "leaderboard" / p.name).read_bytes()]

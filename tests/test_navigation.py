@@ -275,7 +275,7 @@ def test_evaluate_writes_the_social_metrics_in_every_row(tmp_path, monkeypatch):
 
     from mvbench.reports.leaderboard import write_leaderboard
 
-    write_leaderboard(tmp_path / "out", tmp_path / "lb", name="nav")
+    write_leaderboard(tmp_path / "out", tmp_path / "lb", name="nav", plots=False)
     for csv_name in ("nav.csv", "nav-summary.csv"):
         frame = pd.read_csv(tmp_path / "lb" / csv_name)
         assert {"collision", "spl", "personal_space", "time_to_goal"} <= set(frame.columns)

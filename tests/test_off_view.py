@@ -31,14 +31,14 @@ def test_only_the_cell_beyond_both_intervals_is_found(tmp_path):
 def test_the_page_shows_the_explanation_or_says_unexplained(tmp_path):
     root = _results(tmp_path / "eval")
     out = tmp_path / "lb"
-    write_leaderboard([root], out, name="t")
+    write_leaderboard([root], out, name="t", plots=False)
     page = (out / "t.md").read_text()
     assert "## Off-view above in view" in page and "| enc-a | front@+30 / none | 2 | 0.20 [" in page
     assert "**unexplained**" in page
     (out / "t-explanations.yaml").write_text(
         "- {env: MultiView-ButtonPress-v0, encoder: enc-a, condition: front@+30 / none, explanation: the camera sees it}\n"
     )
-    write_leaderboard([root], out, name="t")
+    write_leaderboard([root], out, name="t", plots=False)
     page = (out / "t.md").read_text()
     assert "| the camera sees it |" in page and "**unexplained**" not in page
 

@@ -215,7 +215,7 @@ def test_the_compact_table_marks_the_verdicts_and_one_run_rows(tmp_path):
 
 def test_leaderboard_writes_the_verdicts_and_opens_with_the_summary(tmp_path):
     write(tmp_path / "eval", fixture())
-    write_leaderboard(tmp_path / "eval", tmp_path / "lb", name="t")
+    write_leaderboard(tmp_path / "eval", tmp_path / "lb", name="t", plots=False)
     table = pd.read_csv(tmp_path / "lb" / "t-verdicts.csv")
     assert list(table.columns) == list(verdicts.VERDICT_FIELDS) and len(table) == 40
     md = (tmp_path / "lb" / "t.md").read_text()

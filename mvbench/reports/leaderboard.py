@@ -391,7 +391,7 @@ def _slug(text: str) -> str:
 
 
 def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out_dir: str | os.PathLike,
-                      name: str = "results") -> list[Path]:  # fmt: skip
+                      name: str = "results", plots: bool = True) -> list[Path]:  # fmt: skip
     """Write the leaderboard files derived from the result cells under ``dirs`` into ``out_dir``.
 
     Files: ``{name}.csv`` (every cell, :data:`~mvbench.evaluation.results.ROW_FIELDS` columns),
@@ -405,7 +405,8 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
     explanations of ``{name}-explanations.yaml`` in ``out_dir`` where it exists; then the plots:
     ``{name}-heatmap-<encoder>.png`` per encoder,
     ``{name}-shift.png`` when a setting has two or more conditions, ``{name}-intervals.png`` when some
-    aggregate has a value, and ``{name}-profiles.png`` when some encoder has a success profile. Every
+    aggregate has a value, and ``{name}-profiles.png`` when some encoder has a success profile (``plots=False``:
+    the tables alone, which is what the byte-for-byte checks compare; the plots took 10 of v1's 17 s). Every
     file is written atomically; the CSV and Markdown files are byte-identical for the same input (the
     bootstrap is seeded, :data:`~mvbench.reports.aggregate.SEED`). Plots of ``name`` left by an earlier run
     that this input no longer produces are removed.
@@ -446,6 +447,8 @@ def write_leaderboard(dirs: str | os.PathLike | Iterable[str | os.PathLike], out
                           ("verdicts", judged)):  # fmt: skip
         text(out / f"{name}-{suffix}.csv", frame.to_csv(index=False, lineterminator="\n"))
     text(out / f"{name}-verdicts.md", verdicts_text.to_markdown(judged, name))
+    if not plots:
+        return written
 
     recs = _records(summary)
     encoders = sorted({_s(r["encoder"]) for r in recs})
