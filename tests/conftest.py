@@ -20,6 +20,11 @@ def per_backend(ids=ENV_IDS, keep=BACKEND_IDS):
 #: Every registered id, one per backend in the default lane (:func:`per_backend`).
 ENV_PARAMS = per_backend()
 
+#: For code that does not depend on the backend (a wrapper, pickling): one id per backend but robosuite's in the
+#: default lane, every id in the integration lane. A robosuite env takes about 2 s to make and 1.4 s to reset
+#: once, which made these tests 5-11 s each there (docs/evidence/test-lanes.json).
+NOT_ROBOSUITE = [i for i in BACKEND_IDS if TASKS[i].backend != "robosuite"]
+
 
 def view_pair(env_id: str) -> list[str]:
     """A third-person view and a mounted one of ``env_id`` (manipulation: front, wrist; navigation: top, ego)."""

@@ -7,7 +7,7 @@ import sys
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import BACKEND_IDS, ENV_PARAMS, per_backend, view_pair
+from conftest import BACKEND_IDS, ENV_PARAMS, NOT_ROBOSUITE, per_backend, view_pair
 from gymnasium.utils.env_checker import check_env
 
 
@@ -96,7 +96,7 @@ def test_a_stored_state_re_renders_exactly(env_id, make_env):
         assert np.array_equal(pixels[v], again[v]), v
 
 
-@pytest.mark.parametrize("env_id", BACKEND_IDS)
+@pytest.mark.parametrize("env_id", per_backend(BACKEND_IDS, keep=NOT_ROBOSUITE))
 def test_pickle_roundtrip_mid_episode(env_id, make_env):
     env = make_env(env_id, jitter="small").unwrapped
     env.reset(seed=11)

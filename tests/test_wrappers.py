@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from conftest import BACKEND_IDS, ENV_PARAMS, view_pair
+from conftest import BACKEND_IDS, NOT_ROBOSUITE, per_backend, view_pair
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -19,7 +19,7 @@ from mvbench.evaluation.frozen import load_frozen
 from mvbench.wrappers import FlattenViews, FrozenFeatures, FrozenFeaturesVector
 
 
-@pytest.mark.parametrize("env_id", ENV_PARAMS)
+@pytest.mark.parametrize("env_id", per_backend(keep=NOT_ROBOSUITE))
 def test_flatten_views_passes_both_checkers_and_trains_ppo(env_id, make_env):
     env = FlattenViews(make_env(env_id, views=view_pair(env_id), render_threads=1))
     assert set(env.observation_space) == {*view_pair(env_id), "state"}  # gymnasium sorts a Dict's keys
@@ -40,7 +40,7 @@ def test_the_raw_nested_dict_is_what_sb3_refuses(make_env):
         PPO("MultiInputPolicy", env, n_steps=8, batch_size=8, device="cpu")
 
 
-@pytest.mark.parametrize("env_id", BACKEND_IDS)
+@pytest.mark.parametrize("env_id", per_backend(BACKEND_IDS, keep=NOT_ROBOSUITE))
 def test_frozen_features_equal_the_harness_features_of_the_same_episode(env_id, tmp_path, make_env, mvbench_cache):
     """An expert episode collected as the harness collects demos, encoded as the harness encodes them,
     against the same seed and actions replayed through FrozenFeatures: the same features, step by step."""
