@@ -289,6 +289,39 @@ def test_features_are_cached_per_encoder_dataset_and_views(tmp_path, monkeypatch
         features.episode_features(other, root, ("front",), progress=False)
 
 
+def test_an_interrupted_encoding_resumes_from_the_episodes_it_kept(tmp_path, monkeypatch, mvbench_cache):
+    """A session that ends part-way through an encoding keeps what it has (PATH.partial); the next run encodes
+    only the rest and the features equal an uninterrupted run's."""
+    from mvbench.data.demo_sets import demo_set
+    from mvbench.evaluation import features
+    from mvbench.evaluation.frozen import load_frozen
+
+    root = demo_set(ENV, 3, ["front"], "none", progress=False)
+    enc = load_frozen("random-cnn")
+    whole = features.episode_features(enc, root, ("front",), progress=False)
+    path = features._feature_path(enc, root, "front")
+    path.unlink()
+    monkeypatch.setattr(features, "PARTIAL_S", -1.0)  # keep after every episode
+    real, calls = features.encode_frames, []
+
+    def interrupted(*a, **k):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # the session ends during the third episode
+        return real(*a, **k)
+
+    monkeypatch.setattr(features, "encode_frames", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        features.episode_features(enc, root, ("front",), progress=False)
+    assert not path.exists() and len(features._load(path.with_name(path.name + ".partial"))) == 2
+    calls.clear()
+    monkeypatch.setattr(features, "encode_frames", lambda *a, **k: (calls.append(1), real(*a, **k))[1])
+    resumed = features.episode_features(enc, root, ("front",), progress=False)
+    assert len(calls) == 1  # only the third episode
+    assert all((a == b).all() for a, b in zip(whole, resumed, strict=True))
+    assert not path.with_name(path.name + ".partial").exists()
+
+
 def test_a_gpu_is_refused_where_there_is_none_or_the_protocol_cannot_use_it(tmp_path, monkeypatch):
     import torch
 

@@ -12,6 +12,7 @@ evaluation of the same encoder does not recompute them. Every key also holds
 from __future__ import annotations
 
 import io
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -65,17 +66,47 @@ def encode_frames(encoder: FrozenEncoder, images: dict[str, np.ndarray], privile
     return np.concatenate(out)
 
 
-def _cached(path: Path, compute, progress_desc: str, progress: bool) -> list[np.ndarray]:
+PARTIAL_S = 120.0
+"""How often an encoding in progress keeps what it has (``PATH.partial``), so that an interrupted one resumes
+there: the ImageNet encoder takes most of an hour over a 2000-demo set, and a sweep's session ends when it ends."""
+
+
+def _load(path: Path) -> list[np.ndarray]:
+    with np.load(path, allow_pickle=False) as z:
+        return [z[f"ep{i:05d}"] for i in range(int(z["n"]))]
+
+
+def _save(path: Path, arrays: list[np.ndarray]) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, n=np.array(len(arrays)), **{f"ep{i:05d}": a for i, a in enumerate(arrays)})
+    write_atomic(path, buf.getvalue())
+
+
+def _cached(path: Path, root: Path, encode_one, progress_desc: str, progress: bool) -> list[np.ndarray]:
+    """The arrays ``encode_one(episode)`` of every finished episode of ``root``, cached at ``path``.
+
+    An episode's array depends on that episode alone, so an encoding interrupted part-way resumes from the
+    episodes kept in ``PATH.partial`` (written every :data:`PARTIAL_S` seconds) with the same result."""
     if path.exists():
-        with np.load(path, allow_pickle=False) as z:
-            return [z[f"ep{i:05d}"] for i in range(int(z["n"]))]
+        return _load(path)
     with file_lock(path.with_suffix(".lock")):
         if path.exists():
-            return _cached(path, compute, progress_desc, progress)
-        arrays = compute(tqdm(desc=progress_desc, unit="ep", disable=not progress, leave=False))
-        buf = io.BytesIO()
-        np.savez(buf, n=np.array(len(arrays)), **{f"ep{i:05d}": a for i, a in enumerate(arrays)})
-        write_atomic(path, buf.getvalue())
+            return _load(path)
+        partial = path.with_name(path.name + ".partial")
+        arrays = _load(partial) if partial.exists() else []
+        todo = ds.finished_episodes(root)[len(arrays):]
+        bar = tqdm(desc=progress_desc, unit="ep", total=len(arrays) + len(todo), initial=len(arrays),
+                   disable=not progress, leave=False)  # fmt: skip
+        kept = time.monotonic()
+        for i in todo:
+            arrays.append(encode_one(ds.read_episode(ds.episode_path(root, i))))
+            bar.update(1)
+            if time.monotonic() - kept > PARTIAL_S:
+                _save(partial, arrays)
+                kept = time.monotonic()
+        bar.close()
+        _save(path, arrays)
+        partial.unlink(missing_ok=True)
         return arrays
 
 
@@ -84,16 +115,8 @@ def episode_features(
 ) -> list[np.ndarray]:
     """Fused features of every episode of ``root`` seen from ``views`` (cached)."""
     path = _feature_path(encoder, root, "+".join(views))
-
-    def compute(bar):
-        out = []
-        for _, ep in ds.iter_episodes(root):
-            out.append(encode_frames(encoder, {v: ep.images[v] for v in views}, ep.privileged))
-            bar.update(1)
-        bar.close()
-        return out
-
-    return _cached(path, compute, f"features {encoder.id} {'+'.join(views)}", progress)
+    return _cached(path, root, lambda ep: encode_frames(encoder, {v: ep.images[v] for v in views}, ep.privileged),
+                   f"features {encoder.id} {'+'.join(views)}", progress)  # fmt: skip
 
 
 def latent_window(t: np.ndarray, k: int, length: int) -> np.ndarray:
@@ -106,17 +129,8 @@ def episode_latents(
 ) -> list[np.ndarray]:
     """z_t = E(o_t, o_min(t+k, T-1)) of every step of every episode of ``root`` from ``view`` (cached)."""
     path = _feature_path(encoder, root, f"{view}-latent-k{k}")
-
-    def compute(bar):
-        out = []
-        for _, ep in ds.iter_episodes(root):
-            frames = ep.images[view]
-            out.append(prompt_latents(encoder, frames, view, k))
-            bar.update(1)
-        bar.close()
-        return out
-
-    return _cached(path, compute, f"latents {encoder.id} {view}", progress)
+    return _cached(path, root, lambda ep: prompt_latents(encoder, ep.images[view], view, k),
+                   f"latents {encoder.id} {view}", progress)  # fmt: skip
 
 
 def prompt_latents(encoder: LatentActionEncoder, frames: np.ndarray, view: str, k: int) -> np.ndarray:
