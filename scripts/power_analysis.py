@@ -148,10 +148,11 @@ def _v2_cost_lines(model: dict) -> str:
     if model["missing"]:
         rows += ["", f"Not yet measured, so left out of every wall time below: {', '.join(model['missing'])}. Each "
                  "wall time is a lower bound, and whether a design fits is not known yet (`fits`: ?)."]  # fmt: skip
-    ratio = model["length_ratio"]
-    rows += ["", "The budget sweep's episodes were in view only; they are scaled by "
-             + (f"{ratio:.2f}, v2's mean episode length over its in-view one." if ratio else
-                "nothing yet (v2 has no image encoder's cells).")]  # fmt: skip
+    scaled = {e: m["length_ratio"] for e, m in model["per_encoder"].items() if m.get("length_ratio")}
+    if scaled:
+        rows += ["", "The budget sweep's episodes were in view only; each encoder's are scaled to v2's conditions "
+                 "as if every off-view episode failed and ran to the time limit (an upper bound): "
+                 + ", ".join(f"{e} x{r:.2f}" for e, r in scaled.items()) + "."]  # fmt: skip
     return "\n".join(rows)
 
 

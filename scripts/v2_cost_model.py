@@ -9,8 +9,8 @@ leaderboard/sweeps/v2.yaml it takes, in worker-seconds:
 
 * **per episode**: the ``episodes`` stage of its units over the episodes they ran. From v2's lines (units with
   ``cells_run``) where it has any; otherwise from the budget sweep's units at the chosen budget, which ran in
-  view only, scaled by how much longer v2's average episode is than its in-view one (the cells' ``mean_length``,
-  averaged over the image encoders and tasks v2 has measured: an off-view episode fails and runs to the time limit);
+  view only, scaled by :func:`_length_ratio` (every off-view episode taken to fail and run to the time limit:
+  an upper bound);
 * **per task and run** (``fixed``): the other stages but pretraining (demos, envs, encoding, policy training), over the
   policies the units trained; a per-task pretraining (``pretrain_per_task``) is counted here too. From v2's lines
   these are amortised as v2 amortises them (an encoder whose features do not change across runs encodes each
@@ -38,8 +38,6 @@ EVIDENCE = REPO / "docs" / "evidence"
 V2 = REPO / "leaderboard" / "sweeps" / "v2.yaml"
 WORKERS = 2
 EPISODE_STAGES = ("episodes",)
-IMAGE_FREE = ("state", "blind")
-"""Encoders that see no image: their success, so their episodes' length, is the same from every view."""
 
 
 def _lines(path: Path) -> list[dict]:
@@ -50,19 +48,23 @@ def _top(stages: dict) -> dict[str, tuple[float, int]]:
     return {k: (float(v["s"]), int(v["calls"])) for k, v in stages.items() if "/" not in k}
 
 
-def _length_ratio(cells: list[dict]) -> float | None:
-    """The mean episode length of a cell over that of an in-view cell, per (encoder, env), averaged: an episode's
-    cost is its steps (rendering and physics), and an episode that fails runs to the time limit."""
-    groups: dict[tuple, list[dict]] = defaultdict(list)
-    for c in cells:
-        if c["encoder"] not in IMAGE_FREE:
-            groups[(c["encoder"], c["env"])].append(c)
-    ratios = []
-    for cs in groups.values():
-        inview = [c["mean_length"] for c in cs if c["eval_view"] == c["train_views"] and c["eval_jitter"] == "none"]
-        if inview and len(cs) > len(inview):
-            ratios.append((sum(c["mean_length"] for c in cs) / len(cs)) / (sum(inview) / len(inview)))
-    return sum(ratios) / len(ratios) if ratios else None
+def _length_ratio(budget_cells: list[dict], v2_cells: list[dict], encoder: str, conditions: int) -> float | None:
+    """How much longer ``encoder``'s v2 episodes will be than its in-view budget-sweep ones, at most: an episode's
+    cost is its steps (rendering and physics), and an off-view episode that fails runs to the time limit. Per task,
+    the in-view mean length of the budget sweep against (in-view + (conditions - 1) x the task's longest episode in
+    v2's cells) / conditions, i.e. every off-view episode failing; averaged over the tasks."""
+    longest: dict[str, int] = {}
+    for c in v2_cells:
+        longest[c["env"]] = max(longest.get(c["env"], 0), *(o["length"] for o in c["outcomes"]))
+    inview: dict[str, list[float]] = defaultdict(list)
+    for c in budget_cells:
+        if c["encoder"] == encoder and c["env"] in longest:
+            inview[c["env"]].append(c["mean_length"])
+    if not inview:
+        return None
+    now = sum(sum(v) / len(v) for v in inview.values())
+    then = sum((sum(v) / len(v) + (conditions - 1) * longest[env]) / conditions for env, v in inview.items())
+    return then / now
 
 
 def load_model(v2_dir: Path = EVIDENCE / "v2-sweep", budget_dir: Path = EVIDENCE / "v2-budgets-sweep",
@@ -75,7 +77,12 @@ def load_model(v2_dir: Path = EVIDENCE / "v2-sweep", budget_dir: Path = EVIDENCE
     v2_cells = list(iter_cells(v2_dir / "cells.jsonl.gz")) if (v2_dir / "cells.jsonl.gz").exists() else []
     budget_cfg = yaml.safe_load((REPO / "leaderboard" / "sweeps" / "v2-budgets.yaml").read_text())
     n_budget = int(budget_cfg["episodes"])
-    ratio = _length_ratio(v2_cells)
+    budget_cells = list(iter_cells(budget_dir / "cells.jsonl.gz")) if (budget_dir / "cells.jsonl.gz").exists() else []
+    conditions = {}
+    for ev in cfg["evaluations"]:
+        k = len(ev["eval_views"].split(","))
+        for enc in ev.get("encoders") or cfg["encoders"]:
+            conditions[enc] = conditions.get(enc, 0) + k
     model: dict[str, dict] = {}
 
     per_task = set(cfg.get("pretrain_per_task") or [])
@@ -130,17 +137,13 @@ def load_model(v2_dir: Path = EVIDENCE / "v2-sweep", budget_dir: Path = EVIDENCE
     for enc, p in per.items():
         if enc in model or not p["episodes"]:
             continue
+        ratio = _length_ratio(budget_cells, v2_cells, enc, conditions[enc])
         fixed = sum(s / calls for k, (s, calls) in p["stage"].items() if calls and k in ("encoding", "policy training",
                                                                                      "envs"))  # fmt: skip
         model[enc] = {"source": "budget sweep", "units": p["units"], "in_view_episode_s": p["episode_s"] / p["episodes"],
-                      "episode_s": p["episode_s"] / p["episodes"] * (ratio or 1.0), "fixed_s": fixed,
+                      "length_ratio": ratio, "episode_s": p["episode_s"] / p["episodes"] * (ratio or 1.0), "fixed_s": fixed,
                       "pretrain_s": max(p["pretrain"], default=0.0) * chosen[enc]}  # fmt: skip
-    conditions = {}
-    for ev in cfg["evaluations"]:
-        k = len(ev["eval_views"].split(","))
-        for enc in ev.get("encoders") or cfg["encoders"]:
-            conditions[enc] = conditions.get(enc, 0) + k
-    return {"encoders": cfg["encoders"], "tasks": len(cfg["envs"]), "conditions": conditions, "length_ratio": ratio,
+    return {"encoders": cfg["encoders"], "tasks": len(cfg["envs"]), "conditions": conditions,
             "per_encoder": model, "missing": [e for e in cfg["encoders"] if e not in model],
             "sources": {"v2": _shown(v2_dir / "sweep-cost.jsonl"), "budget": _shown(budget_dir / "sweep-cost.jsonl")}}
 
