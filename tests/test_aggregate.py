@@ -204,6 +204,24 @@ def test_pretraining_budgets_are_entries_of_their_own_never_pooled_runs(tmp_path
     assert pick(runs, run="p5/s0").label == "enc-a (? steps)" and pd.isna(pick(runs, run="p5/s0").pretrain_steps)
 
 
+def test_tasks_with_their_own_demo_counts_pool_but_a_demo_ladder_does_not(tmp_path):
+    # v2: each task has the demo count its admission chose; the tasks still form one setting and one pooled matrix
+    own = {A: 300, B: 600, C: 2000}
+    rows = [row("enc-a", env, "front", 10 + p, pretrain_seed=p, demos=d) for env, d in own.items() for p in (0, 1)]
+    runs = agg.run_scores(load_rows(write(tmp_path / "eval", rows)))
+    assert set(runs.demos) == {agg.PER_TASK}
+    (m,) = [m for m in agg.score_matrices(runs) if m.score == "success"]
+    assert m.tasks == tuple(sorted(own)) and m.values.shape == (2, 3)
+    assert "demos per task" in agg.setting_text(m.setting)
+    table = agg.aggregate([m])
+    assert list(table.demos) == [agg.PER_TASK]
+    # a ladder (one task at two demo counts) keeps each count a setting of its own, with integer counts
+    ladder = [row("enc-a", A, "front", 10 + p, pretrain_seed=p, demos=d) for d in (50, 300) for p in (0, 1)]
+    runs = agg.run_scores(load_rows(write(tmp_path / "ladder", [*ladder, *rows[2:4]])))
+    assert sorted(set(runs.demos.astype(int))) == [50, 300, 600]
+    assert str(runs.demos.dtype) == "Int64"
+
+
 def test_one_pretraining_budget_keeps_the_plain_label(tmp_path):
     rows = [row("enc-a", A, "front", 10 + p, pretrain_seed=p, pretrain_steps=600) for p in (0, 1)]
     r = pick(agg.aggregate(matrices_of(tmp_path, rows)), score="success")

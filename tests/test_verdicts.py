@@ -178,6 +178,17 @@ def test_a_pooled_verdict_names_the_tasks_where_the_other_encoder_is_ahead(tmp_p
     assert f"a beats b (difference 0.44, p_adj = 0.00012; b is ahead on {B} by 0.03, not significantly)." in text
 
 
+def test_a_tied_task_is_not_named_as_one_where_the_other_encoder_is_ahead(tmp_path):
+    rows = []
+    for s in range(5):  # b is better on A and B; on C both succeed equally often (a tie is ordered a first)
+        for env, ka, kb in ((A, 3 + s % 2, 17 + s % 3), (B, 4 + s % 2, 15 + s % 3), (C, 10, 10)):
+            rows += [row("a", env, "front", ka, pretrain_seed=s), row("b", env, "front", kb, pretrain_seed=s)]
+    t = judged(tmp_path, rows)
+    assert get(t, "a", "b").x == "b" and get(t, "a", "b", task=C).x == "a"  # the tie's row is a over b
+    text = verdicts_text.summary(t)
+    assert "b beats a (difference" in text and "ahead on" not in text
+
+
 def test_one_task_has_its_rows_under_its_name(tmp_path):
     t = judged(
         tmp_path, [row(e, A, "front", k + s, pretrain_seed=s) for e, k in (("a", 14), ("b", 2)) for s in range(5)]

@@ -52,6 +52,9 @@ TAUS = tuple(k / 20 for k in range(21))
 #: What one aggregate may pool over: runs of cells equal in all of these. Two settings never share a table.
 SETTING_KEYS = ("protocol", "policy_version", "train_views", "train_jitter", "demos", "budget", "width", "quality",
                 "harness_version", "split", "conditioning", "train_scene")  # fmt: skip
+#: A setting's ``demos`` where each of its tasks has one demo count of its own and they differ (v2 sets each
+#: task's count by its admission): the demo count is then a property of the task, so the tasks pool.
+PER_TASK = "per task"
 #: What a row older than these columns (result-row schema 6) was: every such cell ran on the test episodes, with
 #: no camera conditioning, in the backend's fixed scene. Read so, such cells pool with new cells of those settings.
 UNRECORDED = {"split": "test", "conditioning": "none", "train_scene": "fixed", "eval_scene": "fixed"}
@@ -101,6 +104,22 @@ def _rows(cells: pd.DataFrame | Iterable[Mapping[str, Any]]) -> list[dict[str, A
     return out
 
 
+def task_demos(rows: list[dict[str, Any]]) -> None:
+    """Make the demo count a task property where it is one: in rows equal in every setting key but ``demos``,
+    when each env has exactly one demo count and the envs' counts differ, every row's ``demos`` becomes
+    :data:`PER_TASK`, so that those tasks share a setting (and a pooled aggregate). Where an env has several
+    counts (a demo ladder), the counts stay settings of their own. In place."""
+    others = [k for k in SETTING_KEYS if k != "demos"]
+    per_env: dict[tuple, dict[Any, set]] = {}
+    for r in rows:
+        per_env.setdefault(tuple(r.get(k) for k in others), {}).setdefault(r.get("env"), set()).add(r.get("demos"))
+    pooled = {key for key, envs in per_env.items()
+              if all(len(v) == 1 for v in envs.values()) and len(set().union(*envs.values())) > 1}  # fmt: skip
+    for r in rows:
+        if tuple(r.get(k) for k in others) in pooled:
+            r["demos"] = PER_TASK
+
+
 def _order(v: Any) -> tuple:
     """A sort key for a value that may be a number, a string or missing."""
     v = _none(v)
@@ -138,7 +157,8 @@ def shared(values: Iterable[Any]) -> Any:
 def setting_text(setting: Mapping[str, Any]) -> str:
     """A setting in words, for titles: ``bc · train front · jitter small · 50 demos · 3000 steps · 64 px fast``."""
     s = {k: "?" if _none(setting.get(k)) is None else setting[k] for k in SETTING_KEYS}
-    return (f"{s['protocol']} · train {s['train_views']} · train jitter {s['train_jitter']} · {s['demos']} demos · "
+    demos = "demos per task" if s["demos"] == PER_TASK else f"{s['demos']} demos"
+    return (f"{s['protocol']} · train {s['train_views']} · train jitter {s['train_jitter']} · {demos} · "
             f"{s['budget']} steps · {s['width']} px {s['quality']} · policy {s['policy_version']} · "
             f"harness {s['harness_version']}"
             + "".join(f" · {k.replace('_', ' ')} {s[k]}" for k in ("split", "conditioning", "train_scene")
@@ -193,6 +213,7 @@ def run_scores(cells: pd.DataFrame | Iterable[Mapping[str, Any]]) -> pd.DataFram
         cells: result rows (:func:`mvbench.reports.leaderboard.load_rows`, or dicts with the result-row columns).
     """
     rows = _rows(cells)
+    task_demos(rows)
     seed_of, steps_of = _of_weights(rows, "pretrain_seed"), _of_weights(rows, "pretrain_steps")
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
@@ -224,7 +245,7 @@ def run_scores(cells: pd.DataFrame | Iterable[Mapping[str, Any]]) -> pd.DataFram
     frame = pd.DataFrame.from_records(out, columns=list(RUN_FIELDS))
     for c in ("pretrain_steps", "pretrain_seed", "seed", "demos", "budget", "width", "harness_version", "cells", "n",
               "successes"):
-        frame[c] = frame[c].astype("Int64")
+        _as_int(frame, c)
     for c in ("shift_deg", "success", "in_view_success", "relative"):
         frame[c] = frame[c].astype("float64")
     return frame
@@ -534,8 +555,14 @@ def profiles(matrices: Sequence[ScoreMatrix], reps: int = REPS, seed: int = SEED
 def _frame(rows: list[dict[str, Any]], fields: Sequence[str], ints: Iterable[str]) -> pd.DataFrame:
     frame = pd.DataFrame.from_records(rows, columns=list(fields))
     for c in (*ints, "demos", "budget", "width", "harness_version"):
-        frame[c] = frame[c].astype("Int64")
+        _as_int(frame, c)
     return frame
+
+
+def _as_int(frame: pd.DataFrame, column: str) -> None:
+    """Integers as pandas' nullable Int64, in place; a ``demos`` column that holds :data:`PER_TASK` stays text."""
+    if not (frame[column] == PER_TASK).any():
+        frame[column] = frame[column].astype("Int64")
 
 
 # ------------------------------------------------------------------------------------------- Markdown

@@ -62,6 +62,8 @@ def _heatmap(encoder: str, recs: list[dict[str, Any]], path: Path) -> Path:
     """Pooled success of one encoder as one matrix per setting (protocol, train jitter, demos, budget, image,
     code versions): a row per (env, train view set, checkpoint), a column per condition (eval view in order
     of shift, then its eval jitters, `none` first), each cell annotated with its value."""
+    recs = [{**r, "task_demos": r.get("demos")} for r in recs]
+    aggregate.task_demos(recs)  # tasks with demo counts of their own share a panel; each row names its count
     panels: dict[tuple, list[dict[str, Any]]] = {}
     for r in sorted(recs, key=_row_key):
         panels.setdefault(tuple(_s(r.get(k)) for k in _HEATMAP_PANEL), []).append(r)
@@ -83,7 +85,8 @@ def _heatmap(encoder: str, recs: list[dict[str, Any]], path: Path) -> Path:
         ax.set_yticks(range(len(rows)), rows, fontsize=7)
         ax.tick_params(length=0)
         r = rs[0]
-        title = (f"{_s(r['protocol'])} · train jitter {_s(r['train_jitter'])} · {_s(r['demos'])} demos · "
+        demos = "demos per task" if r["demos"] == aggregate.PER_TASK else f"{_s(r['demos'])} demos"
+        title = (f"{_s(r['protocol'])} · train jitter {_s(r['train_jitter'])} · {demos} · "
                  f"{_s(r['budget'])} steps")  # fmt: skip
         ax.set_title(title + "".join(f" · {f} {_s(r.get(f))}" for f in varying if f not in _IN_TITLE), fontsize=8)
     fig.suptitle(f"{encoder}: success per cell, episodes pooled over policy seeds († in distribution)", fontsize=9)
@@ -110,6 +113,7 @@ def _heatmap_grid(rs: list[dict[str, Any]]) -> tuple[list[str], list[str], list[
 
     def label(r: Mapping[str, Any]) -> str:
         parts = [_s(r["env"]).removeprefix("MultiView-").removesuffix("-v0")]
+        parts += [f"{_s(r['task_demos'])} demos"] if r.get("demos") == aggregate.PER_TASK else []
         parts += [f"seed {_s(r.get(f)) or '?'}" if f == "pretrain_seed" else _short(f, r.get(f)) for f in shown]
         return " · ".join(parts)
 

@@ -61,7 +61,7 @@ def _title(key: tuple, several: bool) -> str:
 def _caveat(r: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> str:
     """For a pooled verdict: the tasks where the other encoder is ahead (the pooled mean hides them)."""
     other = [t for t in rows if t["task"] != POOLED and t["condition"] == r["condition"]
-             and (t["x"], t["y"]) == (r["y"], r["x"])]  # fmt: skip
+             and (t["x"], t["y"]) == (r["y"], r["x"]) and float(t["difference"]) > 0]  # fmt: skip
     if not other:
         return ""
     how = {BETTER: "", NOT_SIGNIFICANT: ", not significantly"}
