@@ -73,6 +73,24 @@ def test_values_claims_pair_their_seeds(tmp_path):
     assert row["difference"] == pytest.approx(0.41)
 
 
+def test_an_error_score_is_better_lower(tmp_path):
+    # VANP's offline metric is an error: x ahead means x below y, and the difference is y - x
+    errors = {"m": {"x": [1.0, 1.1, 0.9, 1.05, 0.95], "y": [2.0, 2.2, 1.9, 2.1, 2.05]}}
+    (tmp_path / "ev.json").write_text(json.dumps(errors))
+    lower = _claim(kind="values", source="ev.json", x="m.x", y="m.y", better="lower")
+    higher = _claim(id="as-if-higher", kind="values", source="ev.json", x="m.x", y="m.y", paper="B et al.")
+    table = claims.evaluate_claims(claims.load_config(_write(tmp_path, lower, higher)), tmp_path).set_index("id")
+    a, b = table.loc["a-beats-b"], table.loc["as-if-higher"]
+    assert (a.mean_x, a.mean_y) == (pytest.approx(1.0), pytest.approx(2.05))
+    assert a.difference == pytest.approx(1.05) and a.difference_low > 0
+    assert a.p == pytest.approx(2 / 252) and a.verdict == claims.HOLDS and a.better == "lower"
+    assert b.difference == pytest.approx(-1.05) and b.verdict == claims.DOES_NOT_HOLD
+    page = claims.to_markdown(table.reset_index(), {"alpha": 0.05, "min_runs": 5}, "claims.yaml")
+    assert "(value, lower is better)" in page and "+1.050 [" in page
+    with pytest.raises(MvbenchError, match="unknown better of claim 'a-beats-b' 'smaller'"):
+        claims.load_config(_write(tmp_path, _claim(better="smaller")))
+
+
 def test_sign_flip_p_counts_every_sign_pattern():
     assert claims.sign_flip_p([1.0, 1.0, 1.0]) == pytest.approx(2 / 8)
     assert claims.sign_flip_p([1.0, -1.0]) == pytest.approx(1.0)

@@ -148,6 +148,8 @@ def test_the_subsample_follows_frames(pixels):
         ({"episodes": 2}, "at least 3"),
         ({"encoder": "random-cnm"}, "unknown encoder 'random-cnm'"),
         ({"device": "gpu"}, "unknown device 'gpu'; valid choices: auto, cpu, cuda"),
+        ({"init_seed": 1}, "'pixels' takes no seed"),
+        ({"encoder": "mae", "init_seed": 1}, "--init-seed 1 seeds an encoder built without a checkpoint"),
     ],
 )
 def test_bad_input_is_one_line_before_any_collection(change, match, tmp_path, monkeypatch):
@@ -156,6 +158,19 @@ def test_bad_input_is_one_line_before_any_collection(change, match, tmp_path, mo
         run_probe(ProbeConfig(**{"encoder": "pixels", **SMALL, **change}), progress=False)
     assert "\n" not in str(info.value)
     assert not (tmp_path / "cache" / "probe").exists()
+
+
+def test_an_init_seed_probes_that_initialisation(pixels, module_cache, monkeypatch):
+    # the probe proxy probes each random-cnn run of a table at its own init seed, matched by weights hash
+    from mvbench.envs.registry import get_task
+    from mvbench.evaluation.frozen import load_frozen
+
+    monkeypatch.setenv("MVBENCH_CACHE", str(module_cache))
+    seeded = run_probe(ProbeConfig(encoder="random-cnn", init_seed=3, **SMALL), progress=False)
+    task = get_task(SMALL.get("env", ProbeConfig.env))
+    assert seeded["weights_hash"] == load_frozen("random-cnn", task=task, init_seed=3).weights_hash
+    assert seeded["weights_hash"] != load_frozen("random-cnn", task=task).weights_hash
+    assert seeded["config"]["init_seed"] == 3
 
 
 def test_an_encoder_that_cannot_encode_a_view_is_an_error(fakes, tmp_path, monkeypatch):

@@ -87,6 +87,10 @@ class ProbeConfig:
     episodes: int = field(default=10, metadata=option("paired expert episodes (cached)"))
     """Paired expert episodes to record (at least 3: two train episodes to cross-validate, one held out)."""
     jitter: str = "none"
+    init_seed: int | None = field(default=None, metadata=option(
+        "seed of an encoder built without a checkpoint, e.g. random-cnn's initialisation (default: its own)"))  # fmt: skip
+    """The ``seed`` of an encoder built without a checkpoint (as ``mvbench evaluate --init-seed``), so that the
+    probe sees the same initialisation as a table's run of that seed; None: the class's default."""
     seed: int = 0
     """Seeds the collection (episode i is reset with env seed ``PROBE_SEED + seed + i``), the frame
     subsample and the split."""
@@ -121,6 +125,10 @@ def _validate(cfg: ProbeConfig) -> list[str]:
     if cfg.frames < 10:
         raise MvbenchError(f"--frames must be at least 10, got {cfg.frames}")
     parse_jitter(cfg.jitter)
+    if cfg.init_seed is not None:
+        from mvbench.evaluation.frozen import check_init_seed, encoder_class
+
+        check_init_seed(cfg.encoder, encoder_class(cfg.encoder), cfg.checkpoint, cfg.init_seed)
     from mvbench.train.pretrain import resolve_device
 
     resolve_device(cfg.device)  # an unknown device, or cuda without a GPU: one line
@@ -410,7 +418,8 @@ def run_probe(cfg: ProbeConfig, progress: bool = True) -> dict[str, Any]:
     from mvbench.envs.registry import get_task
     from mvbench.train.pretrain import resolve_device
 
-    enc = load_frozen(cfg.encoder, cfg.checkpoint, views=views, task=get_task(cfg.env)).to(resolve_device(cfg.device))
+    enc = load_frozen(cfg.encoder, cfg.checkpoint, views=views, task=get_task(cfg.env),
+                      init_seed=cfg.init_seed).to(resolve_device(cfg.device))  # fmt: skip
     episodes = _collect(cfg, views, enc.image_size, progress)
 
     rng = np.random.default_rng(cfg.seed)

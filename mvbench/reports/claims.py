@@ -12,6 +12,9 @@ A claim (one entry of the YAML's ``claims``) compares two sides, ``x`` and ``y``
   path to a list), e.g. a probe's cross-view cosine; ``paired: true`` when value i of both sides comes from
   seed i (then the test flips the signs of the per-seed differences).
 
+A score where lower is better (an error, e.g. VANP's future-position MSE) says ``better: lower``: the verdict
+then reads "x ahead" as x *below* y, and the difference is y - x (so a positive difference is x ahead either way).
+
 The claim says what the paper found (``expect``): ``better`` (x above y) or ``not-worse`` (x no more than
 ``margin`` below y: "matches"). The verdict (:func:`verdict`):
 
@@ -51,8 +54,11 @@ EXPECT = ("better", "not-worse")
 HOLDS, DOES_NOT_HOLD, INCONCLUSIVE, NOT_MEASURED = "holds", "does not hold", "inconclusive", "not measured"
 REPS = 10_000
 REQUIRED = ("id", "paper", "figure", "claim", "paper_result", "kind", "source", "x", "y", "expect", "differences")
-OPTIONAL = ("where", "score", "margin", "min_effect", "paired", "sweep", "command", "note")
-FIELDS = ("id", "paper", "figure", "claim", "paper_result", "x", "y", "score", "expect", "n_x", "n_y", "n_tasks",
+OPTIONAL = ("where", "score", "margin", "min_effect", "paired", "better", "sweep", "command", "note")
+#: ``better``: which way a score is better.
+BETTER = ("higher", "lower")
+FIELDS = ("id", "paper", "figure", "claim", "paper_result", "x", "y", "score", "better", "expect", "n_x", "n_y",
+          "n_tasks",
           "mean_x", "mean_y", "difference", "difference_low", "difference_high", "level", "p", "p_adjusted",
           "verdict", "reason", "source", "differences")  # fmt: skip
 
@@ -81,6 +87,8 @@ def load_config(path: str | os.PathLike) -> dict[str, Any]:
             raise unknown(f"kind of claim {name!r}", c["kind"], KINDS)
         if c["expect"] not in EXPECT:
             raise unknown(f"expect of claim {name!r}", c["expect"], EXPECT)
+        if c.get("better", "higher") not in BETTER:
+            raise unknown(f"better of claim {name!r}", c["better"], BETTER)
         if name in seen:
             raise MvbenchError(f"claim id {name!r} appears twice in {str(path)!r}")
         seen.add(name)
@@ -214,7 +222,8 @@ def evaluate_claims(cfg: Mapping[str, Any], root: str | os.PathLike = ".") -> pd
         level = 1 - alpha / family[c["paper"]]
         row = {k: c.get(k) for k in ("id", "paper", "figure", "claim", "paper_result", "expect", "differences")}
         default_score = "success" if c["kind"] == "cells" else "value"
-        row.update(x=_side_text(c["x"]), y=_side_text(c["y"]), score=c.get("score", default_score),
+        better = c.get("better", "higher")
+        row.update(x=_side_text(c["x"]), y=_side_text(c["y"]), score=c.get("score", default_score), better=better,
                    source=c["source"], level=level)  # fmt: skip
         sides = _sides(c, Path(root))
         if isinstance(sides, str):
@@ -229,10 +238,13 @@ def evaluate_claims(cfg: Mapping[str, Any], root: str | os.PathLike = ".") -> pd
         if paired and len(x) != len(y):
             raise MvbenchError(f"claim {c['id']!r} is paired but has {len(x)} and {len(y)} values")
         mx, my = float(x.mean(axis=0).mean()), float(y.mean(axis=0).mean())
+        if better == "lower":  # every statistic on the negated scores: x ahead means x below y
+            x, y = -x, -y
         low, high = difference_interval(x, y, level, _rng(c["id"]), paired)
         p = sign_flip_p((x - y).mean(axis=1)) if paired else permutation_p(x, y)
         floor = 2.0 ** (1 - len(x)) if paired else smallest_p(len(x), len(y), len(tasks))
-        row.update(mean_x=mx, mean_y=my, difference=mx - my, difference_low=low, difference_high=high, p=p,
+        row.update(mean_x=mx, mean_y=my, difference=(mx - my) * (-1 if better == "lower" else 1), difference_low=low,
+                   difference_high=high, p=p,
                    margin=float(c.get("margin", 0.0)), min_effect=float(c.get("min_effect", 0.0)), floor=floor)  # fmt: skip
         rows.append(row)
     for paper in sorted(family):
@@ -266,9 +278,10 @@ def to_markdown(table: pd.DataFrame, cfg: Mapping[str, Any], config_path: str) -
         "claim's smallest effect; a claim that x is *not worse* (matches) holds when the interval's lower end is "
         "above minus its margin, and does not hold when its upper end is below it. Intervals: stratified bootstrap "
         "of the difference in mean over runs, at the Bonferroni level of the paper's family (1 − alpha / its claims; "
-        f"the `level` column of claims.csv). A row with fewer than {cfg['min_runs']} runs a side is not measured.",
+        f"the `level` column of claims.csv). A row with fewer than {cfg['min_runs']} runs a side is not measured. "
+        "*x ahead by* is x − y, or y − x where the score is an error (lower is better: the `better` column).",
         "",
-        "| claim | paper | paper's result | x vs y (score) | runs | x | y | x − y [interval] | p (Holm) | verdict |",
+        "| claim | paper | paper's result | x vs y (score) | runs | x | y | x ahead by [interval] | p (Holm) | verdict |",
         "|---|---|---|---|---:|---:|---:|---:|---:|---|",
     ]
     for r in table.to_dict("records"):
@@ -276,8 +289,9 @@ def to_markdown(table: pd.DataFrame, cfg: Mapping[str, Any], config_path: str) -
         diff = ("" if pd.isna(r["difference"]) else
                 f"{r['difference']:+.3f} [{r['difference_low']:+.3f}, {r['difference_high']:+.3f}]")  # fmt: skip
         p = "" if pd.isna(r["p"]) else f"{r['p']:.3g} ({r['p_adjusted']:.3g})"
+        score = r["score"] + (", lower is better" if r["better"] == "lower" else "")
         lines.append(f"| {r['claim']} | {r['paper']}, {r['figure']} | {r['paper_result']} | {r['x']} vs {r['y']} "
-                     f"({r['score']}) | {runs} | {_num(r['mean_x'])} | {_num(r['mean_y'])} | {diff} | {p} | "
+                     f"({score}) | {runs} | {_num(r['mean_x'])} | {_num(r['mean_y'])} | {diff} | {p} | "
                      f"**{r['verdict']}**: {r['reason']} |")  # fmt: skip
     lines += ["", "## What differs from each paper", ""]
     lines += [f"- **{r['id']}** ({r['paper']}, {r['figure']}): {r['differences']} Source: `{r['source']}`."

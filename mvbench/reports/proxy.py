@@ -39,7 +39,7 @@ def run_table(rows: Iterable[Mapping[str, Any]], off_view: str = "left", train_v
         key = (r["encoder"], r["weights_hash"], r.get("pretrain_seed"), r["env"], r["seed"])
         run = runs.setdefault(key, {"encoder": r["encoder"], "weights_hash": r["weights_hash"],
                                     "pretrain_seed": r.get("pretrain_seed"), "env": r["env"], "seed": r["seed"],
-                                    "checkpoint": r.get("checkpoint"), "cells": defaultdict(list)})  # fmt: skip
+                                    "checkpoint": _text(r.get("checkpoint")), "cells": defaultdict(list)})  # fmt: skip
         run["cells"][r["eval_view"] if r.get("eval_jitter", "none") == "none" else f"{r['eval_view']}~{r['eval_jitter']}"].append(r["success"])
     out = []
     for run in runs.values():
@@ -48,6 +48,11 @@ def run_table(rows: Iterable[Mapping[str, Any]], off_view: str = "left", train_v
         out.append({**run, "in_view": cells.get(train_view), "at_off_view": cells.get(off_view),
                     "off_view_mean": float(np.mean(off)) if off else None})  # fmt: skip
     return sorted(out, key=lambda r: (r["env"], r["encoder"], str(r["pretrain_seed"]), r["seed"]))
+
+
+def _text(v: Any) -> str | None:
+    """A string field, or None where it is missing (None, or pandas' NaN in a frame's records)."""
+    return v if isinstance(v, str) and v else None
 
 
 def probe_metrics(result: Mapping[str, Any], a: str = "front", b: str = "left") -> dict[str, float]:
