@@ -132,7 +132,7 @@ def test_a_sweep_pretrained_on_all_tasks_has_one_unit_per_checkpoint(tmp_path, m
     assert tcn[1].name == "tcn (pretrain seed 1) on 2 tasks (pretrained on all), policy seed 1"
     sup = [u for u in multi.units if u.encoder == "supervised-state"]  # a head slot per task: one unit per seed
     assert [(u.env, u.pretrain_envs) for u in sup] == [("all", (REACH, PICK)), ("all", (REACH, PICK))]
-    kept = _sweep(tmp_path, pretrain_on="all", pretrain_per_task=["supervised-state"])  # v2's positive control
+    kept = _sweep(tmp_path, pretrain_on="all", pretrain_per_task=["supervised-state"])  # the per-task positive control
     assert kept.cells == multi.cells and [u.pretrain_envs for u in kept.units if u.encoder == "tcn"] == [(REACH, PICK)] * 2
     assert [(u.env, u.pretrain_envs) for u in kept.units if u.encoder == "supervised-state"] == [
         (REACH, None), (PICK, None), (REACH, None), (PICK, None)]

@@ -20,7 +20,6 @@ envs: [MultiView-PickPlace-v0, MultiView-Push-v1, MultiView-LiftWide-v0, MultiVi
 demos: {MultiView-PickPlace-v0: 600, MultiView-Push-v1: 300, MultiView-LiftWide-v0: 600, MultiView-FetchReach-v0: 500,
         MultiView-FetchPush-v0: 2000}
 pretrain_on: all
-pretrain_per_task: [supervised-state]   # as v2.yaml: the same checkpoints
 pretrain_seeds: [0, 1, 2, 3, 4]
 # chosen on validation episodes by scripts/v2_budgets.py (docs/evidence/v2-budgets.md): the higher budget for each
 pretrain_steps: {tcn: 600, vanp: 800, mae: 3000, vipila: 600, mv-mae: 1500}

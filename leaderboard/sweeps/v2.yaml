@@ -6,10 +6,11 @@
 # The tasks are leaderboard/tasks.md's admitted ones, each with the demo count it was admitted at. Every encoder
 # of v1, the positive control (supervised-state) and the ImageNet encoder, over paired runs: run i is pretraining
 # seed i with policy seed i (random-cnn's initialisation is its pretraining seed; state, blind, pixels and
-# imagenet-effnet-lite0 vary the policy seed alone). Each pretrained encoder but supervised-state pretrains once
-# per seed on the default demos of all five tasks (pretrain_on: all) and is evaluated on each; the positive
-# control regresses one task's privileged state, as the issue defines it, so it pretrains per task
-# (pretrain_per_task; its multi-task variant, one head slot per task, is measured in docs/encoders.md). Test episodes,
+# imagenet-effnet-lite0 vary the policy seed alone). Each pretrained encoder pretrains once per seed on the
+# default demos of all five tasks (pretrain_on: all) and is evaluated on each. The positive control too, with one
+# head slot per task (each task's own privileged state): per task it would be 25 pretrainings of about 1,270 s
+# instead of 5, some 3.5 of v2's 12 hours (docs/encoders.md, "v2 pretrains it multi-task"); the per-task
+# setting stays available (pretrain_per_task: [supervised-state]). Test episodes,
 # BC trained from `front` with `small` jitter, evaluated in view, at +10, +20, +30 deg, from `left` (60 deg) and
 # under held-out jitter. The runs x episodes come from the power analysis (docs/evaluation.md) and the cost
 # measured by the budget sweep.
@@ -23,7 +24,6 @@ envs: [MultiView-PickPlace-v0, MultiView-Push-v1, MultiView-LiftWide-v0, MultiVi
 demos: {MultiView-PickPlace-v0: 600, MultiView-Push-v1: 300, MultiView-LiftWide-v0: 600, MultiView-FetchReach-v0: 500,
         MultiView-FetchPush-v0: 2000}
 pretrain_on: all
-pretrain_per_task: [supervised-state]
 pretrain_seeds: [0, 1, 2, 3, 4]
 # chosen on validation episodes by scripts/v2_budgets.py (docs/evidence/v2-budgets.md): the higher budget for each
 pretrain_steps: {tcn: 600, vanp: 800, mae: 3000, vipila: 600, mv-mae: 1500}
