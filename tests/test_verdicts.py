@@ -161,8 +161,8 @@ def test_opposite_effects_in_two_tasks_are_two_per_task_verdicts_not_one_pooled(
     assert (on_a.x, on_a.verdict, on_b.x, on_b.verdict) == ("a", BETTER, "b", BETTER)
     assert on_a.p_adjusted == pytest.approx(3 * 2 / 252)  # Holm: the smallest of 3 p-values times 3
     text = verdicts_text.summary(t)
-    assert f"On {A} at `front` (0°), a beats b (difference 0.72, p_adj = 0.024)." in text
-    assert f"On {B} at `front` (0°), b beats a (difference 0.72, p_adj = 0.024)." in text
+    assert f"On {A} at `front` (0°): a > b (+0.72)." in text
+    assert f"On {B} at `front` (0°): b > a (+0.72)." in text
     assert "Nothing else differs after Holm correction across 3 pairs." in text
 
 
@@ -175,7 +175,7 @@ def test_a_pooled_verdict_names_the_tasks_where_the_other_encoder_is_ahead(tmp_p
     assert get(t, "a", "b").verdict == BETTER and get(t, "a", "b", task=B).x == "b"
     assert get(t, "a", "b", task=B).verdict == NOT_SIGNIFICANT
     text = verdicts_text.summary(t)
-    assert f"a beats b (difference 0.44, p_adj = 0.00012; b is ahead on {B} by 0.03, not significantly)." in text
+    assert f"a > b (+0.44; b ahead on {B} by 0.03, not significantly)." in text
 
 
 def test_a_tied_task_is_not_named_as_one_where_the_other_encoder_is_ahead(tmp_path):
@@ -186,7 +186,7 @@ def test_a_tied_task_is_not_named_as_one_where_the_other_encoder_is_ahead(tmp_pa
     t = judged(tmp_path, rows)
     assert get(t, "a", "b").x == "b" and get(t, "a", "b", task=C).x == "a"  # the tie's row is a over b
     text = verdicts_text.summary(t)
-    assert "b beats a (difference" in text and "ahead on" not in text
+    assert "b > a (+" in text and "ahead on" not in text
 
 
 def test_one_task_has_its_rows_under_its_name(tmp_path):
@@ -202,12 +202,12 @@ def test_one_task_has_its_rows_under_its_name(tmp_path):
 def test_the_summary_names_only_the_verdicts_that_hold(tmp_path):
     text = verdicts_text.summary(judged(tmp_path))
     assert text.startswith("## Summary\n")
-    assert ("Pooled over the 3 tasks at `front` (0°), strong beats twin (difference 0.70, p_adj = 1.5e-06) and strong "
-            "beats weak (difference 0.70, p_adj = 1.5e-06).") in text  # fmt: skip
+    assert "**Success.** `x > y`: x's mean success is higher, after Holm correction" in text
+    assert "Pooled over the 3 tasks at `front` (0°): strong > twin (+0.70), weak (+0.70)." in text
     assert "Nothing else differs after Holm correction across 12 pairs." in text
     assert "No verdict involves one-a or one-b: they have one run each." in text
     assert "a task's permutation test cannot give p below 0.0079, and Holm's first threshold is 0.05/12" in text
-    assert "weak beats" not in text and "twin beats" not in text
+    assert "weak >" not in text and "twin >" not in text
 
 
 def test_the_compact_table_marks_the_verdicts_and_one_run_rows(tmp_path):

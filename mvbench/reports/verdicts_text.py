@@ -4,7 +4,7 @@ Everything here reads the table of :func:`mvbench.reports.verdicts.verdicts` (an
 aggregates of the pooled and per-task matrices); nothing is computed again::
 
     from mvbench.reports import verdicts_text
-    verdicts_text.summary(table)                               # "## Summary": the verdicts that hold, in sentences
+    verdicts_text.summary(table)                               # "## Summary": the verdicts that hold, as x > y (+diff)
     verdicts_text.compact_table(pooled, per_task, table)       # "## Success by condition"
     verdicts_text.to_markdown(table, name)                     # {name}-verdicts.md
 """
@@ -20,8 +20,8 @@ from mvbench.reports.aggregate import CONFIDENCE, SCORE_TITLES, SETTING_KEYS, _r
 from mvbench.reports.permutation import smallest_p
 from mvbench.reports.verdicts import ALPHA, BETTER, FAMILY, NOT_SIGNIFICANT, ONE_RUN, POOLED, RULE
 
-#: The verb of a verdict that holds, per score.
-_BEATS = {"success": "beats", "relative": "keeps more of its in-view success than"}
+#: What ``x > y`` says, per score.
+_MEANS = {"success": "x's mean success is higher", "relative": "x keeps more of its in-view success"}
 
 
 def _p(v: Any) -> str:
@@ -66,13 +66,21 @@ def _caveat(r: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> str:
         return ""
     how = {BETTER: "", NOT_SIGNIFICANT: ", not significantly"}
     ahead = _and([f"{t['task']} by {float(t['difference']):.2f}{how.get(t['verdict'], '')}" for t in other])
-    return f"; {r['y']} is ahead on {ahead}"
+    return f"; {r['y']} ahead on {ahead}"
 
 
-def _holds(r: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> str:
-    caveat = _caveat(r, rows) if r["task"] == POOLED else ""
-    return (f"{r['x']} {_BEATS[r['score']]} {r['y']} (difference {float(r['difference']):.2f}, "
-            f"p_adj = {_p(r['p_adjusted'])}{caveat})")  # fmt: skip
+def _losers(rs: Sequence[Mapping[str, Any]], rows: Sequence[Mapping[str, Any]]) -> str:
+    """``x > a (+0.28), b (+0.41)``: one winner's verdicts in a condition, closest first."""
+    beaten = sorted(rs, key=lambda r: (float(r["difference"]), str(r["y"])))
+    caveat = (lambda r: _caveat(r, rows)) if rs[0]["task"] == POOLED else (lambda r: "")
+    return f"{rs[0]['x']} > " + ", ".join(f"{r['y']} ({float(r['difference']):+.2f}{caveat(r)})" for r in beaten)
+
+
+def _condition_line(rs: Sequence[Mapping[str, Any]], rows: Sequence[Mapping[str, Any]]) -> str:
+    """The verdicts that hold in one condition (and task), winners with the most wins first."""
+    wins = _group(rs, "x")
+    order = sorted(wins, key=lambda k: (-len(wins[k]), str(k[0])))
+    return "; ".join(_losers(wins[k], rows) for k in order)
 
 
 def _floor_note(rows: Sequence[Mapping[str, Any]], m: int) -> str:
@@ -93,29 +101,31 @@ def _floor_note(rows: Sequence[Mapping[str, Any]], m: int) -> str:
 def _paragraph(rows: list[dict[str, Any]]) -> str:
     m = int(rows[0]["family_size"])
     holds = [r for r in rows if r["verdict"] == BETTER]
-    sentences = []
+    parts = []
+    if holds:
+        parts.append(f"`x > y`: {_MEANS[rows[0]['score']]}, after Holm correction; in brackets the difference in mean.")
     for (_, task), rs in _group(holds, "condition", "task").items():
-        what = _and([_holds(r, rows) for r in rs])
-        if task == POOLED:
-            sentences.append(f"Pooled over the {rs[0]['n_tasks']} tasks at {_where(rs[0])}, {what}.")
-        else:
-            sentences.append(f"On {task} at {_where(rs[0])}, {what}.")
+        where = f"Pooled over the {rs[0]['n_tasks']} tasks at {_where(rs[0])}" if task == POOLED else (
+            f"On {task} at {_where(rs[0])}")  # fmt: skip
+        parts.append(f"{where}: {_condition_line(rs, rows)}.")
     if not m:
-        sentences.append("No pair has two or more runs on both sides, so nothing is tested.")
+        parts.append("No pair has two or more runs on both sides, so nothing is tested.")
     elif holds:
-        sentences.append(f"Nothing else differs after Holm correction across {m} pairs.")
+        parts.append(f"Nothing else differs after Holm correction across {m} pairs.")
     else:
-        sentences.append(f"No difference holds after Holm correction across {m} pairs.")
+        parts.append(f"No difference holds after Holm correction across {m} pairs.")
     one = sorted({r[s] for r in rows for s in ("x", "y") if int(r[f"n_runs_{s}"]) < 2})
     if one:
         each = "it has one run" if len(one) == 1 else "they have one run each"
-        sentences.append(f"No verdict involves {_and(one, 'or')}: {each}.")
-    return " ".join(sentences) + _floor_note(rows, m)
+        parts.append(f"No verdict involves {_and(one, 'or')}: {each}.")
+    return " ".join(parts) + _floor_note(rows, m)
 
 
 def summary(table: pd.DataFrame) -> str:
     """``## Summary``: per setting and score, the verdicts that hold after Holm correction, pooled over tasks and
-    per task, in sentences; then how many pairs were compared, and who has one run."""
+    per task, one sentence per condition (``state > pixels (+0.28), blind (+0.93); pixels > blind (+0.65)``: each
+    winner with the encoders it beats and the difference in mean, closest first; a pooled verdict names the tasks
+    where the other encoder is ahead); then how many pairs were compared, and who has one run."""
     fams = _families(table)
     several = len({k[:-1] for k in fams}) > 1
     out = ["## Summary", "", f"{RULE}; {FAMILY} (`mvbench/reports/verdicts.py`, docs/evaluation.md, *Verdicts*)."]
