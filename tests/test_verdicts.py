@@ -210,6 +210,14 @@ def test_the_summary_names_only_the_verdicts_that_hold(tmp_path):
     assert "weak >" not in text and "twin >" not in text
 
 
+def test_a_cell_that_beats_every_other_encoder_says_all_others():
+    beaten = verdicts_text._beaten_text
+    assert beaten(["a", "b", "c"], {"a", "b", "c"}) == "all others"
+    assert beaten(["a", "b"], {"a", "b"}) == "a, b"  # two: named
+    assert beaten(["a", "b", "c"], {"a", "b", "c", "d", "e"}) == "all but d, e"
+    assert beaten(["a"], {"a", "b", "c", "d"}) == "a"  # most are not beaten: name the beaten one
+
+
 def test_the_compact_table_marks_the_verdicts_and_one_run_rows(tmp_path):
     from mvbench.reports import aggregate as agg
 

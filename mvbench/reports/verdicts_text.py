@@ -154,13 +154,20 @@ def compact_table(pooled: pd.DataFrame, per_task: pd.DataFrame, table: pd.DataFr
     ]
     aggs += [{**r, "task": r["tasks"]} for r in _rows(per_task) if r["score"] == "success"]
     beaten: dict[tuple, list[str]] = {}
+    tested: dict[tuple, set[str]] = {}  # the encoders with a verdict row in each (setting, condition, task)
     for r in _rows(table):
-        if r["verdict"] == BETTER and r["score"] == "success":
-            beaten.setdefault((*(r.get(k) for k in SETTING_KEYS), r["condition"], r["task"], r["x"]), []).append(r["y"])
+        if r["score"] != "success":
+            continue
+        where = (*(r.get(k) for k in SETTING_KEYS), r["condition"], r["task"])
+        if r["p"] is not None:
+            tested.setdefault(where, set()).update((r["x"], r["y"]))
+        if r["verdict"] == BETTER:
+            beaten.setdefault((*where, r["x"]), []).append(r["y"])
     out = ["## Success by condition", "",
            f"Mean success over runs (`{POOLED}`: the mean over tasks of each task's mean over runs) with its "
            f"stratified-bootstrap {CONFIDENCE:.0%} interval; **> a, b**: better than a and b in that task and "
-           f"condition after Holm correction (`{name}-verdicts.csv`, p_adjusted < {ALPHA}). Means, because the "
+           f"condition after Holm correction (`{name}-verdicts.csv`, p_adjusted < {ALPHA}); **> all others**: than "
+           "every other encoder tested there, **> all but a**: than all of them but a. Means, because the "
            "verdicts test the difference in mean; an encoder with one run has no verdict. Per checkpoint below; "
            "IQMs under *Aggregates over runs*."]  # fmt: skip
     settings = _group(aggs, *SETTING_KEYS)
@@ -182,7 +189,8 @@ def compact_table(pooled: pd.DataFrame, per_task: pd.DataFrame, table: pd.DataFr
                 if not any(mine):
                     continue
                 runs = max(int(r["n_runs"]) for r in mine if r)
-                cells = [_cell(r, beaten.get((*key, c, task, label), [])) for c, r in zip(conds, mine)]
+                cells = [_cell(r, beaten.get((*key, c, task, label), []), tested.get((*key, c, task), set()) - {label})
+                         for c, r in zip(conds, mine)]  # fmt: skip
                 out.append(
                     f"| {first} | {label} | {runs}{', no verdict' if runs < 2 else ''} | " + " | ".join(cells) + " |"
                 )
@@ -192,7 +200,18 @@ def compact_table(pooled: pd.DataFrame, per_task: pd.DataFrame, table: pd.DataFr
     return "\n".join(out) + "\n"
 
 
-def _cell(r: Mapping[str, Any] | None, beaten: Sequence[str]) -> str:
+def _beaten_text(beaten: Sequence[str], others: set[str]) -> str:
+    """``a, b``; ``all others`` where an encoder beats every other one tested there (three or more), ``all but a``
+    where it beats all but one or two of four or more."""
+    missed = sorted(others - set(beaten))
+    if len(others) >= 3 and not missed:
+        return "all others"
+    if len(others) >= 4 and len(missed) <= 2 and len(beaten) >= 2:
+        return f"all but {', '.join(missed)}"
+    return ", ".join(beaten)
+
+
+def _cell(r: Mapping[str, Any] | None, beaten: Sequence[str], others: set[str] = frozenset()) -> str:
     if r is None:
         return "—"
     if r["mean"] is None:
@@ -200,7 +219,7 @@ def _cell(r: Mapping[str, Any] | None, beaten: Sequence[str]) -> str:
     text = f"{float(r['mean']):.2f}"
     if int(r["n_runs"]) > 1:  # one run's interval has no width
         text += f" [{float(r['mean_low']):.2f}, {float(r['mean_high']):.2f}]"
-    return text + (f" **> {', '.join(beaten)}**" if beaten else "")
+    return text + (f" **> {_beaten_text(beaten, others)}**" if beaten else "")
 
 
 # ----------------------------------------------------------------------------------------- verdicts.md
