@@ -42,6 +42,7 @@ BUILTIN: dict[str, str] = {
     "vipila-self-view": "mvbench.encoders.vipila:ViPILASelfViewEncoder",
     "vipila-pair-only": "mvbench.encoders.vipila:ViPILAPairOnlyEncoder",
     "supervised-state": "mvbench.encoders.supervised_state:SupervisedStateEncoder",
+    "supervised-state-head": "mvbench.encoders.supervised_state:SupervisedStateHeadEncoder",
     "imagenet-effnet-lite0": "mvbench.encoders.imagenet:EfficientNetLite0Encoder",
 }
 

@@ -126,14 +126,18 @@ class SupervisedStateEncoder(Pretrainable, FrozenEncoder):
         return enc
 
     # ------------------------------------------------------------------ frozen features
-    def encode_view(self, x: torch.Tensor, view: str) -> torch.Tensor:
+    def trunk(self, x: torch.Tensor) -> torch.Tensor:
+        """Preprocessed images ``(B, 3, H, W)`` -> the penultimate layer ``(B, dim)``, the head's input."""
         return self.fc(self.convs(x - 0.5).flatten(1))
+
+    def encode_view(self, x: torch.Tensor, view: str) -> torch.Tensor:
+        return self.trunk(x)
 
     def predict_state(self, x: torch.Tensor, task: int = 0) -> torch.Tensor:
         """Preprocessed images ``(B, 3, H, W)`` -> the regression head's privileged state of ``task`` (the k-th
         dataset pretrained on; one task: ``(B, state_dim)``), in the env's units (a diagnostic: the harness uses
         the features only)."""
-        state = self.head(self.encode_view(x, "")) * self.state_scale + self.state_mean
+        state = self.head(self.trunk(x)) * self.state_scale + self.state_mean
         start, end = self.slot_ranges[task]
         return state if self.task_dims is None else state[:, start:end]
 
@@ -174,7 +178,7 @@ class SupervisedStateEncoder(Pretrainable, FrozenEncoder):
         if shift:
             x = random_shift(x, shift)
         target = (batch["state"] - self.state_mean) / self.state_scale
-        err = (self.head(self.encode_view(x, "")) - target).pow(2) * self.target_mask
+        err = (self.head(self.trunk(x)) - target).pow(2) * self.target_mask
         return err if "task" not in batch else err * self.slots[batch["task"]]
 
     def training_loss(self, batch):
@@ -184,6 +188,35 @@ class SupervisedStateEncoder(Pretrainable, FrozenEncoder):
             return err.sum(dim=1).mean() / self.target_mask.sum(), {}
         varying = (self.slots * self.target_mask).sum(dim=1)  # each task's varying dimensions
         return (err.sum(dim=1) / varying[batch["task"]]).mean(), {}
+
+
+class SupervisedStateHeadEncoder(SupervisedStateEncoder):
+    """A diagnostic of the positive control: the same network, its features the regression head's standardised
+    state prediction (every task slot; the dimensions constant in training at 0) instead of the layer before it.
+
+    It reads the ``supervised-state`` checkpoints (``weights_of``: the same default checkpoints, pretrained once for
+    both), so where ``supervised-state`` fails off-view and this succeeds, the network does see the state from the
+    turned camera and the policy failed on the other directions of its features; where both fail, the network
+    does not see it. mvbench's own construction."""
+
+    id = "supervised-state-head"
+    weights_of = "supervised-state"
+    code_version = 1
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.feature_dim = self.state_dim
+
+    @classmethod
+    def from_encoder(cls, enc: SupervisedStateEncoder) -> SupervisedStateHeadEncoder:
+        """This view of a loaded ``supervised-state`` network: the same config, weights and weights hash."""
+        out = cls(**enc.config())
+        out.load_state_dict(enc.state_dict(), strict=True)
+        out.weights_hash = getattr(enc, "weights_hash", None)
+        return out
+
+    def encode_view(self, x: torch.Tensor, view: str) -> torch.Tensor:
+        return self.head(self.trunk(x)) * self.target_mask
 
 
 def _standardisation(states: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

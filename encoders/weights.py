@@ -128,9 +128,10 @@ def _checkpoint_dir(path: str | os.PathLike) -> Path:
     return d
 
 
-def load_encoder(path: str | os.PathLike, expect_id: str | None = None, expect_views=None,
+def load_encoder(path: str | os.PathLike, expect_id: str | tuple[str, ...] | None = None, expect_views=None,
                  expect_image_size: int | None = None) -> FrozenEncoder:  # fmt: skip
-    """Rebuild an encoder from a checkpoint; a config that does not match what is expected is an error.
+    """Rebuild an encoder from a checkpoint; a config that does not match what is expected is an error
+    (``expect_id``: an encoder id, or the ids any of which the checkpoint may hold).
 
     The encoder's ``weights_hash`` is the SHA-256 of the weights file's bytes as loaded; a checkpoint
     whose ``config.json`` records another hash is refused (see the module docstring).
@@ -140,8 +141,9 @@ def load_encoder(path: str | os.PathLike, expect_id: str | None = None, expect_v
     d = _checkpoint_dir(path)
     cfg_path = d / CONFIG
     cfg = _checked_config(cfg_path)
-    if expect_id is not None and cfg["id"] != expect_id:
-        raise MvbenchError(f"checkpoint {str(cfg_path)!r} holds encoder {cfg['id']!r}, not {expect_id!r}")
+    expected = (expect_id,) if isinstance(expect_id, str) else expect_id
+    if expected is not None and cfg["id"] not in expected:
+        raise MvbenchError(f"checkpoint {str(cfg_path)!r} holds encoder {cfg['id']!r}, not {' or '.join(map(repr, expected))}")
     if expect_image_size is not None and cfg["image_size"] != expect_image_size:
         raise MvbenchError(
             f"checkpoint {str(d)!r} was trained on {cfg['image_size']}px images, not {expect_image_size}px"

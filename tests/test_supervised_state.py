@@ -197,3 +197,29 @@ def test_a_multi_task_network_learns_each_tasks_state_and_round_trips(one_torch_
             assert pred.shape[1] == (4, 3)[task] and torch.equal(again.predict_state(x, task), enc.predict_state(x, task))
         r2 = 1 - ((pred[:, :2] - truth) ** 2).sum(0) / ((truth - truth.mean(0)) ** 2).sum(0)
         assert (r2 > 0.5).all(), (task, r2)
+
+
+def test_the_head_variant_reads_the_same_checkpoint_and_encodes_the_standardised_state(tiny_demos, tmp_path,
+                                                                                     one_torch_thread):  # fmt: skip
+    # supervised-state-head: the diagnostic that tells "the network does not see the state off-view" from "the
+    # policy reads the other directions of its features"; fails without the weights_of plumbing
+    from mvbench.evaluation.frozen import load_frozen
+    from mvbench.train.quick import checkpoint_path
+
+    out = pretrain(PretrainConfig("supervised-state", str(tiny_demos), str(tmp_path / "sup"), steps=5, batch_size=8,
+                                  encoder_config=SMALL), progress=False)  # fmt: skip
+    base, head = load_frozen("supervised-state", str(out)), load_frozen("supervised-state-head", str(out))
+    assert type(head).__name__ == "SupervisedStateHeadEncoder" and head.weights_hash == base.weights_hash
+    assert head.feature_dim == 39
+    batch = sample_batch(["front", "wrist"], batch=3)
+    x = to_unit_float(torch.as_tensor(batch["front"]))
+    with torch.no_grad():
+        f = head.encode(batch).per_view["front"]
+        assert f.shape == (3, 39) and torch.count_nonzero(f[:, head.target_mask == 0]) == 0  # constant dims: 0
+        state = f * head.state_scale + head.state_mean
+        varying = head.target_mask == 1
+        torch.testing.assert_close(state[:, varying], base.predict_state(x)[:, varying])
+    # its default checkpoints are supervised-state's (one pretraining serves both)
+    assert checkpoint_path("supervised-state-head", ENV) == checkpoint_path("supervised-state", ENV)
+    with pytest.raises(MvbenchError, match="holds encoder 'supervised-state', not 'mae'"):
+        load_frozen("mae", str(out))

@@ -8,6 +8,9 @@
 # * view-diverse training: demos rendered under `medium` (+-15 deg azimuth) and `large` (+-45 deg) jitter for
 #   pixels, random-cnn, imagenet-effnet-lite0 and the three seed methods (the issue's list); `shift_range` in every row says whether
 #   a cell is inside the training range (interpolation) or outside it (extrapolation);
+# * the positive control's diagnostic: `supervised-state-head`, the same network with its state prediction as the
+#   features, under v2's plain protocol (if supervised-state fails off-view and this does not, the network sees
+#   the state and the policy fails on its other feature directions);
 # * scenes: pixels and tcn trained in `randomised` scenes and evaluated in `randomised-heldout` ones, with and
 #   without conditioning (Jiang et al.'s shortcut: with a fixed scene the policy can read the camera off the
 #   background).
@@ -15,7 +18,7 @@
 #   mvbench sweep leaderboard/sweeps/v2-remedies.yaml --dry-run
 #   mvbench sweep leaderboard/sweeps/v2-remedies.yaml --workers 2          # resumable, from a clean checkout
 out: runs/v2-remedies
-encoders: [pixels, random-cnn, imagenet-effnet-lite0, supervised-state, tcn, vanp, mae, vipila, mv-mae]
+encoders: [supervised-state-head, pixels, random-cnn, imagenet-effnet-lite0, supervised-state, tcn, vanp, mae, vipila, mv-mae]
 envs: [MultiView-PickPlace-v0, MultiView-Push-v1, MultiView-LiftWide-v0, MultiView-FetchReach-v0, MultiView-FetchPush-v0]
 demos: {MultiView-PickPlace-v0: 600, MultiView-Push-v1: 300, MultiView-LiftWide-v0: 600, MultiView-FetchReach-v0: 500,
         MultiView-FetchPush-v0: 2000}
@@ -28,6 +31,10 @@ pair_seeds: true
 split: test
 episodes: 10
 evaluations:
+  # the positive control's diagnostic: v2's plain protocol on its regression head's state prediction (the same
+  # checkpoints as supervised-state): does the network see the state from the turned cameras?
+  - {train_views: front, eval_views: "front,front@+10,front@+20,front@+30,left", train_jitter: small,
+     encoders: [supervised-state-head]}
   # camera conditioning
   - {train_views: front, eval_views: "front,front@+10,front@+20,front@+30,left", condition: plucker,
      encoders: [pixels, random-cnn, imagenet-effnet-lite0, supervised-state, tcn, vanp, mae, vipila]}

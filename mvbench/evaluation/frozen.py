@@ -132,7 +132,11 @@ def load_frozen(encoder: str, checkpoint: str | None = None, views: Sequence[str
 
     cls = encoder_class(encoder)  # unknown ids: did-you-mean error
     if checkpoint:
-        enc = load_encoder(checkpoint, expect_id=cls.id, expect_views=views, expect_image_size=image_size)
+        source = getattr(cls, "weights_of", None)  # a view of another encoder's checkpoints
+        enc = load_encoder(checkpoint, expect_id=(cls.id, source) if source else cls.id, expect_views=views,
+                           expect_image_size=image_size)  # fmt: skip
+        if not isinstance(enc, cls):
+            enc = cls.from_encoder(enc)
     elif issubclass(cls, Pretrainable):
         raise MvbenchError(
             f"encoder {encoder!r} must be pretrained: pass --checkpoint DIR (made by `mvbench pretrain --encoder "

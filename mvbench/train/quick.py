@@ -90,6 +90,12 @@ def pretrain_envs(encoder: str, env: str | Sequence[str]) -> list[str]:
     return envs
 
 
+def weights_source(encoder: str) -> str:
+    """The encoder whose checkpoints ``encoder`` reads: its class's ``weights_of`` (``supervised-state-head``:
+    ``supervised-state``), else itself."""
+    return getattr(encoder_class(encoder), "weights_of", None) or encoder
+
+
 def checkpoint_path(encoder: str, env: str | Sequence[str], width: int = 64, quality: str = "fast", seed: int = 0,
                     steps: int | None = None) -> Path:  # fmt: skip
     """Where :func:`default_checkpoint` caches this checkpoint (nothing is rendered or pretrained).
@@ -100,6 +106,7 @@ def checkpoint_path(encoder: str, env: str | Sequence[str], width: int = 64, qua
     they had before seeds and budgets were a choice; another seed adds ``-s<seed>``, a budget ``-n<steps>``."""
     from mvbench.data.demo_sets import demo_set_paths
 
+    encoder = weights_source(encoder)
     cls = encoder_class(encoder)
     envs = pretrain_envs(encoder, env)
     names = []
@@ -129,6 +136,7 @@ def default_checkpoint(encoder: str, env: str | Sequence[str], width: int = 64, 
     checks.seed("--pretrain-seeds", seed)
     if steps is not None:
         checks.positive_int("pretrain steps", steps)
+    encoder = weights_source(encoder)  # supervised-state-head reads supervised-state's checkpoints
     from mvbench.data.demo_sets import demo_set
     from mvbench.train.pretrain import PretrainConfig, pretrain
 
