@@ -28,7 +28,7 @@ from mvbench.storage import stable_hash, write_atomic
 def probe_run(run: dict, probes: Path, episodes: int, frames: int) -> dict:
     # an encoder built without a checkpoint from a seed (random-cnn) is probed at the run's initialisation
     seed = run["pretrain_seed"]
-    init_seed = int(seed) if run["checkpoint"] is None and seed is not None and seed == seed else None  # NaN: none
+    init_seed = int(seed) if run["checkpoint"] is None and seed is not None else None
     path = probes / f"{run['encoder']}-{run['env']}-{stable_hash([run['weights_hash'], episodes, frames], 12)}.json"
     if not path.exists():
         run_probe(ProbeConfig(encoder=run["encoder"], checkpoint=run["checkpoint"], env=run["env"],

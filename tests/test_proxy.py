@@ -20,6 +20,16 @@ def test_runs_pair_each_checkpoint_with_its_off_view_success():
     assert runs[0]["off_view_mean"] == pytest.approx(0.3) and runs[0]["checkpoint"] == "ck0"
 
 
+def test_missing_seeds_and_checkpoints_are_none_as_a_frames_records_give_them():
+    # load_rows(...).to_dict("records") gives NaN for a missing checkpoint or seed; the probe proxy tests `is None`
+    nan = float("nan")
+    rows = [_row("random-cnn", 3, v, 0.5, checkpoint=nan) for v in ("front", "left")]
+    rows += [_row("pixels", 0, v, 0.5, pretrain_seed=nan, checkpoint=nan, weights_hash="wp") for v in ("front", "left")]
+    runs = {r["encoder"]: r for r in run_table(rows)}
+    assert runs["random-cnn"]["checkpoint"] is None and runs["random-cnn"]["pretrain_seed"] == 3
+    assert runs["pixels"]["pretrain_seed"] is None and len(runs) == 2
+
+
 def test_spearman_interval_covers_a_strong_and_a_null_relation():
     rng = np.random.default_rng(0)
     x = rng.normal(size=40)

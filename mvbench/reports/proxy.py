@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 from scipy.stats import spearmanr
 
+from mvbench.reports.aggregate import _none
+
 #: Probe metrics correlated with the table: (name, where in the probe's result, from view, to view).
 METRICS = ("centred_cosine", "probe_r2", "retrieval_top1")
 NO_IMAGE = ("state", "blind")
@@ -36,10 +38,12 @@ def run_table(rows: Iterable[Mapping[str, Any]], off_view: str = "left", train_v
             continue
         if r.get("train_scene", "fixed") != "fixed" or r.get("eval_scene", "fixed") != "fixed":
             continue
-        key = (r["encoder"], r["weights_hash"], r.get("pretrain_seed"), r["env"], r["seed"])
-        run = runs.setdefault(key, {"encoder": r["encoder"], "weights_hash": r["weights_hash"],
-                                    "pretrain_seed": r.get("pretrain_seed"), "env": r["env"], "seed": r["seed"],
-                                    "checkpoint": _text(r.get("checkpoint")), "cells": defaultdict(list)})  # fmt: skip
+        # missing values are None, never pandas' NaN (a frame's records): NaN keys and `is None` tests misbehave
+        pseed, checkpoint = _none(r.get("pretrain_seed")), _none(r.get("checkpoint")) or None
+        key = (r["encoder"], r["weights_hash"], pseed, r["env"], r["seed"])
+        run = runs.setdefault(key, {"encoder": r["encoder"], "weights_hash": r["weights_hash"], "pretrain_seed": pseed,
+                                    "env": r["env"], "seed": r["seed"], "checkpoint": checkpoint,
+                                    "cells": defaultdict(list)})  # fmt: skip
         run["cells"][r["eval_view"] if r.get("eval_jitter", "none") == "none" else f"{r['eval_view']}~{r['eval_jitter']}"].append(r["success"])
     out = []
     for run in runs.values():
@@ -48,11 +52,6 @@ def run_table(rows: Iterable[Mapping[str, Any]], off_view: str = "left", train_v
         out.append({**run, "in_view": cells.get(train_view), "at_off_view": cells.get(off_view),
                     "off_view_mean": float(np.mean(off)) if off else None})  # fmt: skip
     return sorted(out, key=lambda r: (r["env"], r["encoder"], str(r["pretrain_seed"]), r["seed"]))
-
-
-def _text(v: Any) -> str | None:
-    """A string field, or None where it is missing (None, or pandas' NaN in a frame's records)."""
-    return v if isinstance(v, str) and v else None
 
 
 def probe_metrics(result: Mapping[str, Any], a: str = "front", b: str = "left") -> dict[str, float]:
