@@ -32,9 +32,15 @@ if [ "$limit" -gt 0 ]; then
 else
   mvbench sweep "$config" --workers 2 ${ENCODERS:+--encoders "$ENCODERS"} || status=$?
 fi
-python -m mvbench.reports.archive pack "$out" --out "$keep/cells.jsonl.gz"
-if [ -f "$out/sweep-cost.jsonl" ]; then
-  cp "$out/sweep-cost.jsonl" "$keep/sweep-cost.jsonl"
+if [ -d "$out/cells" ]; then
+  python -m mvbench.reports.archive pack "$out" --out "$keep/cells.jsonl.gz"
 fi
-echo "kept $(python -c "import sys; from mvbench.reports.archive import iter_cells; print(sum(1 for _ in iter_cells(sys.argv[1])))" "$keep/cells.jsonl.gz") cells in $keep (sweep exit status $status; 124: the time limit)"
+if [ -f "$out/sweep-cost.jsonl" ]; then
+  cp "$out/sweep-cost.jsonl" "$keep/sweep-cost.jsonl"   # kept even before the first cell: the time is spent
+fi
+kept=0
+if [ -f "$keep/cells.jsonl.gz" ]; then
+  kept=$(python -c "import sys; from mvbench.reports.archive import iter_cells; print(sum(1 for _ in iter_cells(sys.argv[1])))" "$keep/cells.jsonl.gz")
+fi
+echo "kept $kept cells in $keep (sweep exit status $status; 124: the time limit)"
 exit 0

@@ -51,3 +51,32 @@ def test_too_little_time_starts_nothing_and_bad_arguments_are_one_line(tmp_path)
 def test_a_whole_queue_says_so(tmp_path):
     out, calls = _queue(tmp_path, 3600, [0, 0])
     assert len(calls) == 2 and out.stdout.count("is whole") == 2
+
+
+# A stand-in for `mvbench sweep` stopped before its first cell (a long pretraining): it writes its cost line only.
+STOPPED_SWEEP = """#!/usr/bin/env bash
+mkdir -p "$OUT_DIR"
+echo '{"wall_s": 300, "interrupted": true}' >> "$OUT_DIR/sweep-cost.jsonl"
+exit 130
+"""
+
+
+def test_a_session_stopped_before_its_first_cell_keeps_its_cost_line_and_says_how_it_ended(tmp_path):
+    """scripts/sweep_session.sh: with no cells/ yet there is nothing to pack, and that is not an error: the cost
+    line is kept (the time was spent) and the last line still names the sweep's exit status for the queue."""
+    import sys
+
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "mvbench").write_text(STOPPED_SWEEP)
+    (bin_dir / "mvbench").chmod(0o755)
+    (bin_dir / "python").symlink_to(sys.executable)
+    out_dir, keep = tmp_path / "out", tmp_path / "keep"
+    config = tmp_path / "long.yaml"
+    config.write_text(f"out: {out_dir}\n")
+    done = subprocess.run(["bash", "scripts/sweep_session.sh", str(config), "0", str(keep)], cwd=REPO, text=True,
+                          capture_output=True, env={"PATH": f"{bin_dir}:/usr/bin:/bin", "OUT_DIR": str(out_dir)})  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == f"kept 0 cells in {keep} (sweep exit status 130; 124: the time limit)"
+    assert (keep / "sweep-cost.jsonl").read_text() == '{"wall_s": 300, "interrupted": true}\n'
+    assert not (keep / "cells.jsonl.gz").exists()
