@@ -203,7 +203,7 @@ def test_the_head_variant_reads_the_same_checkpoint_and_encodes_the_standardised
                                                                                      one_torch_thread):  # fmt: skip
     # supervised-state-head: the diagnostic that tells "the network does not see the state off-view" from "the
     # policy reads the other directions of its features"; fails without the weights_of plumbing
-    from mvbench.evaluation.frozen import load_frozen
+    from mvbench.evaluation.frozen import check_input, load_frozen
     from mvbench.train.quick import checkpoint_path
 
     out = pretrain(PretrainConfig("supervised-state", str(tiny_demos), str(tmp_path / "sup"), steps=5, batch_size=8,
@@ -223,3 +223,8 @@ def test_the_head_variant_reads_the_same_checkpoint_and_encodes_the_standardised
     assert checkpoint_path("supervised-state-head", ENV) == checkpoint_path("supervised-state", ENV)
     with pytest.raises(MvbenchError, match="holds encoder 'supervised-state', not 'mae'"):
         load_frozen("mae", str(out))
+    # evaluate's (and so a sweep's) check before anything is built takes the checkpoint too (it refused it once,
+    # failing every supervised-state-head unit of a sweep), and still refuses it for another encoder
+    assert check_input("supervised-state-head", str(out), ["front"], 64).id == "supervised-state-head"
+    with pytest.raises(MvbenchError, match="holds encoder 'supervised-state', not 'tcn'$"):
+        check_input("tcn", str(out), ["front"], 64)

@@ -76,8 +76,10 @@ def check_input(encoder: str, checkpoint: str | None, views: Sequence[str], imag
         from mvbench.encoders.weights import read_config
 
         held = read_config(checkpoint)["id"]
-        if held != cls.id:
-            raise MvbenchError(f"checkpoint {str(checkpoint)!r} holds encoder {held!r}, not {cls.id!r}")
+        source = getattr(cls, "weights_of", None)  # supervised-state-head reads supervised-state's checkpoints
+        if held not in (cls.id, source):
+            wanted = repr(cls.id) + (f" or {source!r}" if source else "")
+            raise MvbenchError(f"checkpoint {str(checkpoint)!r} holds encoder {held!r}, not {wanted}")
     have_views, have_size = declared_input(cls, checkpoint)
     source = f"checkpoint {str(checkpoint)!r}" if checkpoint else f"encoder {encoder!r}" + (
         " (its default checkpoint)" if _pretrainable(cls) else "")
