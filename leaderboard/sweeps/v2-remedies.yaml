@@ -24,8 +24,10 @@ demos: {MultiView-PickPlace-v0: 600, MultiView-Push-v1: 300, MultiView-LiftWide-
         MultiView-FetchPush-v0: 2000}
 pretrain_on: all
 pretrain_seeds: [0, 1, 2, 3, 4]
-# chosen on validation episodes by scripts/v2_budgets.py (docs/evidence/v2-budgets.md): the higher budget for each
-pretrain_steps: {tcn: 600, vanp: 800, mae: 3000, vipila: 600, mv-mae: 1500}
+# chosen on validation episodes by scripts/v2_budgets.py (docs/evidence/v2-budgets.md): the higher budget for each;
+# supervised-state's in docs/evidence/v2-budgets-supervised.md, and its head variant reads those same checkpoints
+pretrain_steps: {tcn: 600, vanp: 800, mae: 3000, vipila: 600, mv-mae: 1500, supervised-state: 3000,
+                 supervised-state-head: 3000}
 seeds: [0, 1, 2, 3, 4]
 pair_seeds: true
 split: test

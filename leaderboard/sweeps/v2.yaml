@@ -8,8 +8,8 @@
 # seed i with policy seed i (random-cnn's initialisation is its pretraining seed; state, blind, pixels and
 # imagenet-effnet-lite0 vary the policy seed alone). Each pretrained encoder pretrains once per seed on the
 # default demos of all five tasks (pretrain_on: all) and is evaluated on each. The positive control too, with one
-# head slot per task (each task's own privileged state): per task it would be 25 pretrainings of about 1,270 s
-# instead of 5, some 3.5 of v2's 12 hours (docs/encoders.md, "v2 pretrains it multi-task"); the per-task
+# head slot per task (each task's own privileged state): per task it would be 25 pretrainings of about 430 s
+# instead of 5, some 1.2 more hours (docs/encoders.md, "v2 pretrains it multi-task"); the per-task
 # setting stays available (pretrain_per_task: [supervised-state]). Test episodes,
 # BC trained from `front` with `small` jitter, evaluated in view, at +10, +20, +30 deg, from `left` (60 deg) and
 # under held-out jitter. The runs x episodes come from the power analysis (docs/evaluation.md) and the cost
@@ -25,8 +25,10 @@ demos: {MultiView-PickPlace-v0: 600, MultiView-Push-v1: 300, MultiView-LiftWide-
         MultiView-FetchPush-v0: 2000}
 pretrain_on: all
 pretrain_seeds: [0, 1, 2, 3, 4]
-# chosen on validation episodes by scripts/v2_budgets.py (docs/evidence/v2-budgets.md): the higher budget for each
-pretrain_steps: {tcn: 600, vanp: 800, mae: 3000, vipila: 600, mv-mae: 1500}
+# chosen on validation episodes by scripts/v2_budgets.py (docs/evidence/v2-budgets.md): the higher budget for each;
+# supervised-state's by the same rule in docs/evidence/v2-budgets-supervised.md (3000 of 1500, 3000 and 6000; until
+# 2026-12-25 it had its default 1500, and the one run at that budget is kept apart in docs/evidence/v2-supervised-1500)
+pretrain_steps: {tcn: 600, vanp: 800, mae: 3000, vipila: 600, mv-mae: 1500, supervised-state: 3000}
 seeds: [0, 1, 2, 3, 4]
 pair_seeds: true
 split: test
