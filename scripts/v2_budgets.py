@@ -50,6 +50,27 @@ def choose(rows: list[dict]) -> dict:
     return out
 
 
+def per_task(rows: list[dict]) -> dict:
+    """encoder -> steps -> task -> the mean in-view validation success over that task's runs (read, not a rule)."""
+    per: dict[str, dict[int, dict[str, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    for r in rows:
+        if r["split"] == "validation" and r["eval_view"] == r["train_views"]:
+            per[r["encoder"]][int(r["pretrain_steps"])][r["env"]].append(r["success"])
+    return {enc: {steps: {env: float(np.mean(v)) for env, v in sorted(tasks.items())}
+                  for steps, tasks in sorted(budgets.items())} for enc, budgets in sorted(per.items())}  # fmt: skip
+
+
+def _task_lines(tasks: dict) -> list[str]:
+    envs = sorted({env for budgets in tasks.values() for t in budgets.values() for env in t})
+    lines = ["", "## Per task", "", "Mean in-view validation success over each task's runs (to read; the rule "
+             "above uses the mean over the tasks).", "",
+             "| encoder | budget (steps) | " + " | ".join(envs) + " |", "|---|---:|" + "---:|" * len(envs)]  # fmt: skip
+    for enc, budgets in tasks.items():
+        for steps, t in budgets.items():
+            lines.append(f"| {enc} | {steps} | " + " | ".join(f"{t[e]:.2f}" if e in t else "" for e in envs) + " |")
+    return lines
+
+
 def to_markdown(result: dict) -> str:
     lines = ["# v2's pretraining budgets and the policy seed's share", "",
              f"Written by `python scripts/v2_budgets.py` at {result['git_sha'][:12]} from `{result['source']}` "
@@ -62,6 +83,8 @@ def to_markdown(result: dict) -> str:
             sd = "" if s["sd_runs"] is None else f"{s['sd_runs']:.3f}"
             lines.append(f"| {enc} | {steps} | {s['runs']} | {s['mean']:.3f} | {sd} | "
                          f"{'**yes**' if int(steps) == e['chosen'] else ''} |")  # fmt: skip
+    if result.get("per_task"):
+        lines += _task_lines(result["per_task"])
     v = result["variance"]
     lines += ["", "## Variance of a run's success", ""]
     if not v.get("groups"):
@@ -87,7 +110,7 @@ def main() -> None:
     rows = load_rows([args.runs]).to_dict("records")
     variance = nested_components([r for r in rows if r["eval_view"] == r["train_views"]])
     result = {"source": args.runs, "cells": len(rows), "git_sha": git_sha(), "host": host_info(),
-              "budgets": choose(rows), "variance": variance}  # fmt: skip
+              "budgets": choose(rows), "per_task": per_task(rows), "variance": variance}  # fmt: skip
     write_atomic(Path(args.json), json.dumps(result, indent=2, default=str))
     write_atomic(Path(args.md), to_markdown(result))
     print(Path(args.md).read_text())

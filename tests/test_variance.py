@@ -128,3 +128,14 @@ def test_v2s_cost_model_prices_each_encoder_from_its_own_units(tmp_path):
     wall = mod.wall_s(model, runs=5, seeds_per_checkpoint=1, episodes=10, workers=1)
     per_task = {e: 5 * (m["fixed_s"] + 6 * 10 * m["episode_s"]) for e, m in model["per_encoder"].items()}
     assert wall == pytest.approx(sum(5 * v for v in per_task.values()) + 5 * (500.0 + vanp["pretrain_s"]))
+
+
+def test_the_budget_page_reads_each_task_apart():
+    """scripts/v2_budgets.py's per-task table: each task's mean over its runs, validation in-view cells only."""
+    mod = _script("v2_budgets")
+    row = {"encoder": "tcn", "pretrain_steps": 300, "split": "validation", "train_views": "front", "eval_view": "front"}
+    rows = [{**row, "env": "A", "success": 0.2}, {**row, "env": "A", "success": 0.4}, {**row, "env": "B", "success": 1.0},
+            {**row, "env": "B", "success": 0.0, "split": "test"}, {**row, "env": "B", "success": 0.0, "eval_view": "left"}]  # fmt: skip
+    tasks = mod.per_task(rows)
+    assert tasks == {"tcn": {300: {"A": pytest.approx(0.3), "B": 1.0}}}
+    assert "| tcn | 300 | 0.30 | 1.00 |" in mod._task_lines(tasks)
