@@ -1,6 +1,7 @@
 """How well each encoder's features let behaviour cloning fit its own demos, beside its in-view success.
 
-    python scripts/policy_fit.py runs/v2 --json docs/evidence/v2-policy-fit.json --md docs/evidence/v2-policy-fit.md
+    python scripts/policy_fit.py runs/v2 --cells docs/evidence/v2-supervised-1500/cells.jsonl.gz \
+        --json docs/evidence/v2-policy-fit.json --md docs/evidence/v2-policy-fit.md
 
 Reads a sweep's stored policies (``OUT/policies/*.json``: the training identity and the loss history of every
 ``bc`` policy) and its cells, and writes per task and encoder: the number of policies, the median over them of
@@ -11,7 +12,10 @@ cannot even fit its demos: a fit loss near ``blind``'s (proprioception alone) sa
 expert's actions depend on, whatever the cause (the encoder, its budget). A low fit loss with a low success says
 the opposite failure: the policy fits its demos and does not carry over to its own closed loop.
 
-The policies are not kept in docs/evidence (only the cells are), so this reads a sweep's own ``out``.
+The policies are not kept in docs/evidence (only the cells are), so this reads a sweep's own ``out``; ``--cells``
+adds cells kept elsewhere (an archive set apart from the sweep's). A policy is counted under its cells' pretraining
+budget, so an encoder evaluated at two budgets gets a row per budget; a policy none of whose cells is found has no
+budget and is left out.
 """
 
 from __future__ import annotations
@@ -46,22 +50,30 @@ def fit_loss(history: list[dict]) -> float | None:
     return float(np.mean(losses[-LAST:])) if losses else None
 
 
+def _steps(value) -> int | None:
+    return None if value is None or value != value else int(value)  # NaN: a row without a budget
+
+
 def fit_table(policies: list[dict], rows: list[dict]) -> list[dict]:
     """One row per (env, encoder): policies, median fit loss, mean in-view test success of those policies."""
     success: dict[tuple, list[float]] = defaultdict(list)
     for r in rows:
         if r["split"] == "test" and r["eval_view"] == _views(r["train_views"]) and r["eval_jitter"] == "none":
             success[_key(r)].append(float(r["success"]))
+    steps = {_key(r): r.get("pretrain_steps") for r in rows}
     per: dict[tuple, list[tuple[float, list[float]]]] = defaultdict(list)
     for p in policies:
-        loss = fit_loss(p.get("history") or [])
-        if loss is not None:
-            ident = p["identity"]
-            per[(ident["env"], ident["encoder"])].append((loss, success.get(_key(ident), [])))
+        loss, key = fit_loss(p.get("history") or []), _key(p["identity"])
+        if loss is not None and key in steps:
+            per[(key[0], key[1], _steps(steps[key]))].append((loss, success.get(key, [])))
+    budgets = defaultdict(set)
+    for _env, enc, n in per:
+        budgets[enc].add(n)
     out = []
-    for (env, enc), items in sorted(per.items()):
+    for (env, enc, n), items in sorted(per.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2] or 0)):
         evaluated = [s for _, ss in items for s in ss]
-        out.append({"env": env, "encoder": enc, "policies": len(items),
+        label = enc if len(budgets[enc]) == 1 else f"{enc} ({n} steps)"
+        out.append({"env": env, "encoder": label, "pretrain_steps": n, "policies": len(items),
                     "fit_loss_median": float(np.median([loss for loss, _ in items])),
                     "in_view_success": float(np.mean(evaluated)) if evaluated else None,
                     "in_view_cells": len(evaluated)})  # fmt: skip
@@ -87,6 +99,7 @@ def to_markdown(result: dict) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", help="a sweep's results directory (its policies/ and cells/)")
+    ap.add_argument("--cells", nargs="*", default=[], help="more results directories or cells archives to join")
     ap.add_argument("--json", required=True)
     ap.add_argument("--md", required=True)
     args = ap.parse_args()
@@ -95,8 +108,8 @@ def main() -> None:
     if not files:
         raise SystemExit(f"no stored policies under {out / 'policies'}")
     policies = [json.loads(f.read_text()) for f in files]
-    table = fit_table(policies, load_rows([out]).to_dict("records"))
-    result = {"source": str(out), "policies": len(policies), "git_sha": git_sha(), "host": host_info(),
+    table = fit_table(policies, load_rows([out, *args.cells]).to_dict("records"))
+    result = {"source": " + ".join([str(out), *args.cells]), "policies": len(policies), "git_sha": git_sha(), "host": host_info(),
               "last": LAST, "table": table}  # fmt: skip
     write_atomic(Path(args.json), json.dumps(result, indent=2))
     write_atomic(Path(args.md), to_markdown(result))

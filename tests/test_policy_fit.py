@@ -37,8 +37,16 @@ def test_fit_loss_is_the_mean_of_the_last_five_logged_losses_and_joins_only_its_
             _cell("a", 0, "front", 1.0, split="validation"),
             _cell("a", 0, "front", 1.0, jitter="small-heldout"),
             _cell("a", 2, "front", 1.0)]  # a policy not stored  # fmt: skip
+    for r in rows:
+        r["pretrain_steps"] = 300
     (row,) = mod.fit_table(policies, rows)
-    assert row == {"env": "E", "encoder": "a", "policies": 2, "fit_loss_median": 3.0, "in_view_success": 0.4,
-                   "in_view_cells": 2}  # fmt: skip
+    assert row == {"env": "E", "encoder": "a", "pretrain_steps": 300, "policies": 2, "fit_loss_median": 3.0,
+                   "in_view_success": 0.4, "in_view_cells": 2}  # fmt: skip
+    # a second budget of the same encoder is a row of its own; a policy with no cell found has no budget: left out
+    policies.append({"identity": {**_identity("a", 3), "weights_hash": "w-a-600"}, "history": history})
+    rows.append({**_cell("a", 3, "front", 0.9), "weights_hash": "w-a-600", "pretrain_steps": 600})
+    policies.append({"identity": _identity("a", 7), "history": history})
+    labels = [(r["encoder"], r["policies"]) for r in mod.fit_table(policies, rows)]
+    assert labels == [("a (300 steps)", 2), ("a (600 steps)", 1)]
     page = mod.to_markdown({"git_sha": "0" * 40, "source": "runs/x", "policies": 3, "table": [row]})
     assert "| a | 2 | 3.0e+00 | 0.40 (2 cells) |" in page
