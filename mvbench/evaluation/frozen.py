@@ -76,9 +76,9 @@ def check_input(encoder: str, checkpoint: str | None, views: Sequence[str], imag
         from mvbench.encoders.weights import read_config
 
         held = read_config(checkpoint)["id"]
-        source = getattr(cls, "weights_of", None)  # supervised-state-head reads supervised-state's checkpoints
-        if held not in (cls.id, source):
-            wanted = repr(cls.id) + (f" or {source!r}" if source else "")
+        weights_of = getattr(cls, "weights_of", None)  # supervised-state-head reads supervised-state's checkpoints
+        if held not in (cls.id, weights_of):
+            wanted = repr(cls.id) + (f" or {weights_of!r}" if weights_of else "")
             raise MvbenchError(f"checkpoint {str(checkpoint)!r} holds encoder {held!r}, not {wanted}")
     have_views, have_size = declared_input(cls, checkpoint)
     source = f"checkpoint {str(checkpoint)!r}" if checkpoint else f"encoder {encoder!r}" + (
