@@ -29,6 +29,7 @@ import numpy as np
 
 from mvbench.evaluation.results import git_sha
 from mvbench.host import host_info
+from mvbench.reports.aggregate import _none
 from mvbench.reports.leaderboard import load_rows
 from mvbench.storage import write_atomic
 
@@ -51,7 +52,8 @@ def fit_loss(history: list[dict]) -> float | None:
 
 
 def _steps(value) -> int | None:
-    return None if value is None or value != value else int(value)  # NaN: a row without a budget
+    value = _none(value)  # NaN in a frame's records: a row without a budget
+    return None if value is None else int(value)
 
 
 def fit_table(policies: list[dict], rows: list[dict]) -> list[dict]:

@@ -30,12 +30,14 @@ from mvbench.storage import write_atomic
 TIE = 0.02
 
 
+def _in_view_validation(rows: list[dict]) -> list[dict]:
+    return [r for r in rows if r["split"] == "validation" and r["eval_view"] == r["train_views"]]
+
+
 def choose(rows: list[dict]) -> dict:
     """encoder -> {budgets: {steps: {mean, sd_runs, runs, cells}}, chosen: steps}."""
     per: dict[str, dict[int, dict[tuple, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
-    for r in rows:
-        if r["split"] != "validation" or r["eval_view"] != r["train_views"]:
-            continue
+    for r in _in_view_validation(rows):
         per[r["encoder"]][int(r["pretrain_steps"])][(r["pretrain_seed"], r["seed"])].append(r["success"])
     out = {}
     for enc, budgets in sorted(per.items()):
@@ -53,9 +55,8 @@ def choose(rows: list[dict]) -> dict:
 def per_task(rows: list[dict]) -> dict:
     """encoder -> steps -> task -> the mean in-view validation success over that task's runs (read, not a rule)."""
     per: dict[str, dict[int, dict[str, list[float]]]] = defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
-    for r in rows:
-        if r["split"] == "validation" and r["eval_view"] == r["train_views"]:
-            per[r["encoder"]][int(r["pretrain_steps"])][r["env"]].append(r["success"])
+    for r in _in_view_validation(rows):
+        per[r["encoder"]][int(r["pretrain_steps"])][r["env"]].append(r["success"])
     return {enc: {steps: {env: float(np.mean(v)) for env, v in sorted(tasks.items())}
                   for steps, tasks in sorted(budgets.items())} for enc, budgets in sorted(per.items())}  # fmt: skip
 
